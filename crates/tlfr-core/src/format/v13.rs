@@ -1,0 +1,1 @@
+//! The authors' v1.3 interchange format.

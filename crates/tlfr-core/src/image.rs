@@ -1,0 +1,1 @@
+//! Images: EXR, PFM and PNG.

@@ -1,0 +1,18 @@
+//! tlfr-core: sample buffers, their formats, the camera model, reconstruction and metrics.
+//!
+//! The core never depends on a renderer: reconstruction sees only a [`SampleBuffer`] and the
+//! camera constants it carries.
+
+pub mod box_filter;
+pub mod camera;
+pub mod error;
+pub mod format;
+pub mod image;
+pub mod metrics;
+pub mod recon;
+pub mod sample;
+pub mod sampling;
+
+pub use camera::{Camera, CocCoefficients, MotionModel, ThinLens};
+pub use error::{Error, Result};
+pub use sample::{Channel, Sample, SampleBuffer};

@@ -1,0 +1,187 @@
+//! Low-discrepancy sample patterns: Owen-scrambled Sobol points with per-pattern shuffling.
+//!
+//! Both the renderer (input samples over x, y, u, v, t and the light) and the reconstruction
+//! (dense reconstruction locations) draw from here. Each pattern is identified by a 32-bit
+//! seed, typically a hash of the pixel and a global seed, so neighbouring pixels are
+//! decorrelated while each pixel's points stay well stratified. Results depend only on
+//! `(index, dimension, seed)`, never on the thread that asks.
+
+/// Number of Sobol dimensions available.
+pub const SOBOL_DIMENSIONS: usize = 8;
+
+/// (degree s, coefficients a, initial direction numbers m) of dimensions 2.. (Joe and Kuo).
+const PRIMITIVES: [(u32, u32, [u32; 5]); SOBOL_DIMENSIONS - 1] = [
+    (1, 0, [1, 0, 0, 0, 0]),
+    (2, 1, [1, 3, 0, 0, 0]),
+    (3, 1, [1, 3, 1, 0, 0]),
+    (3, 2, [1, 1, 1, 0, 0]),
+    (4, 1, [1, 1, 3, 3, 0]),
+    (4, 4, [1, 3, 5, 13, 0]),
+    (5, 2, [1, 1, 5, 5, 17]),
+];
+
+const fn direction_numbers() -> [[u32; 32]; SOBOL_DIMENSIONS] {
+    let mut v = [[0u32; 32]; SOBOL_DIMENSIONS];
+    let mut i = 0;
+    while i < 32 {
+        v[0][i] = 1 << (31 - i);
+        i += 1;
+    }
+    let mut d = 1;
+    while d < SOBOL_DIMENSIONS {
+        let (s, a, m) = PRIMITIVES[d - 1];
+        let s = s as usize;
+        let mut i = 0;
+        while i < 32 {
+            if i < s {
+                v[d][i] = m[i] << (31 - i);
+            } else {
+                let mut value = v[d][i - s] ^ (v[d][i - s] >> s);
+                let mut k = 1;
+                while k < s {
+                    if (a >> (s - 1 - k)) & 1 == 1 {
+                        value ^= v[d][i - k];
+                    }
+                    k += 1;
+                }
+                v[d][i] = value;
+            }
+            i += 1;
+        }
+        d += 1;
+    }
+    v
+}
+
+static DIRECTIONS: [[u32; 32]; SOBOL_DIMENSIONS] = direction_numbers();
+
+/// The unscrambled Sobol point `index` in dimension `dim`, as a 32-bit fixed-point fraction.
+#[inline]
+pub fn sobol_bits(mut index: u32, dim: usize) -> u32 {
+    let directions = &DIRECTIONS[dim];
+    let mut result = 0;
+    let mut bit = 0;
+    while index != 0 {
+        if index & 1 == 1 {
+            result ^= directions[bit];
+        }
+        index >>= 1;
+        bit += 1;
+    }
+    result
+}
+
+/// A well-mixing 32-bit hash (a murmur-style finaliser).
+#[inline]
+pub fn hash_u32(mut x: u32) -> u32 {
+    x ^= x >> 16;
+    x = x.wrapping_mul(0x21f0_aaad);
+    x ^= x >> 15;
+    x = x.wrapping_mul(0x735a_2d97);
+    x ^= x >> 15;
+    x
+}
+
+/// Hashes a list of words into one seed.
+pub fn hash_words(words: &[u32]) -> u32 {
+    words.iter().fold(0x9e37_79b9, |h, &w| {
+        hash_u32(h ^ w.wrapping_add(0x7f4a_7c15).wrapping_add(h << 6))
+    })
+}
+
+/// Hash-based approximation of a nested uniform (Owen) scramble of a 32-bit fraction.
+#[inline]
+pub fn owen_scramble(x: u32, seed: u32) -> u32 {
+    let mut x = x.reverse_bits();
+    x = x.wrapping_add(seed);
+    x ^= x.wrapping_mul(0x6c50_b47c);
+    x ^= x.wrapping_mul(0xb82f_1e52);
+    x ^= x.wrapping_mul(0xc7af_e638);
+    x ^= x.wrapping_mul(0x8d22_f6e6);
+    x.reverse_bits()
+}
+
+/// Converts a 32-bit fixed-point fraction to a float in [0, 1).
+#[inline]
+pub fn bits_to_unit(bits: u32) -> f32 {
+    // 24 bits keep the result strictly below 1 after rounding.
+    (bits >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
+}
+
+/// Point `index` in dimension `dim` of the Owen-scrambled, index-shuffled Sobol pattern
+/// identified by `seed`, in [0, 1).
+///
+/// Within one seed, the first 2^k points of any dimension are stratified into 2^k intervals,
+/// and dimension pairs (0, 1), (2, 3) keep their (0, 2)-sequence property.
+#[inline]
+pub fn sample(index: u32, dim: usize, seed: u32) -> f32 {
+    let shuffled = owen_scramble(index, hash_u32(seed));
+    let bits = sobol_bits(shuffled, dim);
+    bits_to_unit(owen_scramble(bits, hash_words(&[seed, dim as u32])))
+}
+
+/// Maps a point of the unit square to the unit disk, preserving stratification
+/// (Shirley-Chiu concentric mapping).
+pub fn square_to_disk(a: f32, b: f32) -> (f32, f32) {
+    let (sx, sy) = (2.0 * a - 1.0, 2.0 * b - 1.0);
+    if sx == 0.0 && sy == 0.0 {
+        return (0.0, 0.0);
+    }
+    let (r, theta) = if sx.abs() > sy.abs() {
+        (sx, std::f32::consts::FRAC_PI_4 * (sy / sx))
+    } else {
+        (
+            sy,
+            std::f32::consts::FRAC_PI_2 - std::f32::consts::FRAC_PI_4 * (sx / sy),
+        )
+    };
+    let (x, y) = (r * theta.cos(), r * theta.sin());
+    (x.clamp(-1.0, 1.0), y.clamp(-1.0, 1.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn first_points_are_stratified_in_every_dimension() {
+        for seed in [0, 7, 123_456] {
+            for dim in 0..SOBOL_DIMENSIONS {
+                let mut strata = [false; 64];
+                for i in 0..64 {
+                    let x = sample(i, dim, seed);
+                    assert!((0.0..1.0).contains(&x));
+                    strata[(x * 64.0) as usize] = true;
+                }
+                assert!(strata.iter().all(|&s| s), "dim {dim} seed {seed}");
+            }
+        }
+    }
+
+    #[test]
+    fn pairs_are_two_dimensionally_stratified() {
+        for (d0, d1) in [(0, 1), (2, 3)] {
+            let mut cells = [false; 16];
+            for i in 0..16 {
+                let (a, b) = (sample(i, d0, 42), sample(i, d1, 42));
+                cells[(a * 4.0) as usize * 4 + (b * 4.0) as usize] = true;
+            }
+            assert!(cells.iter().all(|&c| c), "dims {d0},{d1}");
+        }
+    }
+
+    #[test]
+    fn seeds_decorrelate_patterns() {
+        let a: Vec<f32> = (0..8).map(|i| sample(i, 0, 1)).collect();
+        let b: Vec<f32> = (0..8).map(|i| sample(i, 0, 2)).collect();
+        assert_ne!(a, b);
+    }
+
+    #[test]
+    fn disk_mapping_stays_inside_the_unit_disk() {
+        for i in 0..256 {
+            let (x, y) = square_to_disk(sample(i, 2, 3), sample(i, 3, 3));
+            assert!(x * x + y * y <= 1.0 + 1e-6);
+        }
+    }
+}
