@@ -15,4 +15,5 @@ pub mod sampling;
 
 pub use camera::{Camera, CocCoefficients, MotionModel, ThinLens};
 pub use error::{Error, Result};
+pub use image::Image;
 pub use sample::{Channel, Sample, SampleBuffer};
