@@ -1,0 +1,220 @@
+//! Round trips through the v1.3 and native formats, on buffers generated here.
+
+use std::path::Path;
+use tlfr_core::format::{self, native, v13, FormatKind};
+use tlfr_core::sample::channel_names;
+use tlfr_core::{Camera, Channel, CocCoefficients, MotionModel, Sample, SampleBuffer, ThinLens};
+
+/// A small deterministic generator, so the tests need no extra dependency.
+struct Lcg(u64);
+
+impl Lcg {
+    fn next(&mut self) -> f32 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    /// A value with awkward bits: negative zero, subnormals, huge and tiny magnitudes.
+    fn awkward(&mut self) -> f32 {
+        match (self.next() * 8.0) as u32 {
+            0 => -0.0,
+            1 => f32::from_bits(1 + (self.next() * 1000.0) as u32),
+            2 => 3.0e38 * (self.next() - 0.5),
+            3 => 1.0e-30 * self.next(),
+            _ => (self.next() - 0.5) * 200.0,
+        }
+    }
+}
+
+fn camera() -> Camera {
+    Camera {
+        coc: CocCoefficients {
+            c0: -15.242497,
+            c1: 19.053122,
+        },
+        ..Camera::default()
+    }
+}
+
+/// A sample inside pixel (px, py) with valid lens and time coordinates.
+fn sample_in(rng: &mut Lcg, px: u32, py: u32) -> Sample {
+    Sample {
+        x: px as f32 + rng.next(),
+        y: py as f32 + rng.next(),
+        u: rng.next() * 2.0 - 1.0,
+        v: rng.next() * 2.0 - 1.0,
+        t: rng.next(),
+        w: rng.awkward(),
+        radiance: [rng.awkward(), rng.next(), rng.next() * 10.0],
+        motion: [rng.awkward(), rng.awkward(), rng.awkward()],
+        dwdx: rng.awkward(),
+        dwdy: rng.next(),
+    }
+}
+
+/// A buffer in v1.3 pixel order with `spp` samples per pixel.
+fn pixel_ordered(width: u32, height: u32, spp: u32, seed: u64) -> SampleBuffer {
+    let mut rng = Lcg(seed);
+    let mut buffer = SampleBuffer::new(width, height, camera());
+    for py in 0..height {
+        for px in 0..width {
+            for _ in 0..spp {
+                buffer.samples.push(sample_in(&mut rng, px, py));
+            }
+        }
+    }
+    buffer
+}
+
+/// Adds non-default `z/w` and `alpha` channels.
+fn with_unused_fields(mut buffer: SampleBuffer, seed: u64) -> SampleBuffer {
+    let mut rng = Lcg(seed);
+    for name in [channel_names::Z_OVER_W, channel_names::ALPHA] {
+        let data = (0..buffer.len()).map(|_| rng.awkward()).collect();
+        buffer.channels.push(Channel {
+            name: name.into(),
+            components: 1,
+            data,
+        });
+    }
+    buffer
+}
+
+fn read_bytes(path: &Path) -> Vec<u8> {
+    std::fs::read(path).unwrap()
+}
+
+/// Writes `buffer` as v1.3 at `first`, reads it back, writes it again at `second`, and checks
+/// that data and header files are byte-identical.
+fn assert_byte_identical(buffer: &SampleBuffer, dir: &Path, ext: &str) -> SampleBuffer {
+    let first = dir.join(format!("first.{ext}"));
+    let second = dir.join(format!("second.{ext}"));
+    format::save(buffer, &first).unwrap();
+    let read = format::load(&first).unwrap();
+    format::save(&read, &second).unwrap();
+    assert_eq!(read_bytes(&first), read_bytes(&second));
+    assert_eq!(
+        read_bytes(&v13::header_path(&first)),
+        read_bytes(&v13::header_path(&second))
+    );
+    read
+}
+
+fn bits(buffer: &SampleBuffer) -> Vec<u32> {
+    buffer
+        .samples
+        .iter()
+        .flat_map(|s| {
+            [s.x, s.y, s.u, s.v, s.t, s.w]
+                .into_iter()
+                .chain(s.radiance)
+                .chain(s.motion)
+                .chain([s.dwdx, s.dwdy])
+        })
+        .map(f32::to_bits)
+        .collect()
+}
+
+#[test]
+fn v13_binary_round_trip_is_byte_identical() {
+    let dir = tempfile::tempdir().unwrap();
+    let buffer = pixel_ordered(7, 5, 3, 1);
+    let read = assert_byte_identical(&buffer, dir.path(), "bin");
+    assert_eq!(bits(&read), bits(&buffer));
+    assert_eq!(read.camera, buffer.camera);
+    assert!(
+        read.channels.is_empty(),
+        "default z/w and alpha are dropped"
+    );
+    let size = std::fs::metadata(dir.path().join("first.bin"))
+        .unwrap()
+        .len();
+    assert_eq!(size, 7 * 5 * 3 * 64);
+}
+
+#[test]
+fn v13_text_round_trip_is_byte_identical() {
+    let dir = tempfile::tempdir().unwrap();
+    let buffer = with_unused_fields(pixel_ordered(4, 6, 2, 2), 3);
+    let read = assert_byte_identical(&buffer, dir.path(), "txt");
+    assert_eq!(bits(&read), bits(&buffer));
+    assert_eq!(read.channels, buffer.channels);
+    let header = std::fs::read_to_string(v13::header_path(&dir.path().join("first.txt"))).unwrap();
+    assert!(header.contains("Encoding = text\n"));
+    assert!(header.contains("CoC coefficients (coc radius = C0/w+C1): -15.242497,19.053122\n"));
+}
+
+#[test]
+fn v13_unused_fields_survive_binary() {
+    let dir = tempfile::tempdir().unwrap();
+    let buffer = with_unused_fields(pixel_ordered(3, 3, 4, 4), 5);
+    let read = assert_byte_identical(&buffer, dir.path(), "bin");
+    assert_eq!(read.channels, buffer.channels);
+}
+
+#[test]
+fn v13_header_encoding_wins_over_extension() {
+    let dir = tempfile::tempdir().unwrap();
+    let buffer = pixel_ordered(2, 2, 1, 6);
+    let path = dir.path().join("samples.bin");
+    v13::write(&buffer, &path, v13::Encoding::Text).unwrap();
+    assert_eq!(bits(&format::load(&path).unwrap()), bits(&buffer));
+}
+
+#[test]
+fn perspective_motion_model_is_accepted() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut buffer = pixel_ordered(3, 2, 2, 7);
+    buffer.camera.motion_model = MotionModel::Perspective;
+    let read = assert_byte_identical(&buffer, dir.path(), "bin");
+    assert_eq!(read.camera.motion_model, MotionModel::Perspective);
+    let header = std::fs::read_to_string(v13::header_path(&dir.path().join("first.bin"))).unwrap();
+    assert!(header.contains("Motion model: perspective\n"));
+}
+
+#[test]
+fn unordered_uniform_buffer_is_written_stably_sorted() {
+    let dir = tempfile::tempdir().unwrap();
+    let ordered = pixel_ordered(5, 4, 3, 8);
+    // Reverse the pixel order but keep each pixel's samples in their order.
+    let mut shuffled = ordered.clone();
+    shuffled.samples = ordered
+        .samples
+        .chunks(3)
+        .rev()
+        .flat_map(|c| c.iter().copied())
+        .collect();
+    let path = dir.path().join("sorted.bin");
+    format::save(&shuffled, &path).unwrap();
+    assert_eq!(bits(&format::load(&path).unwrap()), bits(&ordered));
+}
+
+#[test]
+fn variable_spp_is_refused_by_v13_with_a_hint() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut buffer = pixel_ordered(3, 3, 2, 9);
+    buffer.samples.pop();
+    let err = format::save(&buffer, &dir.path().join("x.bin")).unwrap_err();
+    assert!(err.to_string().contains(".tlfr"), "{err}");
+}
+
+#[test]
+fn format_kind_follows_extension() {
+    assert_eq!(
+        FormatKind::from_path(Path::new("a/b.BIN")).unwrap(),
+        FormatKind::V13Binary
+    );
+    assert_eq!(
+        FormatKind::from_path(Path::new("b.txt")).unwrap(),
+        FormatKind::V13Text
+    );
+    assert_eq!(
+        FormatKind::from_path(Path::new("b.tlfr")).unwrap().name(),
+        "tlfr native"
+    );
+    let err = FormatKind::from_path(Path::new("b.exr")).unwrap_err();
+    assert!(err.to_string().contains("b.exr"));
+}
