@@ -1,1 +1,55 @@
-fn main() {}
+//! `tlfr`: inspect, convert and reconstruct temporal light field sample buffers.
+//!
+//! Each subcommand lives in its own module under `commands/`, with a clap `Args` struct and a
+//! `run` function; adding a subcommand means adding one module and one [`Command`] variant.
+
+mod commands;
+mod progress;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Temporal light field reconstruction of motion blur and depth of field from sparse samples.
+#[derive(Parser)]
+#[command(name = "tlfr", version, about, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// The subcommands of `tlfr`.
+#[derive(Subcommand)]
+enum Command {
+    /// Describe a sample buffer: size, sample counts, camera constants and value ranges.
+    Info(commands::info::Args),
+    /// Convert a sample buffer between v1.3 binary (.bin), v1.3 text (.txt) and .tlfr.
+    Convert(commands::convert::Args),
+    /// Turn a sample buffer into an image (EXR, PFM or PNG, by the output's extension).
+    Reconstruct(commands::reconstruct::Args),
+    /// Compare an image with a reference: PSNR, relMSE and SSIM.
+    Compare(commands::compare::Args),
+}
+
+impl Command {
+    fn run(&self) -> anyhow::Result<()> {
+        match self {
+            Command::Info(args) => commands::info::run(args),
+            Command::Convert(args) => commands::convert::run(args),
+            Command::Reconstruct(args) => commands::reconstruct::run(args),
+            Command::Compare(args) => commands::compare::run(args),
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    // Usage errors exit with status 2 here, through clap.
+    let cli = Cli::parse();
+    match cli.command.run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) if commands::is_broken_pipe(&error) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,88 @@
+//! The subcommands, one module each, and the helpers they share.
+
+pub mod compare;
+pub mod convert;
+pub mod info;
+pub mod reconstruct;
+
+use anyhow::{bail, Context};
+use std::io::Write;
+use std::path::Path;
+
+/// Fails when writing `output` would overwrite `input` (same path, link or hard link).
+pub fn refuse_to_overwrite(input: &Path, output: &Path) -> anyhow::Result<()> {
+    if !output.exists() {
+        return Ok(());
+    }
+    let same = match (input.canonicalize(), output.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b || same_inode(&a, &b),
+        _ => false,
+    };
+    if same {
+        bail!(
+            "{}: refusing to overwrite the input file {}",
+            output.display(),
+            input.display()
+        );
+    }
+    Ok(())
+}
+
+#[cfg(unix)]
+fn same_inode(a: &Path, b: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (a.metadata(), b.metadata()) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
+    }
+}
+
+#[cfg(not(unix))]
+fn same_inode(_: &Path, _: &Path) -> bool {
+    false
+}
+
+/// Writes `text` to stdout, returning write failures (such as a closed pipe) as errors rather
+/// than panicking as `println!` would.
+pub fn print_stdout(text: &str) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.flush())
+        .context("cannot write to standard output")
+}
+
+/// Whether `error` comes from writing into a closed pipe (`tlfr info x | head`), which is not
+/// worth reporting.
+pub fn is_broken_pipe(error: &anyhow::Error) -> bool {
+    error.chain().any(|cause| {
+        cause
+            .downcast_ref::<std::io::Error>()
+            .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn refuses_same_file_through_another_spelling() {
+        let dir = tempfile::tempdir().unwrap();
+        let input = dir.path().join("a.bin");
+        std::fs::write(&input, b"x").unwrap();
+        let other_spelling = dir.path().join(".").join("a.bin");
+        assert!(refuse_to_overwrite(&input, &other_spelling).is_err());
+        assert!(refuse_to_overwrite(&input, &dir.path().join("b.bin")).is_ok());
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn refuses_hard_link_to_input() {
+        let dir = tempfile::tempdir().unwrap();
+        let input = dir.path().join("a.bin");
+        std::fs::write(&input, b"x").unwrap();
+        let link = dir.path().join("b.bin");
+        std::fs::hard_link(&input, &link).unwrap();
+        assert!(refuse_to_overwrite(&input, &link).is_err());
+    }
+}

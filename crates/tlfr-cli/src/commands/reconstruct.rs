@@ -1,0 +1,182 @@
+//! `tlfr reconstruct IN -o OUT`: turn a sample buffer into an image.
+
+use super::refuse_to_overwrite;
+use crate::progress::{spinner, with_threads, Timer};
+use anyhow::bail;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use tlfr_core::image::{self, Image, WriteOptions};
+use tlfr_core::{box_filter, format, SampleBuffer};
+
+/// Arguments of `tlfr reconstruct`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Sample buffer to reconstruct from (.bin, .txt or .tlfr).
+    pub input: PathBuf,
+    /// Image to write; .exr and .pfm store float radiance, .png an 8-bit sRGB preview.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Reconstruction method: `box` averages the samples of each pixel, `tlfr` reconstructs
+    /// the temporal light field.
+    #[arg(long, value_enum, default_value_t = Method::Box)]
+    pub method: Method,
+    /// Reconstructed locations per pixel (method `tlfr`).
+    #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u32).range(1..))]
+    pub rps: u32,
+    /// Worker threads (default: all cores). The image does not depend on it.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub threads: Option<u32>,
+    /// Render the image seen through one lens position at one instant instead of integrating
+    /// over lens and shutter: `u,v,t` with (u, v) in the unit disk and t in [0, 1]
+    /// (method `tlfr`).
+    #[arg(long, value_name = "U,V,T", allow_hyphen_values = true)]
+    pub at: Option<LensTime>,
+    /// Exposure in stops applied to PNG output (float formats store radiance unchanged).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub exposure: f32,
+    /// Print neither progress nor timing.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// How a sample buffer becomes an image.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Method {
+    /// Per-pixel mean of the samples that fall in the pixel.
+    Box,
+    /// Temporal light field reconstruction.
+    Tlfr,
+}
+
+/// A fixed lens position and time, `--at u,v,t`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LensTime {
+    /// Horizontal lens coordinate.
+    pub u: f32,
+    /// Vertical lens coordinate.
+    pub v: f32,
+    /// Time in the shutter interval.
+    pub t: f32,
+}
+
+impl FromStr for LensTime {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Self, String> {
+        let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+        let [u, v, t] = parts[..] else {
+            return Err(format!("expected three numbers `u,v,t`, got `{text}`"));
+        };
+        let number = |name: &str, part: &str| -> Result<f32, String> {
+            match part.parse::<f32>() {
+                Ok(value) if value.is_finite() => Ok(value),
+                _ => Err(format!("{name} = `{part}` is not a finite number")),
+            }
+        };
+        let at = LensTime {
+            u: number("u", u)?,
+            v: number("v", v)?,
+            t: number("t", t)?,
+        };
+        // A little slack so that points written with a few decimals on the rim pass.
+        if at.u * at.u + at.v * at.v > 1.0 + 1e-6 {
+            return Err(format!(
+                "(u, v) = ({}, {}) is outside the unit lens disk",
+                at.u, at.v
+            ));
+        }
+        if !(0.0..=1.0).contains(&at.t) {
+            return Err(format!(
+                "t = {} is outside the shutter interval [0, 1]",
+                at.t
+            ));
+        }
+        Ok(at)
+    }
+}
+
+/// Loads the buffer, reconstructs with the chosen method and writes the image.
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    ensure_image_extension(&args.output)?;
+    refuse_to_overwrite(&args.input, &args.output)?;
+    let progress = spinner(&format!("reading {}", args.input.display()), args.quiet);
+    let buffer = format::load(&args.input)?;
+    progress.finish_and_clear();
+
+    let timer = Timer::start(&format!("{:?} reconstruction", args.method), args.quiet);
+    let threads = args.threads.map(|n| n as usize);
+    let image = with_threads(threads, || reconstruct(&buffer, args))??;
+    timer.report();
+
+    let options = WriteOptions {
+        exposure: args.exposure,
+    };
+    image::write(&image, &args.output, &options)?;
+    Ok(())
+}
+
+fn reconstruct(buffer: &SampleBuffer, args: &Args) -> anyhow::Result<Image> {
+    match args.method {
+        Method::Box => {
+            if args.at.is_some() {
+                bail!("--at needs --method tlfr: a box filter can only integrate over the lens and shutter");
+            }
+            Ok(box_filter::box_integrate(buffer))
+        }
+        Method::Tlfr => bail!("--method tlfr is not available in this build"),
+    }
+}
+
+/// Fails early, before a long load, when the output's extension names no image format.
+fn ensure_image_extension(path: &Path) -> anyhow::Result<()> {
+    let extension = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match extension.as_deref() {
+        Some("exr" | "pfm" | "png") => Ok(()),
+        _ => bail!(
+            "{}: unknown image extension (expected .exr, .pfm or .png)",
+            path.display()
+        ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_lens_time() {
+        let at: LensTime = "-0.5, 0.25,1".parse().unwrap();
+        assert_eq!(
+            at,
+            LensTime {
+                u: -0.5,
+                v: 0.25,
+                t: 1.0
+            }
+        );
+    }
+
+    #[test]
+    fn rejects_bad_lens_time() {
+        for bad in [
+            "0,0",
+            "0,0,0,0",
+            "a,0,0",
+            "0.9,0.9,0.5",
+            "0,0,1.5",
+            "0,nan,0",
+        ] {
+            assert!(bad.parse::<LensTime>().is_err(), "{bad} accepted");
+        }
+    }
+
+    #[test]
+    fn image_extensions() {
+        assert!(ensure_image_extension(Path::new("a.EXR")).is_ok());
+        assert!(ensure_image_extension(Path::new("a.jpg")).is_err());
+        assert!(ensure_image_extension(Path::new("a")).is_err());
+    }
+}

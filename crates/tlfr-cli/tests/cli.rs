@@ -1,0 +1,374 @@
+//! End-to-end tests of the `tlfr` binary: each test writes its own inputs, runs the real
+//! executable and checks its output files, stdout, stderr and exit status.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// Runs `tlfr` with `args`.
+fn tlfr(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tlfr"))
+        .args(args)
+        .output()
+        .expect("the tlfr binary runs")
+}
+
+fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+fn stdout(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stdout).into_owned()
+}
+
+fn assert_success(output: &Output) {
+    assert!(
+        output.status.success(),
+        "tlfr failed: {:?}\n{}",
+        output.status,
+        stderr(output)
+    );
+}
+
+/// Checks a clean failure: exit status 1, an `error:` line, no panic message.
+fn assert_clean_error(output: &Output, fragment: &str) {
+    let err = stderr(output);
+    assert_eq!(output.status.code(), Some(1), "stderr: {err}");
+    assert!(err.starts_with("error: "), "stderr: {err}");
+    assert!(!err.contains("panicked"), "stderr: {err}");
+    assert!(err.contains(fragment), "`{fragment}` not in stderr: {err}");
+}
+
+fn path_str(path: &Path) -> &str {
+    path.to_str().expect("temporary paths are UTF-8")
+}
+
+/// A small xorshift generator, so the tests make the same samples on every run.
+struct Rng(u64);
+
+impl Rng {
+    fn unit(&mut self) -> f32 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    fn range(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * self.unit()
+    }
+}
+
+const WIDTH: u32 = 5;
+const HEIGHT: u32 = 4;
+const SPP: u32 = 3;
+
+/// The 16 v1.3 floats of every sample of a `WIDTH` x `HEIGHT` image, pixel by pixel, with
+/// arbitrary full-precision values in every field (`z/w` and `a` included).
+fn make_records() -> Vec<[f32; 16]> {
+    let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+    let mut records = Vec::new();
+    for py in 0..HEIGHT {
+        for px in 0..WIDTH {
+            for _ in 0..SPP {
+                let (u, v) = loop {
+                    let (u, v) = (rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
+                    if u * u + v * v <= 1.0 {
+                        break (u, v);
+                    }
+                };
+                records.push([
+                    px as f32 + rng.range(0.0, 0.999),
+                    py as f32 + rng.range(0.0, 0.999),
+                    rng.unit(),
+                    rng.range(0.5, 20.0),
+                    u,
+                    v,
+                    rng.unit(),
+                    rng.range(0.0, 3.0),
+                    rng.range(0.0, 3.0),
+                    rng.range(0.0, 3.0),
+                    rng.unit(),
+                    rng.range(-4.0, 4.0),
+                    rng.range(-4.0, 4.0),
+                    rng.range(-0.1, 0.1),
+                    rng.range(-1.0, 1.0),
+                    rng.range(-1.0, 1.0),
+                ]);
+            }
+        }
+    }
+    records
+}
+
+/// Writes `records` as a v1.3 binary buffer `NAME` with its `NAME.header`.
+fn write_v13_binary(path: &Path, records: &[[f32; 16]]) {
+    let header = format!(
+        "Version 1.3\nWidth {WIDTH}\nHeight {HEIGHT}\nSamples per pixel {SPP}\n\
+         Motion model: affine\nCoC coefficients (coc radius = C0/w+C1): -15.242497,19.053122\n\
+         Encoding = binary\nx,y,z/w,w,u,v,t,r,g,b,a,mv_x,mv_y,mv_w,dwdx,dwdy\n"
+    );
+    std::fs::write(header_path(path), header).unwrap();
+    let bytes: Vec<u8> = records
+        .iter()
+        .flat_map(|r| r.iter().flat_map(|f| f.to_le_bytes()))
+        .collect();
+    std::fs::write(path, bytes).unwrap();
+}
+
+fn header_path(path: &Path) -> PathBuf {
+    let mut name = path.as_os_str().to_owned();
+    name.push(".header");
+    PathBuf::from(name)
+}
+
+/// A `(width, height, rows top to bottom)` image read from a colour PFM.
+fn read_pfm(path: &Path) -> (usize, usize, Vec<[f32; 3]>) {
+    let bytes = std::fs::read(path).unwrap();
+    // Header: three whitespace-separated tokens after "PF", then one whitespace byte.
+    let mut tokens = Vec::new();
+    let mut pos = 0;
+    while tokens.len() < 4 {
+        while bytes[pos].is_ascii_whitespace() {
+            pos += 1;
+        }
+        let start = pos;
+        while !bytes[pos].is_ascii_whitespace() {
+            pos += 1;
+        }
+        tokens.push(String::from_utf8(bytes[start..pos].to_vec()).unwrap());
+    }
+    let data = &bytes[pos + 1..];
+    assert_eq!(tokens[0], "PF");
+    let width: usize = tokens[1].parse().unwrap();
+    let height: usize = tokens[2].parse().unwrap();
+    let little_endian = tokens[3].parse::<f32>().unwrap() < 0.0;
+    assert_eq!(data.len(), width * height * 12);
+    let floats: Vec<f32> = data
+        .chunks_exact(4)
+        .map(|b| {
+            let b = [b[0], b[1], b[2], b[3]];
+            if little_endian {
+                f32::from_le_bytes(b)
+            } else {
+                f32::from_be_bytes(b)
+            }
+        })
+        .collect();
+    // PFM rows run bottom to top.
+    let mut pixels = Vec::with_capacity(width * height);
+    for row in (0..height).rev() {
+        for col in 0..width {
+            let i = 3 * (row * width + col);
+            pixels.push([floats[i], floats[i + 1], floats[i + 2]]);
+        }
+    }
+    (width, height, pixels)
+}
+
+/// Writes a little-endian colour PFM from top-to-bottom rows.
+fn write_pfm(path: &Path, width: usize, height: usize, pixel: impl Fn(usize, usize) -> [f32; 3]) {
+    let mut bytes = format!("PF\n{width} {height}\n-1.0\n").into_bytes();
+    for row in (0..height).rev() {
+        for col in 0..width {
+            for c in pixel(col, row) {
+                bytes.extend_from_slice(&c.to_le_bytes());
+            }
+        }
+    }
+    std::fs::write(path, bytes).unwrap();
+}
+
+#[test]
+fn box_reconstruction_is_the_per_pixel_mean() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("scene.bin");
+    let output = dir.path().join("box.pfm");
+    let records = make_records();
+    write_v13_binary(&input, &records);
+
+    let run = tlfr(&[
+        "reconstruct",
+        path_str(&input),
+        "-o",
+        path_str(&output),
+        "--method",
+        "box",
+        "--threads",
+        "2",
+    ]);
+    assert_success(&run);
+    assert!(stderr(&run).contains("took"), "no timing: {}", stderr(&run));
+
+    let mut sums = vec![[0f64; 3]; (WIDTH * HEIGHT) as usize];
+    let mut counts = vec![0u32; sums.len()];
+    for r in &records {
+        let pixel = r[1] as usize * WIDTH as usize + r[0] as usize;
+        for c in 0..3 {
+            sums[pixel][c] += f64::from(r[7 + c]);
+        }
+        counts[pixel] += 1;
+    }
+    let (width, height, pixels) = read_pfm(&output);
+    assert_eq!((width, height), (WIDTH as usize, HEIGHT as usize));
+    for (i, pixel) in pixels.iter().enumerate() {
+        for c in 0..3 {
+            let expected = sums[i][c] / f64::from(counts[i]);
+            let got = f64::from(pixel[c]);
+            assert!(
+                (got - expected).abs() <= 1e-6 * expected.abs().max(1.0),
+                "pixel {i} channel {c}: {got} != {expected}"
+            );
+        }
+    }
+}
+
+#[test]
+fn conversions_round_trip_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    let original = dir.path().join("original.bin");
+    write_v13_binary(&original, &make_records());
+    let text = dir.path().join("copy.txt");
+    let native = dir.path().join("copy.tlfr");
+    let back = dir.path().join("back.bin");
+    for (from, to) in [(&original, &text), (&text, &native), (&native, &back)] {
+        assert_success(&tlfr(&["convert", "-q", path_str(from), path_str(to)]));
+    }
+    assert_eq!(
+        std::fs::read(&back).unwrap(),
+        std::fs::read(&original).unwrap()
+    );
+    assert_eq!(
+        std::fs::read_to_string(header_path(&back)).unwrap(),
+        std::fs::read_to_string(header_path(&original)).unwrap()
+    );
+}
+
+#[test]
+fn convert_refuses_to_overwrite_its_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("a.bin");
+    write_v13_binary(&input, &make_records());
+    let before = std::fs::read(&input).unwrap();
+    let same = dir.path().join(".").join("a.bin");
+    assert_clean_error(
+        &tlfr(&["convert", path_str(&input), path_str(&same)]),
+        "refusing to overwrite",
+    );
+    assert_eq!(std::fs::read(&input).unwrap(), before);
+}
+
+#[test]
+fn info_reports_counts_and_ranges() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("scene.bin");
+    let records = make_records();
+    write_v13_binary(&input, &records);
+
+    let run = tlfr(&["info", "--json", path_str(&input)]);
+    assert_success(&run);
+    let info: serde_json::Value = serde_json::from_str(&stdout(&run)).unwrap();
+    assert_eq!(info["width"], WIDTH);
+    assert_eq!(info["height"], HEIGHT);
+    assert_eq!(info["samples"], records.len());
+    assert_eq!(info["spp_min"], SPP);
+    assert_eq!(info["spp_max"], SPP);
+    assert_eq!(info["behind_camera"], 0);
+    assert_eq!(info["camera"]["c0"], -15.242497);
+    let w_min = records.iter().map(|r| r[3]).fold(f32::INFINITY, f32::min);
+    assert_eq!(
+        info["ranges"]["w"]["min"].as_f64().unwrap(),
+        w_min.to_string().parse::<f64>().unwrap()
+    );
+
+    let text = tlfr(&["info", path_str(&input)]);
+    assert_success(&text);
+    assert!(
+        stdout(&text).contains("samples         60"),
+        "{}",
+        stdout(&text)
+    );
+}
+
+#[test]
+fn compare_json_has_the_three_scores() {
+    let dir = tempfile::tempdir().unwrap();
+    let reference = dir.path().join("ref.pfm");
+    let test = dir.path().join("test.pfm");
+    let gradient = |x: usize, y: usize| [x as f32 / 16.0, y as f32 / 12.0, 0.5];
+    write_pfm(&reference, 16, 12, gradient);
+    write_pfm(&test, 16, 12, |x, y| {
+        let [r, g, b] = gradient(x, y);
+        [r + 0.05 * ((x + y) % 2) as f32, g, b]
+    });
+
+    let identical = tlfr(&[
+        "compare",
+        "--json",
+        path_str(&reference),
+        path_str(&reference),
+    ]);
+    assert_success(&identical);
+    let scores: serde_json::Value = serde_json::from_str(&stdout(&identical)).unwrap();
+    let keys: Vec<&String> = scores.as_object().unwrap().keys().collect();
+    assert_eq!(keys, ["psnr", "relmse", "ssim"]);
+    assert_eq!(scores["ssim"].as_f64(), Some(1.0));
+    assert_eq!(scores["relmse"].as_f64(), Some(0.0));
+    assert!(scores["psnr"].is_null(), "infinite PSNR is null");
+
+    let different = tlfr(&["compare", "--json", path_str(&test), path_str(&reference)]);
+    assert_success(&different);
+    let scores: serde_json::Value = serde_json::from_str(&stdout(&different)).unwrap();
+    let psnr = scores["psnr"].as_f64().unwrap();
+    assert!(psnr > 20.0 && psnr < 40.0, "psnr {psnr}");
+    assert!(scores["ssim"].as_f64().unwrap() < 1.0);
+}
+
+#[test]
+fn runtime_errors_exit_1_with_a_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("missing.bin");
+    assert_clean_error(&tlfr(&["info", path_str(&missing)]), "missing.bin");
+
+    let input = dir.path().join("scene.bin");
+    write_v13_binary(&input, &make_records());
+    let out = dir.path().join("out.pfm");
+    let box_at = tlfr(&[
+        "reconstruct",
+        path_str(&input),
+        "-o",
+        path_str(&out),
+        "--method",
+        "box",
+        "--at",
+        "0,0,0.5",
+    ]);
+    assert_clean_error(&box_at, "--at needs --method tlfr");
+    let bad_extension = dir.path().join("out.jpg");
+    assert_clean_error(
+        &tlfr(&[
+            "reconstruct",
+            path_str(&input),
+            "-o",
+            path_str(&bad_extension),
+        ]),
+        "unknown image extension",
+    );
+}
+
+#[test]
+fn usage_errors_exit_2() {
+    let cases: [&[&str]; 7] = [
+        &[],
+        &["frobnicate"],
+        &["info"],
+        &["reconstruct", "a.bin"],
+        &["reconstruct", "a.bin", "-o", "a.pfm", "--method", "nope"],
+        &["reconstruct", "a.bin", "-o", "a.pfm", "--at", "0.9,0.9,0.5"],
+        &["reconstruct", "a.bin", "-o", "a.pfm", "--rps", "0"],
+    ];
+    for args in cases {
+        let run = tlfr(args);
+        assert_eq!(run.status.code(), Some(2), "{args:?}: {}", stderr(&run));
+        assert!(!stderr(&run).contains("panicked"));
+    }
+}
