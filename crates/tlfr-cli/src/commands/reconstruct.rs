@@ -48,6 +48,16 @@ pub enum Method {
     Tlfr,
 }
 
+impl Method {
+    /// The name `--method` takes.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Method::Box => "box",
+            Method::Tlfr => "tlfr",
+        }
+    }
+}
+
 /// A fixed lens position and time, `--at u,v,t`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LensTime {
@@ -103,7 +113,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let buffer = format::load(&args.input)?;
     progress.finish_and_clear();
 
-    let timer = Timer::start(&format!("{:?} reconstruction", args.method), args.quiet);
+    let timer = Timer::start(
+        &format!("{} reconstruction", args.method.name()),
+        args.quiet,
+    );
     let threads = args.threads.map(|n| n as usize);
     let image = with_threads(threads, || reconstruct(&buffer, args))??;
     timer.report();
