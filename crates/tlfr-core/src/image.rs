@@ -281,7 +281,7 @@ fn next_token<'a>(bytes: &'a [u8], cursor: &mut usize) -> Option<&'a str> {
         *cursor += 1;
     }
     let token = std::str::from_utf8(&bytes[start..*cursor]).ok()?;
-    let ends_cleanly = !bytes.get(*cursor).is_some_and(|b| !b.is_ascii_whitespace());
+    let ends_cleanly = bytes.get(*cursor).is_none_or(u8::is_ascii_whitespace);
     (!token.is_empty() && ends_cleanly).then_some(token)
 }
 
