@@ -218,3 +218,129 @@ fn format_kind_follows_extension() {
     let err = FormatKind::from_path(Path::new("b.exr")).unwrap_err();
     assert!(err.to_string().contains("b.exr"));
 }
+
+#[test]
+fn v13_to_native_to_v13_is_bit_exact() {
+    let dir = tempfile::tempdir().unwrap();
+    for (ext, buffer) in [
+        ("bin", pixel_ordered(6, 4, 2, 10)),
+        ("txt", with_unused_fields(pixel_ordered(3, 5, 3, 11), 12)),
+    ] {
+        let first = dir.path().join(format!("first.{ext}"));
+        let native_path = dir.path().join(format!("middle-{ext}.tlfr"));
+        let last = dir.path().join(format!("last.{ext}"));
+        format::save(&buffer, &first).unwrap();
+        format::save(&format::load(&first).unwrap(), &native_path).unwrap();
+        let middle = format::load(&native_path).unwrap();
+        assert_eq!(bits(&middle), bits(&buffer));
+        format::save(&middle, &last).unwrap();
+        assert_eq!(read_bytes(&first), read_bytes(&last), "{ext}");
+        assert_eq!(
+            read_bytes(&v13::header_path(&first)),
+            read_bytes(&v13::header_path(&last))
+        );
+    }
+}
+
+#[test]
+fn native_keeps_optional_channels_and_the_whole_camera() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut buffer = with_unused_fields(pixel_ordered(5, 3, 2, 13), 14);
+    let mut rng = Lcg(15);
+    let albedo = (0..buffer.len() * 3).map(|_| rng.awkward()).collect();
+    buffer.channels.push(Channel {
+        name: channel_names::ALBEDO.into(),
+        components: 3,
+        data: albedo,
+    });
+    buffer.camera = Camera {
+        coc: CocCoefficients {
+            c0: -0.1 / 3.0,
+            c1: 1.0e-300,
+        },
+        thin_lens: Some(ThinLens {
+            fov_y: 0.7,
+            focus_distance: 1.0 / 3.0,
+            lens_radius: 0.05,
+        }),
+        pixel_to_camera: Some([[0.1, 0.2, 0.3, 0.4]; 4]),
+        shutter: [0.25, 1.0 / 7.0],
+        motion_model: MotionModel::Perspective,
+    };
+    let path = dir.path().join("all.tlfr");
+    native::write(&buffer, &path).unwrap();
+    let read = native::read(&path).unwrap();
+    assert_eq!(read.camera, buffer.camera);
+    assert_eq!(bits(&read), bits(&buffer));
+    assert_eq!(read.channels.len(), 3);
+    for (a, b) in read.channels.iter().zip(&buffer.channels) {
+        assert_eq!(a.name, b.name);
+        assert_eq!(a.components, b.components);
+        let to_bits = |c: &Channel| c.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(to_bits(a), to_bits(b));
+    }
+}
+
+#[test]
+fn streaming_writer_handles_variable_spp_in_any_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("stream.tlfr");
+    let mut rng = Lcg(16);
+    let (width, height) = (9, 4);
+    let mut expected = Vec::new();
+    let mut writer =
+        native::NativeWriter::create(&path, width, height, &camera(), &[("direct", 3)]).unwrap();
+    for i in 0..200u32 {
+        // Pixels visited in a scrambled order, with 0 to 3 samples each.
+        let pixel = (i * 7919) % (width * height);
+        for _ in 0..(i % 4) {
+            let s = sample_in(&mut rng, pixel % width, pixel / width);
+            let extra = [rng.next(), rng.next(), i as f32];
+            writer.push(&s, &extra).unwrap();
+            expected.push((s, extra));
+        }
+    }
+    writer.finish().unwrap();
+    let read = format::load(&path).unwrap();
+    assert_eq!(read.len(), expected.len());
+    let (min, max) = read.spp_range();
+    assert!(min < max, "spp varies: {min}..{max}");
+    let direct = read.channel("direct").unwrap();
+    for (i, (s, extra)) in expected.iter().enumerate() {
+        assert_eq!(&read.samples[i], s);
+        assert_eq!(direct.get(i), extra);
+    }
+    let err = format::save(&read, &dir.path().join("nope.bin")).unwrap_err();
+    assert!(err.to_string().contains(".tlfr"), "{err}");
+}
+
+#[test]
+fn streaming_writer_refuses_invalid_samples_and_unfinished_files_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("unfinished.tlfr");
+    let mut writer = native::NativeWriter::create(&path, 2, 2, &camera(), &[]).unwrap();
+    let good = sample_in(&mut Lcg(17), 1, 1);
+    writer.push(&good, &[]).unwrap();
+    let bad = Sample { t: 1.5, ..good };
+    let err = writer.push(&bad, &[]).unwrap_err().to_string();
+    assert!(err.contains("sample 1") && err.contains("`t`"), "{err}");
+    assert!(
+        writer.push(&good, &[1.0]).is_err(),
+        "extra values without channels"
+    );
+    drop(writer);
+    let err = format::load(&path).unwrap_err().to_string();
+    assert!(
+        err.contains("unfinished.tlfr") && err.contains("incomplete"),
+        "{err}"
+    );
+}
+
+#[test]
+fn empty_native_buffer_round_trips() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("empty.tlfr");
+    let buffer = SampleBuffer::new(3, 2, camera());
+    format::save(&buffer, &path).unwrap();
+    assert_eq!(format::load(&path).unwrap(), buffer);
+}

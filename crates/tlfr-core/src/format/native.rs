@@ -1,50 +1,609 @@
-//! The native `.tlfr` format.
+//! The native `.tlfr` format: one file, a checksummed JSON header, fixed-stride records.
+//!
+//! Layout (all integers little-endian):
+//!
+//! | offset | bytes        | contents                                                  |
+//! |--------|--------------|-----------------------------------------------------------|
+//! | 0      | 8            | magic `\x89TLFR\r\n\x1a`                                 |
+//! | 8      | 4            | format version, `1`                                       |
+//! | 12     | 4            | `header_len`: bytes of the JSON header                    |
+//! | 16     | 4            | CRC-32 of the JSON header bytes                           |
+//! | 20     | `header_len` | UTF-8 JSON, padded with spaces to a multiple of 64 bytes  |
+//! | ...    |              | each section's records at its `data_offset`               |
+//!
+//! The header lists named sections; version 1 writes one, `camera`, of kind `samples`, whose
+//! records are the 14 core f32 fields of a [`Sample`] (in its field order) followed by the
+//! extra channels, `record_bytes` apart. Each section records its sample count, data offset,
+//! data length and the CRC-32 of its data. [`NativeWriter`] streams: it writes the header with
+//! the count and checksum unknown (`null`) but with room reserved for them, appends records,
+//! and on [`NativeWriter::finish`] rewrites the header in place; a file whose writer never
+//! finished is refused as incomplete. `docs/FORMAT.md` has the full description.
 
+use super::records::{self, ExtraField, MappedData, RecordLayout};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
-use crate::sample::{Sample, SampleBuffer};
+use crate::sample::{validate_sample, Channel, Sample, SampleBuffer};
+use memmap2::Mmap;
+use serde::{Deserialize, Serialize};
+use std::fs::File;
+use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
-/// Reads a `.tlfr` file.
-pub fn read(path: &Path) -> Result<SampleBuffer> {
-    Err(Error::format(path, "native reading is not available yet"))
+/// The 8 bytes every `.tlfr` file starts with.
+pub const MAGIC: [u8; 8] = *b"\x89TLFR\r\n\x1a";
+
+/// The format version this module reads and writes.
+pub const VERSION: u32 = 1;
+
+/// Bytes before the JSON header: magic, version, header length, header CRC-32.
+pub const PREFIX_BYTES: usize = 20;
+
+/// The name of the section holding the camera samples.
+pub const CAMERA_SECTION: &str = "camera";
+
+/// The kind of a section holding sample records.
+pub const SAMPLES_KIND: &str = "samples";
+
+/// The largest width or height accepted.
+pub const MAX_DIMENSION: u32 = 1 << 20;
+
+/// The largest number of components of one extra channel.
+pub const MAX_COMPONENTS: u32 = 1024;
+
+/// The largest JSON header accepted.
+const MAX_HEADER_BYTES: u32 = 16 << 20;
+
+/// Section data and the header end on multiples of this many bytes.
+const ALIGNMENT: usize = 64;
+
+/// The core fields of a record and their component counts, in [`Sample`] field order.
+const CORE_FIELDS: [(&str, u32); 10] = [
+    ("x", 1),
+    ("y", 1),
+    ("u", 1),
+    ("v", 1),
+    ("t", 1),
+    ("w", 1),
+    ("radiance", 3),
+    ("motion", 3),
+    ("dwdx", 1),
+    ("dwdy", 1),
+];
+
+/// Bytes of the core fields of a record.
+const CORE_BYTES: usize = 56;
+
+/// The whole JSON header.
+#[derive(Serialize, Deserialize)]
+struct FileHeader {
+    sections: Vec<serde_json::Value>,
 }
 
-/// Writes a `.tlfr` file.
-pub fn write(_buffer: &SampleBuffer, path: &Path) -> Result<()> {
-    Err(Error::format(path, "native writing is not available yet"))
+/// Where a section's data lies; every section kind has these keys.
+#[derive(Deserialize)]
+struct Extent {
+    name: String,
+    data_offset: u64,
+    data_bytes: Option<u64>,
 }
 
-/// Streaming writer of a `.tlfr` file.
+/// One field of a record.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct Field {
+    name: String,
+    #[serde(rename = "type")]
+    kind: String,
+    components: u32,
+    offset: u64,
+}
+
+/// A section of camera samples.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct SamplesSection {
+    name: String,
+    kind: String,
+    width: u32,
+    height: u32,
+    camera: Camera,
+    record_bytes: u64,
+    fields: Vec<Field>,
+    sample_count: Option<u64>,
+    data_offset: u64,
+    data_bytes: Option<u64>,
+    data_crc32: Option<u32>,
+}
+
+impl SamplesSection {
+    /// A section for the given image and extra channels, with the count still unknown.
+    fn new(width: u32, height: u32, camera: &Camera, channels: &[(&str, u32)]) -> Self {
+        let mut fields = Vec::new();
+        let mut offset = 0u64;
+        let all = CORE_FIELDS.iter().copied().chain(channels.iter().copied());
+        for (name, components) in all {
+            fields.push(Field {
+                name: name.to_string(),
+                kind: "f32".into(),
+                components,
+                offset,
+            });
+            offset += 4 * components as u64;
+        }
+        SamplesSection {
+            name: CAMERA_SECTION.into(),
+            kind: SAMPLES_KIND.into(),
+            width,
+            height,
+            camera: camera.clone(),
+            record_bytes: offset,
+            fields,
+            sample_count: None,
+            data_offset: 0,
+            data_bytes: None,
+            data_crc32: None,
+        }
+    }
+
+    /// The extra channels: `(name, components)` after the core fields.
+    fn channels(&self) -> impl Iterator<Item = (&str, u32)> {
+        self.fields[CORE_FIELDS.len()..]
+            .iter()
+            .map(|f| (f.name.as_str(), f.components))
+    }
+}
+
+/// Checks image size and extra channels; the error is a message.
+fn check_layout(
+    width: u32,
+    height: u32,
+    channels: &[(&str, u32)],
+) -> std::result::Result<(), String> {
+    for (what, n) in [("width", width), ("height", height)] {
+        if n == 0 || n > MAX_DIMENSION {
+            return Err(format!("image {what} is {n}, outside [1, {MAX_DIMENSION}]"));
+        }
+    }
+    for (i, (name, components)) in channels.iter().enumerate() {
+        if name.is_empty() {
+            return Err("an extra channel has an empty name".into());
+        }
+        let taken = CORE_FIELDS.iter().any(|(core, _)| core == name)
+            || channels[..i].iter().any(|(other, _)| other == name);
+        if taken {
+            return Err(format!("duplicate channel name `{name}`"));
+        }
+        if *components == 0 || *components > MAX_COMPONENTS {
+            return Err(format!(
+                "channel `{name}` has {components} components, outside [1, {MAX_COMPONENTS}]"
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Serialises the header with the single section, padded with spaces to `len` bytes when
+/// given, or to the next multiple of [`ALIGNMENT`] (counting the prefix) otherwise.
+fn header_bytes(section: &SamplesSection, len: Option<usize>) -> Result<Vec<u8>> {
+    let value = serde_json::to_value(section)
+        .map_err(|e| Error::Invalid(format!("cannot encode the .tlfr header: {e}")))?;
+    let header = FileHeader {
+        sections: vec![value],
+    };
+    let mut bytes = serde_json::to_vec(&header)
+        .map_err(|e| Error::Invalid(format!("cannot encode the .tlfr header: {e}")))?;
+    let target = len.unwrap_or_else(|| {
+        (PREFIX_BYTES + bytes.len() + 1).next_multiple_of(ALIGNMENT) - PREFIX_BYTES
+    });
+    if bytes.len() > target {
+        return Err(Error::Invalid(
+            "the .tlfr header outgrew its reserved room".into(),
+        ));
+    }
+    bytes.resize(target - 1, b' ');
+    bytes.push(b'\n');
+    Ok(bytes)
+}
+
+/// Writes a `.tlfr` file sample by sample, so that a renderer need not keep its samples.
+///
+/// The header is written first with the sample count and data checksum unknown; records are
+/// appended; [`NativeWriter::finish`] patches the header in place.
 pub struct NativeWriter {
     path: PathBuf,
+    out: BufWriter<File>,
+    section: SamplesSection,
+    header_len: usize,
+    extra_values: usize,
+    count: u64,
+    crc: crc32fast::Hasher,
+    record: Vec<u8>,
 }
 
 impl NativeWriter {
-    /// Starts a file.
+    /// Creates `path` for a `width` x `height` buffer from `camera`, whose samples carry the
+    /// extra channels `channels` (`(name, components)`, in the order their values are pushed).
     pub fn create(
         path: &Path,
-        _width: u32,
-        _height: u32,
-        _camera: &Camera,
-        _channels: &[(&str, u32)],
+        width: u32,
+        height: u32,
+        camera: &Camera,
+        channels: &[(&str, u32)],
     ) -> Result<Self> {
-        Err(Error::format(path, "native writing is not available yet"))
+        check_layout(width, height, channels).map_err(|m| Error::format(path, m))?;
+        let mut section = SamplesSection::new(width, height, camera, channels);
+        // Reserve room for the largest values the final header can hold.
+        let mut largest = section.clone();
+        largest.sample_count = Some(u64::MAX);
+        largest.data_offset = u64::MAX;
+        largest.data_bytes = Some(u64::MAX);
+        largest.data_crc32 = Some(u32::MAX);
+        let header_len = header_bytes(&largest, None)?.len();
+        section.data_offset = (PREFIX_BYTES + header_len) as u64;
+        let file = File::create(path).map_err(|e| Error::io(path, e))?;
+        let mut writer = NativeWriter {
+            path: path.to_path_buf(),
+            out: BufWriter::with_capacity(1 << 20, file),
+            extra_values: channels.iter().map(|c| c.1 as usize).sum(),
+            record: Vec::with_capacity(section.record_bytes as usize),
+            section,
+            header_len,
+            count: 0,
+            crc: crc32fast::Hasher::new(),
+        };
+        let header = header_bytes(&writer.section, Some(header_len))?;
+        let prefix = prefix(&header);
+        writer
+            .out
+            .write_all(&prefix)
+            .and_then(|_| writer.out.write_all(&header))
+            .map_err(|e| Error::io(path, e))?;
+        Ok(writer)
     }
 
-    /// Appends one sample.
-    pub fn push(&mut self, _sample: &Sample, _extra: &[f32]) -> Result<()> {
-        Err(Error::format(
-            &self.path,
-            "native writing is not available yet",
-        ))
+    /// Appends one sample and its extra-channel values (all channels' components,
+    /// concatenated in channel order). The sample is validated first.
+    pub fn push(&mut self, sample: &Sample, extra: &[f32]) -> Result<()> {
+        if extra.len() != self.extra_values {
+            return Err(Error::Invalid(format!(
+                "{}: sample {} has {} extra values, the channels need {}",
+                self.path.display(),
+                self.count,
+                extra.len(),
+                self.extra_values
+            )));
+        }
+        let invalid =
+            validate_sample(sample, self.section.width, self.section.height).or_else(|| {
+                extra.iter().position(|v| !v.is_finite()).map(|i| {
+                    (
+                        "extra channel",
+                        format!("value {i} is not finite ({})", extra[i]),
+                    )
+                })
+            });
+        if let Some((field, problem)) = invalid {
+            return Err(Error::Sample {
+                path: self.path.clone(),
+                index: self.count,
+                field,
+                problem,
+            });
+        }
+        self.record.clear();
+        let s = sample;
+        let core = [s.x, s.y, s.u, s.v, s.t, s.w]
+            .into_iter()
+            .chain(s.radiance)
+            .chain(s.motion)
+            .chain([s.dwdx, s.dwdy]);
+        for value in core.chain(extra.iter().copied()) {
+            self.record.extend_from_slice(&value.to_le_bytes());
+        }
+        self.crc.update(&self.record);
+        self.out
+            .write_all(&self.record)
+            .map_err(|e| Error::io(&self.path, e))?;
+        self.count += 1;
+        Ok(())
     }
 
-    /// Completes the file.
-    pub fn finish(self) -> Result<()> {
-        Err(Error::format(
-            &self.path,
-            "native writing is not available yet",
-        ))
+    /// Completes the file: writes the final sample count and data checksum into the header.
+    pub fn finish(mut self) -> Result<()> {
+        let path = self.path.clone();
+        self.section.sample_count = Some(self.count);
+        self.section.data_bytes = Some(self.count * self.section.record_bytes);
+        self.section.data_crc32 = Some(self.crc.clone().finalize());
+        let header = header_bytes(&self.section, Some(self.header_len))?;
+        let prefix = prefix(&header);
+        let patch = |out: &mut BufWriter<File>| -> std::io::Result<()> {
+            out.flush()?;
+            let file = out.get_mut();
+            file.seek(SeekFrom::Start(0))?;
+            file.write_all(&prefix)?;
+            file.write_all(&header)?;
+            file.flush()
+        };
+        patch(&mut self.out).map_err(|e| Error::io(&path, e))
     }
+}
+
+/// The fixed prefix for a JSON header.
+fn prefix(header: &[u8]) -> [u8; PREFIX_BYTES] {
+    let mut prefix = [0u8; PREFIX_BYTES];
+    prefix[..8].copy_from_slice(&MAGIC);
+    prefix[8..12].copy_from_slice(&VERSION.to_le_bytes());
+    prefix[12..16].copy_from_slice(&(header.len() as u32).to_le_bytes());
+    prefix[16..20].copy_from_slice(&crc32fast::hash(header).to_le_bytes());
+    prefix
+}
+
+/// Writes `buffer` to `path` as a `.tlfr` file, with all its channels and camera fields.
+pub fn write(buffer: &SampleBuffer, path: &Path) -> Result<()> {
+    for channel in &buffer.channels {
+        if channel.data.len() != channel.components as usize * buffer.len() {
+            return Err(Error::Invalid(format!(
+                "channel `{}` holds {} values for {} samples of {} components",
+                channel.name,
+                channel.data.len(),
+                buffer.len(),
+                channel.components
+            )));
+        }
+    }
+    let channels: Vec<(&str, u32)> = buffer
+        .channels
+        .iter()
+        .map(|c| (c.name.as_str(), c.components))
+        .collect();
+    let mut writer =
+        NativeWriter::create(path, buffer.width, buffer.height, &buffer.camera, &channels)?;
+    let mut extra = Vec::with_capacity(writer.extra_values);
+    for (index, sample) in buffer.samples.iter().enumerate() {
+        extra.clear();
+        for channel in &buffer.channels {
+            extra.extend_from_slice(channel.get(index));
+        }
+        writer.push(sample, &extra)?;
+    }
+    writer.finish()
+}
+
+/// The core fields of one record.
+fn decode_record(r: &[u8]) -> Sample {
+    let f = |i| records::f32_at(r, i);
+    Sample {
+        x: f(0),
+        y: f(1),
+        u: f(2),
+        v: f(3),
+        t: f(4),
+        w: f(5),
+        radiance: [f(6), f(7), f(8)],
+        motion: [f(9), f(10), f(11)],
+        dwdx: f(12),
+        dwdy: f(13),
+    }
+}
+
+/// Reads the prefix and JSON header of `file`, checking magic, version, length and checksum.
+fn read_header(path: &Path, file: &mut File, file_len: u64) -> Result<(usize, FileHeader)> {
+    let fail = |m: String| Error::format(path, m);
+    if file_len < PREFIX_BYTES as u64 {
+        return Err(fail(format!(
+            "too short to be a .tlfr file ({file_len} bytes)"
+        )));
+    }
+    let mut prefix = [0u8; PREFIX_BYTES];
+    file.read_exact(&mut prefix)
+        .map_err(|e| Error::io(path, e))?;
+    if prefix[..8] != MAGIC {
+        return Err(fail("not a .tlfr file (wrong magic bytes)".into()));
+    }
+    let word =
+        |i: usize| u32::from_le_bytes([prefix[i], prefix[i + 1], prefix[i + 2], prefix[i + 3]]);
+    let (version, header_len, header_crc) = (word(8), word(12), word(16));
+    if version != VERSION {
+        return Err(fail(format!(
+            "unsupported .tlfr version {version} (this reader knows version {VERSION})"
+        )));
+    }
+    if header_len == 0 || header_len > MAX_HEADER_BYTES {
+        return Err(fail(format!(
+            "header length {header_len} is outside [1, {MAX_HEADER_BYTES}]"
+        )));
+    }
+    if PREFIX_BYTES as u64 + header_len as u64 > file_len {
+        return Err(fail(format!(
+            "file is truncated inside its {header_len}-byte header ({file_len} bytes)"
+        )));
+    }
+    let mut header = vec![0u8; header_len as usize];
+    file.read_exact(&mut header)
+        .map_err(|e| Error::io(path, e))?;
+    let computed = crc32fast::hash(&header);
+    if computed != header_crc {
+        return Err(fail(format!(
+            "header checksum mismatch (stored {header_crc:08x}, computed {computed:08x}): \
+             the header is corrupt"
+        )));
+    }
+    let parsed: FileHeader =
+        serde_json::from_slice(&header).map_err(|e| fail(format!("malformed JSON header: {e}")))?;
+    Ok((PREFIX_BYTES + header_len as usize, parsed))
+}
+
+/// Checks that sections have unique names, lie after the header without overlapping, and
+/// end exactly at the end of the file.
+fn check_extents(
+    path: &Path,
+    sections: &[serde_json::Value],
+    header_end: u64,
+    file_len: u64,
+) -> Result<()> {
+    let fail = |m: String| Error::format(path, m);
+    let mut extents = Vec::with_capacity(sections.len());
+    for value in sections {
+        let extent: Extent = serde_json::from_value(value.clone())
+            .map_err(|e| fail(format!("malformed section in the header: {e}")))?;
+        let bytes = extent.data_bytes.ok_or_else(|| {
+            fail(format!(
+                "incomplete file: section `{}` has no data length (its writer never finished)",
+                extent.name
+            ))
+        })?;
+        let end = extent.data_offset.checked_add(bytes).ok_or_else(|| {
+            fail(format!(
+                "section `{}` has an absurd data length",
+                extent.name
+            ))
+        })?;
+        extents.push((extent.data_offset, end, extent.name));
+    }
+    extents.sort();
+    for (i, (start, end, name)) in extents.iter().enumerate() {
+        if extents[..i].iter().any(|other| &other.2 == name) {
+            return Err(fail(format!("duplicate section `{name}`")));
+        }
+        let previous_end = if i == 0 { header_end } else { extents[i - 1].1 };
+        if *start < previous_end {
+            return Err(fail(format!(
+                "section `{name}` starts at byte {start}, inside the header or another section"
+            )));
+        }
+        if *end > file_len {
+            return Err(fail(format!(
+                "file is truncated: section `{name}` needs bytes up to {end} but the file \
+                 holds {file_len} bytes"
+            )));
+        }
+    }
+    let data_end = extents.last().map_or(header_end, |e| e.1);
+    if data_end != file_len {
+        return Err(fail(format!(
+            "file is oversized: its sections end at byte {data_end} but the file holds \
+             {file_len} bytes"
+        )));
+    }
+    Ok(())
+}
+
+/// Finds and checks the camera samples section.
+fn camera_section(path: &Path, header: &FileHeader) -> Result<SamplesSection> {
+    let fail = |m: String| Error::format(path, m);
+    let value = header
+        .sections
+        .iter()
+        .find(|s| s.get("name").and_then(|n| n.as_str()) == Some(CAMERA_SECTION))
+        .ok_or_else(|| fail(format!("no `{CAMERA_SECTION}` section in the header")))?;
+    let section: SamplesSection = serde_json::from_value(value.clone())
+        .map_err(|e| fail(format!("malformed `{CAMERA_SECTION}` section: {e}")))?;
+    if section.kind != SAMPLES_KIND {
+        return Err(fail(format!(
+            "section `{CAMERA_SECTION}` has kind `{}`, expected `{SAMPLES_KIND}`",
+            section.kind
+        )));
+    }
+    let channels: Vec<(&str, u32)> = section
+        .fields
+        .get(CORE_FIELDS.len()..)
+        .map_or_else(Vec::new, |_| section.channels().collect());
+    check_layout(section.width, section.height, &channels).map_err(&fail)?;
+    let expected = SamplesSection::new(section.width, section.height, &section.camera, &channels);
+    if section.fields != expected.fields || section.record_bytes != expected.record_bytes {
+        return Err(fail(format!(
+            "section `{CAMERA_SECTION}` has an unexpected record layout: the fields must be \
+             the core fields x, y, u, v, t, w, radiance[3], motion[3], dwdx, dwdy followed by \
+             f32 extra channels, packed in order, {} bytes per record",
+            expected.record_bytes
+        )));
+    }
+    let count = section.sample_count.ok_or_else(|| {
+        fail("incomplete file: the sample count is missing (its writer never finished)".into())
+    })?;
+    if section.data_crc32.is_none() {
+        return Err(fail("incomplete file: the data checksum is missing".into()));
+    }
+    let bytes = count.checked_mul(section.record_bytes);
+    if bytes.is_none() || bytes != section.data_bytes {
+        return Err(fail(format!(
+            "header claims {count} samples of {} bytes but a data length of {} bytes",
+            section.record_bytes,
+            section.data_bytes.unwrap_or(0)
+        )));
+    }
+    Ok(section)
+}
+
+/// Reads and validates the `.tlfr` file at `path`.
+pub fn read(path: &Path) -> Result<SampleBuffer> {
+    let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+    let (header_end, header) = read_header(path, &mut file, file_len)?;
+    check_extents(path, &header.sections, header_end as u64, file_len)?;
+    let section = camera_section(path, &header)?;
+    let count = section.sample_count.unwrap_or(0);
+    let count = usize::try_from(count)
+        .map_err(|_| Error::format(path, format!("header claims {count} samples, too many")))?;
+    // SAFETY: the file is only read and its size was checked against the header; truncating
+    // it while it is mapped would be outside interference, as with any mapped reader.
+    let map = unsafe { Mmap::map(&file) }.map_err(|e| Error::io(path, e))?;
+    let extras: Vec<ExtraField> = section
+        .channels()
+        .scan(CORE_BYTES / 4, |offset, (name, components)| {
+            let field = ExtraField {
+                float_offset: *offset,
+                components: components as usize,
+                field: "extra channel",
+                label: Some(name.to_string()),
+            };
+            *offset += components as usize;
+            Some(field)
+        })
+        .collect();
+    let layout = RecordLayout {
+        stride: section.record_bytes as usize,
+        core: decode_record,
+        extras: &extras,
+        checksum: true,
+    };
+    let data = MappedData {
+        map: &map,
+        offset: section.data_offset as usize,
+        count,
+    };
+    let decoded = records::decode(&data, &layout, section.width, section.height);
+    let stored = section.data_crc32.unwrap_or(0);
+    if decoded.crc32 != stored {
+        return Err(Error::format(
+            path,
+            format!(
+                "data checksum mismatch (stored {stored:08x}, computed {:08x}): the sample \
+                 data is corrupt",
+                decoded.crc32
+            ),
+        ));
+    }
+    if let Some((index, field, problem)) = decoded.first_invalid {
+        return Err(Error::Sample {
+            path: path.to_path_buf(),
+            index,
+            field,
+            problem,
+        });
+    }
+    let channels = section
+        .channels()
+        .zip(decoded.extras)
+        .map(|((name, components), data)| Channel {
+            name: name.to_string(),
+            components,
+            data,
+        })
+        .collect();
+    Ok(SampleBuffer {
+        width: section.width,
+        height: section.height,
+        camera: section.camera,
+        samples: decoded.samples,
+        channels,
+    })
 }

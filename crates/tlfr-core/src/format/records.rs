@@ -33,8 +33,8 @@ pub(crate) struct ExtraField {
     pub components: usize,
     /// Field name reported when a value is not finite.
     pub field: &'static str,
-    /// Human name of the channel, used in the problem text.
-    pub label: String,
+    /// Name of the channel inside that field, when the field name alone does not say it.
+    pub label: Option<String>,
 }
 
 /// How the records of one data block are laid out.
@@ -180,10 +180,11 @@ fn decode_chunk(
             for (c, value) in dst.iter_mut().enumerate() {
                 *value = f32_at(record, field.float_offset + c);
                 if invalid.is_none() && !value.is_finite() {
-                    let problem = if field.components == 1 {
-                        format!("is not finite ({value})")
-                    } else {
-                        format!("`{}` component {c} is not finite ({value})", field.label)
+                    let problem = match &field.label {
+                        None => format!("is not finite ({value})"),
+                        Some(label) => {
+                            format!("`{label}` component {c} is not finite ({value})")
+                        }
                     };
                     invalid = Some(((first + i) as u64, field.field, problem));
                 }

@@ -356,13 +356,13 @@ fn extra_fields() -> [ExtraField; 2] {
             float_offset: FLOAT_Z_OVER_W,
             components: 1,
             field: "z/w",
-            label: "z/w".into(),
+            label: None,
         },
         ExtraField {
             float_offset: FLOAT_ALPHA,
             components: 1,
             field: "a",
-            label: "a".into(),
+            label: None,
         },
     ]
 }
