@@ -108,19 +108,22 @@ impl FromStr for LensTime {
 /// Loads the buffer, reconstructs with the chosen method and writes the image.
 pub fn run(args: &Args) -> anyhow::Result<()> {
     ensure_image_extension(&args.output)?;
+    ensure_method_options(args)?;
     refuse_to_overwrite(&args.input, &args.output)?;
-    let progress = spinner(&format!("reading {}", args.input.display()), args.quiet);
-    let buffer = format::load(&args.input)?;
-    progress.finish_and_clear();
-
-    let timer = Timer::start(
-        &format!("{} reconstruction", args.method.name()),
-        args.quiet,
-    );
     let threads = args.threads.map(|n| n as usize);
-    let image = with_threads(threads, || reconstruct(&buffer, args))??;
-    timer.report();
-
+    // Loading is parallel too, so it runs on the requested pool as well.
+    let image = with_threads(threads, || -> anyhow::Result<Image> {
+        let progress = spinner(&format!("reading {}", args.input.display()), args.quiet);
+        let buffer = format::load(&args.input)?;
+        progress.finish_and_clear();
+        let timer = Timer::start(
+            &format!("{} reconstruction", args.method.name()),
+            args.quiet,
+        );
+        let image = reconstruct(&buffer, args)?;
+        timer.report();
+        Ok(image)
+    })??;
     let options = WriteOptions {
         exposure: args.exposure,
     };
@@ -128,14 +131,19 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Fails early, before a long load, on options the chosen method cannot honour.
+fn ensure_method_options(args: &Args) -> anyhow::Result<()> {
+    if args.method == Method::Box && args.at.is_some() {
+        bail!(
+            "--at needs --method tlfr: a box filter can only integrate over the lens and shutter"
+        );
+    }
+    Ok(())
+}
+
 fn reconstruct(buffer: &SampleBuffer, args: &Args) -> anyhow::Result<Image> {
     match args.method {
-        Method::Box => {
-            if args.at.is_some() {
-                bail!("--at needs --method tlfr: a box filter can only integrate over the lens and shutter");
-            }
-            Ok(box_filter::box_integrate(buffer))
-        }
+        Method::Box => Ok(box_filter::box_integrate(buffer)),
         Method::Tlfr => bail!("--method tlfr is not available in this build"),
     }
 }
