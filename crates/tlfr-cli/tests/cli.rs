@@ -372,3 +372,49 @@ fn usage_errors_exit_2() {
         assert!(!stderr(&run).contains("panicked"));
     }
 }
+
+#[test]
+fn reconstruction_does_not_depend_on_the_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("scene.txt");
+    let binary = dir.path().join("scene.bin");
+    write_v13_binary(&binary, &make_records());
+    assert_success(&tlfr(&[
+        "convert",
+        "-q",
+        path_str(&binary),
+        path_str(&input),
+    ]));
+    let mut images = Vec::new();
+    for threads in ["1", "3"] {
+        let output = dir.path().join(format!("box{threads}.exr"));
+        let run = tlfr(&[
+            "reconstruct",
+            path_str(&input),
+            "-o",
+            path_str(&output),
+            "--method",
+            "box",
+            "--threads",
+            threads,
+            "--quiet",
+        ]);
+        assert_success(&run);
+        assert!(stderr(&run).is_empty(), "--quiet printed: {}", stderr(&run));
+        images.push(std::fs::read(&output).unwrap());
+    }
+    assert_eq!(images[0], images[1]);
+}
+
+#[test]
+fn convert_rejects_unknown_extensions_before_writing() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("scene.bin");
+    write_v13_binary(&input, &make_records());
+    let output = dir.path().join("scene.csv");
+    assert_clean_error(
+        &tlfr(&["convert", path_str(&input), path_str(&output)]),
+        "scene.csv",
+    );
+    assert!(!output.exists());
+}
