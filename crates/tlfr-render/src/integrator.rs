@@ -1,0 +1,180 @@
+//! Shading of one camera sample: trace, shade once at the hit, fill the sample's slopes.
+//!
+//! Sample dimensions (Owen-scrambled Sobol, one pattern per pixel): 0, 1 pixel position,
+//! 2, 3 lens (mapped to the unit disk), 4 time, 5, 6 point on the area light.
+
+use crate::camera::RenderCamera;
+use crate::math::{Ray, Vec3};
+use crate::scene::Scene;
+use tlfr_core::sampling::{hash_words, sample, square_to_disk};
+use tlfr_core::Sample;
+
+/// Depth given to samples whose ray leaves the scene: far, but finite for every reader.
+pub const BACKGROUND_DEPTH: f32 = 1.0e4;
+
+/// Number of extra-channel values per sample (albedo, normal, direct, indirect).
+pub const EXTRA_VALUES: usize = 12;
+
+/// Names and component counts of the extra channels, in the order their values are stored.
+pub const EXTRA_CHANNELS: [(&str, u32); 4] = [
+    (tlfr_core::sample::channel_names::ALBEDO, 3),
+    (tlfr_core::sample::channel_names::NORMAL, 3),
+    (tlfr_core::sample::channel_names::DIRECT, 3),
+    (tlfr_core::sample::channel_names::INDIRECT, 3),
+];
+
+/// The per-pixel sampling pattern seed.
+pub fn pixel_seed(px: u32, py: u32, global_seed: u32) -> u32 {
+    hash_words(&[px, py, global_seed])
+}
+
+/// A camera sample's position in the 5D domain plus its light-sample point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SamplePoint {
+    /// Pixel x with sub-pixel offset.
+    pub x: f32,
+    /// Pixel y with sub-pixel offset.
+    pub y: f32,
+    /// Lens u on the unit disk.
+    pub u: f32,
+    /// Lens v on the unit disk.
+    pub v: f32,
+    /// Shutter time.
+    pub t: f32,
+    /// Unit-square point on the area light.
+    pub light: (f32, f32),
+}
+
+/// Sample `index` of pixel `(px, py)` for `global_seed`.
+pub fn sample_point(px: u32, py: u32, index: u32, global_seed: u32) -> SamplePoint {
+    let seed = pixel_seed(px, py, global_seed);
+    let d = |dim| sample(index, dim, seed);
+    let (u, v) = square_to_disk(d(2), d(3));
+    SamplePoint {
+        x: px as f32 + d(0),
+        y: py as f32 + d(1),
+        u,
+        v,
+        t: d(4),
+        light: (d(5), d(6)),
+    }
+}
+
+/// Traces and shades the camera sample at `p`; fills `extra` (if given, [`EXTRA_VALUES`]
+/// long) with albedo, world normal, unoccluded direct and non-area-light radiance.
+pub fn shade(
+    scene: &Scene,
+    camera: &RenderCamera,
+    p: &SamplePoint,
+    extra: Option<&mut [f32]>,
+) -> Sample {
+    let ray = camera.generate_ray(p.x, p.y, p.u, p.v, p.t);
+    let mut out = Sample {
+        x: p.x,
+        y: p.y,
+        u: p.u,
+        v: p.v,
+        t: p.t,
+        ..Default::default()
+    };
+    let Some(hit) = scene.trace(&ray, 0.0) else {
+        let far = camera
+            .to_camera(ray.origin + ray.dir * (BACKGROUND_DEPTH / ray_depth_rate(camera, &ray)));
+        out.w = far.z;
+        out.radiance = scene.sky.background.to_array();
+        if let Some(e) = extra {
+            e.fill(0.0);
+            e[9..12].copy_from_slice(&out.radiance);
+        }
+        return out;
+    };
+    let surf = scene.surface(&ray, hit);
+    let cam_point = camera.to_camera(surf.point);
+    out.w = cam_point.z;
+    out.motion = motion_vector(scene, camera, hit.prim, hit.b1, hit.b2);
+    (out.dwdx, out.dwdy) = depth_gradient(camera, cam_point, camera.to_camera_dir(surf.normal));
+
+    let albedo = scene.albedo(&surf);
+    let ambient = albedo.mul_elem(scene.sky.ambient);
+    let (direct, visible) = match &scene.light {
+        Some(light) => {
+            let q = light.point(p.light.0, p.light.1);
+            let unoccluded = albedo.mul_elem(light.contribution(surf.point, surf.normal, q));
+            let visible =
+                unoccluded != Vec3::ZERO && !shadowed(scene, &surf.point, surf.normal, q, p.t);
+            (unoccluded, visible)
+        }
+        None => (Vec3::ZERO, false),
+    };
+    let radiance = if visible { ambient + direct } else { ambient };
+    out.radiance = radiance.to_array();
+    if let Some(e) = extra {
+        e[0..3].copy_from_slice(&albedo.to_array());
+        e[3..6].copy_from_slice(&surf.normal.to_array());
+        e[6..9].copy_from_slice(&direct.to_array());
+        e[9..12].copy_from_slice(&ambient.to_array());
+    }
+    out
+}
+
+/// Camera depth gained per unit of ray parameter.
+fn ray_depth_rate(camera: &RenderCamera, ray: &Ray) -> f32 {
+    camera.to_camera_dir(ray.dir).z
+}
+
+/// Whether the segment from the surface point `p` (normal `n`) to the light point `q` is
+/// blocked at time `t`.
+fn shadowed(scene: &Scene, p: &Vec3, n: Vec3, q: Vec3, t: f32) -> bool {
+    let scale = 1.0 + p.x.abs().max(p.y.abs()).max(p.z.abs());
+    let origin = *p + n * (1e-4 * scale);
+    let ray = Ray {
+        origin,
+        dir: q - origin,
+        time: t,
+    };
+    scene.occluded(&ray, 0.0, 1.0 - 1e-4)
+}
+
+/// The homogeneous pixel-space motion `d/dt (x w, y w, w)` of a surface point, `x, y` its
+/// pinhole pixel position. Points move linearly, so this is the t = 1 minus t = 0 position.
+pub fn motion_vector(
+    scene: &Scene,
+    camera: &RenderCamera,
+    prim: u32,
+    b1: f32,
+    b2: f32,
+) -> [f32; 3] {
+    let at = |t| {
+        scene
+            .surface_point(prim, b1, b2, t)
+            .map(|p| camera.to_camera(p))
+    };
+    let (Some(c0), Some(c1)) = (at(0.0), at(1.0)) else {
+        return [0.0; 3];
+    };
+    let h0 = homogeneous_pixel(camera, c0);
+    let h1 = homogeneous_pixel(camera, c1);
+    [h1[0] - h0[0], h1[1] - h0[1], h1[2] - h0[2]]
+}
+
+/// `(x w, y w, w)` of a camera-space point, `x, y` its pinhole pixel position (linear in the
+/// point, so it can be evaluated behind the camera too).
+pub fn homogeneous_pixel(camera: &RenderCamera, c: Vec3) -> [f32; 3] {
+    let k = camera.pixels_per_unit();
+    let (cx, cy) = camera.project_pinhole(Vec3::new(0.0, 0.0, 1.0));
+    [k * c.x + cx * c.z, k * c.y + cy * c.z, c.z]
+}
+
+/// Screen-space gradient `(dw/dx, dw/dy)` of the depth of the plane through camera-space
+/// point `c` with camera-space normal `n`, seen through the lens centre.
+pub fn depth_gradient(camera: &RenderCamera, c: Vec3, n: Vec3) -> (f32, f32) {
+    let d = n.dot(c);
+    let k = camera.pixels_per_unit();
+    let scale = -c.z * c.z / (k * d);
+    let (gx, gy) = (n.x * scale, n.y * scale);
+    if gx.is_finite() && gy.is_finite() {
+        (gx, gy)
+    } else {
+        (0.0, 0.0)
+    }
+}

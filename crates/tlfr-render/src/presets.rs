@@ -1,0 +1,76 @@
+//! Built-in scenes, each stressing one part of the method, and scene loading by name or path.
+//!
+//! | preset | stresses |
+//! |---|---|
+//! | `butterflies` | small in-focus flapping, moving objects before a defocused, finely textured background with foliage |
+//! | `chairs` | objects translating and rotating across the frame at several depths, strong defocus |
+//! | `foliage` | many thin overlapping leaves, heavily defocused foreground over a sharp background |
+//! | `shadows` | static objects casting soft shadows from a large area light on textured ground |
+//! | `excavator` | a moving arm on an out-of-focus machine under an area light |
+
+use crate::error::RenderError;
+use crate::scene::{parse_scene, Scene};
+use std::path::Path;
+
+const PRESETS: [(&str, &str); 5] = [
+    ("butterflies", include_str!("../scenes/butterflies.json")),
+    ("chairs", include_str!("../scenes/chairs.json")),
+    ("foliage", include_str!("../scenes/foliage.json")),
+    ("shadows", include_str!("../scenes/shadows.json")),
+    ("excavator", include_str!("../scenes/excavator.json")),
+];
+
+const NAMES: [&str; 5] = ["butterflies", "chairs", "foliage", "shadows", "excavator"];
+
+/// Names of the built-in scenes.
+pub fn preset_names() -> &'static [&'static str] {
+    &NAMES
+}
+
+/// The JSON text of a built-in scene.
+pub fn preset_text(name: &str) -> Option<&'static str> {
+    PRESETS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, text)| *text)
+}
+
+/// Loads a built-in scene by name, or else a JSON scene file by path.
+pub fn load_scene(name_or_path: &str) -> Result<Scene, RenderError> {
+    if let Some(text) = preset_text(name_or_path) {
+        let desc = parse_scene(text, Path::new(name_or_path))?;
+        return Scene::build(&desc, Path::new("."));
+    }
+    let path = Path::new(name_or_path);
+    if !path.is_file() {
+        return Err(RenderError::UnknownScene(
+            name_or_path.to_string(),
+            NAMES.join(", "),
+        ));
+    }
+    let text = std::fs::read_to_string(path).map_err(|source| RenderError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let desc = parse_scene(&text, path)?;
+    Scene::build(&desc, path.parent().unwrap_or(Path::new(".")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_preset_loads() {
+        for name in preset_names() {
+            let scene = load_scene(name).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert!(scene.triangle_count() + scene.sphere_count() > 0);
+        }
+    }
+
+    #[test]
+    fn unknown_names_list_the_presets() {
+        let err = load_scene("no-such-scene").unwrap_err().to_string();
+        assert!(err.contains("butterflies"), "{err}");
+    }
+}

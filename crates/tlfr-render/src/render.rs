@@ -1,0 +1,214 @@
+//! Rendering loops: sample buffers, streamed sample files and box-filtered images.
+//!
+//! Rows are rendered in parallel and assembled in pixel order (row y, column x, sample
+//! index), and every sample depends only on its pixel, its index and the seed, so results are
+//! identical for any thread count.
+
+use crate::camera::RenderCamera;
+use crate::error::RenderError;
+use crate::integrator::{sample_point, shade, EXTRA_CHANNELS, EXTRA_VALUES};
+use crate::scene::Scene;
+use rayon::prelude::*;
+use std::path::Path;
+use tlfr_core::format::native::NativeWriter;
+use tlfr_core::image::Image;
+use tlfr_core::{Channel, Sample, SampleBuffer};
+
+/// What to render.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RenderOptions {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Samples per pixel.
+    pub spp: u32,
+    /// Global seed of the sampling patterns.
+    pub seed: u32,
+    /// Whether to store the albedo, normal, direct and indirect channels.
+    pub extra_channels: bool,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        RenderOptions {
+            width: 320,
+            height: 180,
+            spp: 16,
+            seed: 0,
+            extra_channels: false,
+        }
+    }
+}
+
+/// Most samples an in-memory buffer may hold (64 bytes each): 2^28, 16 GiB.
+pub const MAX_BUFFER_SAMPLES: u64 = 1 << 28;
+
+fn prepare(scene: &Scene, options: &RenderOptions) -> Result<RenderCamera, RenderError> {
+    if options.spp == 0 || options.width == 0 || options.height == 0 {
+        return Err(RenderError::Invalid(format!(
+            "cannot render {}x{} pixels at {} samples per pixel",
+            options.width, options.height, options.spp
+        )));
+    }
+    RenderCamera::new(&scene.camera, options.width, options.height)
+}
+
+/// One row's samples and, when asked, their extra-channel values.
+fn render_row(
+    scene: &Scene,
+    camera: &RenderCamera,
+    options: &RenderOptions,
+    y: u32,
+) -> (Vec<Sample>, Vec<f32>) {
+    let n = (options.width * options.spp) as usize;
+    let mut samples = Vec::with_capacity(n);
+    let mut extra = vec![
+        0.0;
+        if options.extra_channels {
+            n * EXTRA_VALUES
+        } else {
+            0
+        }
+    ];
+    let mut chunks = extra.chunks_exact_mut(EXTRA_VALUES);
+    for x in 0..options.width {
+        for i in 0..options.spp {
+            let p = sample_point(x, y, i, options.seed);
+            samples.push(shade(scene, camera, &p, chunks.next()));
+        }
+    }
+    (samples, extra)
+}
+
+/// Renders a sample buffer: `spp` samples in every pixel, with the camera constants.
+///
+/// `progress` receives the number of samples finished, in increments (one row at a time).
+pub fn render_samples(
+    scene: &Scene,
+    options: &RenderOptions,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<SampleBuffer, RenderError> {
+    let camera = prepare(scene, options)?;
+    let total = options.width as u64 * options.height as u64 * options.spp as u64;
+    if total > MAX_BUFFER_SAMPLES {
+        return Err(RenderError::Invalid(format!(
+            "{total} samples do not fit in memory; render to a .tlfr file or an image instead"
+        )));
+    }
+    let rows: Vec<(Vec<Sample>, Vec<f32>)> = (0..options.height)
+        .into_par_iter()
+        .map(|y| {
+            let row = render_row(scene, &camera, options, y);
+            progress(row.0.len() as u64);
+            row
+        })
+        .collect();
+    let mut buffer = SampleBuffer::new(options.width, options.height, camera.core_camera());
+    buffer.samples.reserve(total as usize);
+    let mut extra = Vec::new();
+    for (samples, values) in rows {
+        buffer.samples.extend(samples);
+        extra.extend(values);
+    }
+    if options.extra_channels {
+        buffer.channels = split_channels(&extra);
+    }
+    Ok(buffer)
+}
+
+/// Splits interleaved extra values into one [`Channel`] per entry of [`EXTRA_CHANNELS`].
+fn split_channels(extra: &[f32]) -> Vec<Channel> {
+    let mut offset = 0;
+    EXTRA_CHANNELS
+        .iter()
+        .map(|&(name, components)| {
+            let c = components as usize;
+            let data = extra
+                .chunks_exact(EXTRA_VALUES)
+                .flat_map(|v| v[offset..offset + c].iter().copied())
+                .collect();
+            offset += c;
+            Channel {
+                name: name.to_string(),
+                components,
+                data,
+            }
+        })
+        .collect()
+}
+
+/// Renders straight into a `.tlfr` file, a band of rows at a time, so buffers larger than
+/// memory can be written.
+pub fn render_to_native(
+    scene: &Scene,
+    options: &RenderOptions,
+    path: &Path,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<(), RenderError> {
+    let camera = prepare(scene, options)?;
+    let channels: &[(&str, u32)] = if options.extra_channels {
+        &EXTRA_CHANNELS
+    } else {
+        &[]
+    };
+    let mut writer = NativeWriter::create(
+        path,
+        options.width,
+        options.height,
+        &camera.core_camera(),
+        channels,
+    )?;
+    let band = rayon::current_num_threads().max(1) as u32 * 2;
+    for start in (0..options.height).step_by(band as usize) {
+        let end = (start + band).min(options.height);
+        let rows: Vec<(Vec<Sample>, Vec<f32>)> = (start..end)
+            .into_par_iter()
+            .map(|y| render_row(scene, &camera, options, y))
+            .collect();
+        for (samples, extra) in rows {
+            let mut values = extra.chunks_exact(EXTRA_VALUES);
+            for s in &samples {
+                writer.push(s, values.next().unwrap_or(&[]))?;
+            }
+            progress(samples.len() as u64);
+        }
+    }
+    writer.finish()?;
+    Ok(())
+}
+
+/// Renders a box-filtered image (the mean of each pixel's samples) without keeping samples:
+/// memory stays constant in `spp`, for high-spp references.
+pub fn render_image(
+    scene: &Scene,
+    options: &RenderOptions,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<Image, RenderError> {
+    let camera = prepare(scene, options)?;
+    let rows: Vec<Vec<[f32; 3]>> = (0..options.height)
+        .into_par_iter()
+        .map(|y| {
+            let row = (0..options.width)
+                .map(|x| {
+                    let mut sum = [0.0f64; 3];
+                    for i in 0..options.spp {
+                        let p = sample_point(x, y, i, options.seed);
+                        let s = shade(scene, &camera, &p, None);
+                        for (a, b) in sum.iter_mut().zip(s.radiance) {
+                            *a += b as f64;
+                        }
+                    }
+                    sum.map(|v| (v / options.spp as f64) as f32)
+                })
+                .collect();
+            progress(options.width as u64 * options.spp as u64);
+            row
+        })
+        .collect();
+    Ok(Image {
+        width: options.width,
+        height: options.height,
+        pixels: rows.into_iter().flatten().collect(),
+    })
+}
