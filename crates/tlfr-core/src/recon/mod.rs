@@ -1,1 +1,285 @@
-//! Reconstruction.
+//! Temporal light field reconstruction: depth of field and motion blur from a sparse sample
+//! buffer.
+//!
+//! Stages, one module each: [`preprocess`] moves every sample to the lens centre and
+//! mid-shutter; [`hierarchy`] bounds the samples' trajectories so that [`gather`] finds, for a
+//! location (x, y, u, v, t), every sample that reprojects within the gather radius
+//! ([`dispersion`]); [`surfaces`] separates the gathered samples into apparent surfaces,
+//! [`coverage`] picks the front-most surface covering the location and [`filter`] averages its
+//! samples ([`location`] chains these for one location); [`dense`] averages many locations per
+//! pixel, in parallel on the current rayon pool.
+
+pub mod coverage;
+pub mod dense;
+pub mod dispersion;
+pub mod filter;
+pub mod gather;
+pub mod hierarchy;
+pub mod location;
+pub mod preprocess;
+pub mod surfaces;
+
+use crate::error::{Error, Result};
+use crate::image::Image;
+use crate::sample::SampleBuffer;
+use dense::{DenseScratch, Grouping, Pattern, BLOCK};
+use gather::Location;
+use hierarchy::Hierarchy;
+use location::{Counters, Params, Scratch};
+use preprocess::Prepared;
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+use surfaces::Neighbourhood;
+
+/// Largest number of reconstruction locations per pixel accepted.
+pub const MAX_RPS: u32 = 1 << 16;
+
+/// Options of a dense reconstruction.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReconstructOptions {
+    /// Reconstruction locations per pixel.
+    pub rps: u32,
+    /// `Some((u, v, t))`: a sharp pinhole image at one lens point and time (only x and y vary).
+    pub at: Option<[f32; 3]>,
+    /// Seed of the per-pixel scrambling of the locations.
+    pub seed: u32,
+}
+
+impl Default for ReconstructOptions {
+    fn default() -> Self {
+        ReconstructOptions {
+            rps: 128,
+            at: None,
+            seed: 0,
+        }
+    }
+}
+
+/// What a reconstruction did and how long it took.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ReconstructStats {
+    /// Locations reconstructed.
+    pub queries: u64,
+    /// Samples dropped because they are behind the camera over the whole shutter.
+    pub dropped_behind_camera: u64,
+    /// Seconds spent pre-processing the samples and building the hierarchy.
+    pub hierarchy_seconds: f64,
+    /// Seconds spent reconstructing the locations.
+    pub reconstruct_seconds: f64,
+    /// Samples per pixel assumed (mean, rounded up to a power of two).
+    pub nominal_spp: u32,
+    /// Base gather radius in pixels.
+    pub radius: f32,
+    /// Samples whose trajectories could not be bounded (scanned by every gather).
+    pub unbounded_samples: u64,
+    /// Bytes held by the hierarchy and the pre-processed samples.
+    pub hierarchy_bytes: u64,
+    /// Gathers repeated at a doubled radius.
+    pub regathers: u64,
+    /// Candidates reprojected by candidate-list gathers.
+    pub candidates: u64,
+    /// Samples gathered at the base radius.
+    pub hits: u64,
+    /// Locations no surface covered.
+    pub uncovered: u64,
+    /// Locations with no sample within the largest radius.
+    pub empty: u64,
+}
+
+impl ReconstructStats {
+    fn add_counters(&mut self, c: &Counters) {
+        self.queries += c.queries;
+        self.regathers += c.regathers;
+        self.candidates += c.candidates;
+        self.hits += c.hits;
+        self.uncovered += c.uncovered;
+        self.empty += c.empty;
+    }
+}
+
+/// A sample buffer prepared for reconstruction: pre-processed samples in their hierarchy.
+pub struct Reconstructor {
+    hierarchy: Hierarchy,
+    params: Params,
+    width: u32,
+    height: u32,
+    dropped: u64,
+    nominal_spp: u32,
+    build_seconds: f64,
+}
+
+impl Reconstructor {
+    /// Pre-processes `buffer`'s samples and builds their hierarchy (in parallel on the current
+    /// rayon pool).
+    pub fn new(buffer: &SampleBuffer) -> Result<Reconstructor> {
+        let coc = buffer.camera.coc;
+        if !(coc.c0.is_finite() && coc.c1.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "circle-of-confusion coefficients ({}, {}) are not finite",
+                coc.c0, coc.c1
+            )));
+        }
+        if buffer.width == 0 || buffer.height == 0 {
+            return Err(Error::Invalid(format!(
+                "cannot reconstruct a {}x{} image",
+                buffer.width, buffer.height
+            )));
+        }
+        if let Some((index, field, problem)) = buffer.find_invalid_sample() {
+            return Err(Error::Invalid(format!(
+                "sample {index}: field `{field}` {problem}"
+            )));
+        }
+        let start = Instant::now();
+        let prepared: Vec<Prepared> = buffer
+            .samples
+            .par_iter()
+            .filter_map(|s| Prepared::new(s, &coc))
+            .collect();
+        let dropped = (buffer.len() - prepared.len()) as u64;
+        let hierarchy = Hierarchy::build(prepared, &coc);
+        let nominal_spp = dispersion::nominal_spp(buffer);
+        Ok(Reconstructor {
+            hierarchy,
+            params: Params {
+                radius: dispersion::dispersion(nominal_spp),
+                coc: (coc.c0 as f32, coc.c1 as f32),
+                neighbourhood: Neighbourhood::default(),
+            },
+            width: buffer.width,
+            height: buffer.height,
+            dropped,
+            nominal_spp,
+            build_seconds: start.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// The base gather radius in pixels.
+    pub fn radius(&self) -> f32 {
+        self.params.radius
+    }
+
+    /// The hierarchy over the pre-processed samples.
+    pub fn hierarchy(&self) -> &Hierarchy {
+        &self.hierarchy
+    }
+
+    /// Reconstructs the radiance at one location of the light field: gather, apparent
+    /// surfaces, coverage, filter. `scratch` is reusable working memory (one per thread).
+    pub fn reconstruct_location(&self, location: &Location, scratch: &mut Scratch) -> [f32; 3] {
+        location::reconstruct_location(&self.hierarchy, &self.params, location, scratch)
+    }
+
+    /// Reconstructs the image: the average of `options.rps` locations per pixel, in parallel
+    /// over blocks of pixels on the current rayon pool; `progress(done, total)` counts blocks.
+    pub fn reconstruct(
+        &self,
+        options: &ReconstructOptions,
+        progress: &(dyn Fn(u64, u64) + Sync),
+    ) -> Result<(Image, ReconstructStats)> {
+        validate_options(options)?;
+        let start = Instant::now();
+        let pattern = Pattern {
+            rps: options.rps,
+            at: options.at,
+            seed: options.seed,
+        };
+        let grouping = Grouping::default();
+        let blocks_x = self.width.div_ceil(BLOCK);
+        let blocks_y = self.height.div_ceil(BLOCK);
+        let total = blocks_x as u64 * blocks_y as u64;
+        let done = AtomicU64::new(0);
+        let results: Vec<(Vec<[f32; 3]>, Counters)> = (0..total)
+            .into_par_iter()
+            .map_init(DenseScratch::default, |scratch, b| {
+                let origin = (
+                    (b % blocks_x as u64) as u32 * BLOCK,
+                    (b / blocks_x as u64) as u32 * BLOCK,
+                );
+                let before = scratch.location.counters;
+                let mut out = Vec::new();
+                dense::reconstruct_block(
+                    &self.hierarchy,
+                    &self.params,
+                    &pattern,
+                    &grouping,
+                    (self.width, self.height),
+                    origin,
+                    scratch,
+                    &mut out,
+                );
+                let mut counters = scratch.location.counters;
+                subtract(&mut counters, &before);
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
+                (out, counters)
+            })
+            .collect();
+        let mut image = Image::new(self.width, self.height);
+        let mut stats = self.base_stats();
+        for (b, (pixels, counters)) in results.iter().enumerate() {
+            let bx = (b as u32 % blocks_x) * BLOCK;
+            let by = (b as u32 / blocks_x) * BLOCK;
+            let bw = BLOCK.min(self.width - bx);
+            for (i, value) in pixels.iter().enumerate() {
+                let (x, y) = (bx + i as u32 % bw, by + i as u32 / bw);
+                image.pixels[(y * self.width + x) as usize] = *value;
+            }
+            stats.add_counters(counters);
+        }
+        stats.reconstruct_seconds = start.elapsed().as_secs_f64();
+        Ok((image, stats))
+    }
+
+    fn base_stats(&self) -> ReconstructStats {
+        ReconstructStats {
+            dropped_behind_camera: self.dropped,
+            hierarchy_seconds: self.build_seconds,
+            nominal_spp: self.nominal_spp,
+            radius: self.params.radius,
+            unbounded_samples: self.hierarchy.unbounded_count() as u64,
+            hierarchy_bytes: self.hierarchy.memory_bytes() as u64,
+            ..Default::default()
+        }
+    }
+}
+
+fn subtract(c: &mut Counters, before: &Counters) {
+    c.queries -= before.queries;
+    c.regathers -= before.regathers;
+    c.candidates -= before.candidates;
+    c.hits -= before.hits;
+    c.uncovered -= before.uncovered;
+    c.empty -= before.empty;
+}
+
+fn validate_options(options: &ReconstructOptions) -> Result<()> {
+    if options.rps == 0 || options.rps > MAX_RPS {
+        return Err(Error::Invalid(format!(
+            "locations per pixel must be in 1..={MAX_RPS}, got {}",
+            options.rps
+        )));
+    }
+    if let Some([u, v, t]) = options.at {
+        let finite = u.is_finite() && v.is_finite() && t.is_finite();
+        if !finite || u * u + v * v > 1.0 + 1e-6 || !(0.0..=1.0).contains(&t) {
+            return Err(Error::Invalid(format!(
+                "--at ({u}, {v}, {t}): (u, v) must lie on the unit disk and t in [0, 1]"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Reconstructs `buffer` into an image: pre-processing, hierarchy, then `options.rps`
+/// locations per pixel, all in parallel on the current rayon pool (install a
+/// `rayon::ThreadPool` to choose the thread count; the image does not depend on it).
+/// `progress(done, total)` is called as blocks of pixels complete.
+pub fn reconstruct(
+    buffer: &SampleBuffer,
+    options: &ReconstructOptions,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<(Image, ReconstructStats)> {
+    validate_options(options)?;
+    Reconstructor::new(buffer)?.reconstruct(options, progress)
+}

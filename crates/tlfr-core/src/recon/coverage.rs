@@ -1,0 +1,146 @@
+//! Coverage: whether an apparent surface covers the query location.
+//!
+//! No geometry survives in the samples, so a surface covers the location when some triangle
+//! of its reprojected samples contains it. Triangles must be small (every edge at most twice
+//! the gather radius) and anchored near the query (a vertex within the base radius), so that
+//! a surface seen only beyond a gap does not claim the location. A surface with samples in
+//! all four quadrants around the query covers it at once.
+
+use super::gather::Hit;
+
+/// At most this many of a surface's samples nearest the query take part in triangle tests.
+pub const MAX_TRIANGLE_VERTICES: usize = 12;
+
+/// Whether samples lie in all four quadrants around the query.
+#[inline]
+pub fn fills_quadrants(surface: &[Hit]) -> bool {
+    let mut mask = 0u8;
+    for h in surface {
+        mask |= 1 << ((h.dx >= 0.0) as u8 | (((h.dy >= 0.0) as u8) << 1));
+        if mask == 15 {
+            return true;
+        }
+    }
+    false
+}
+
+/// Whether the triangle of offsets `a`, `b`, `c` (query at the origin) contains the origin,
+/// boundary included.
+#[inline]
+pub fn contains_origin(a: (f32, f32), b: (f32, f32), c: (f32, f32)) -> bool {
+    let ab = a.0 * b.1 - a.1 * b.0;
+    let bc = b.0 * c.1 - b.1 * c.0;
+    let ca = c.0 * a.1 - c.1 * a.0;
+    (ab >= 0.0 && bc >= 0.0 && ca >= 0.0) || (ab <= 0.0 && bc <= 0.0 && ca <= 0.0)
+}
+
+/// The vertices (indices into `surface`) of a triangle that covers the query, if any: every
+/// edge at most `max_edge`, a vertex within `anchor` of the query. Only the
+/// [`MAX_TRIANGLE_VERTICES`] samples nearest the query are tried; `nearest` is scratch space.
+pub fn covering_triangle(
+    surface: &[Hit],
+    max_edge: f32,
+    anchor: f32,
+    nearest: &mut Vec<u16>,
+) -> Option<[usize; 3]> {
+    if surface.len() < 3 {
+        return None;
+    }
+    nearest.clear();
+    nearest.extend(0..surface.len().min(u16::MAX as usize) as u16);
+    let keep = nearest.len().min(MAX_TRIANGLE_VERTICES);
+    if nearest.len() > keep {
+        nearest.select_nth_unstable_by(keep, |&a, &b| {
+            surface[a as usize].d2.total_cmp(&surface[b as usize].d2)
+        });
+        nearest.truncate(keep);
+    }
+    nearest.sort_unstable_by(|&a, &b| surface[a as usize].d2.total_cmp(&surface[b as usize].d2));
+    let e2 = max_edge * max_edge;
+    let a2 = anchor * anchor;
+    let point = |i: u16| (surface[i as usize].dx, surface[i as usize].dy);
+    let dist2 = |p: (f32, f32), q: (f32, f32)| (p.0 - q.0).powi(2) + (p.1 - q.1).powi(2);
+    // Sorted by distance, so the first vertex of a triangle is its nearest: the anchor test
+    // needs only it.
+    for (i, &a) in nearest.iter().enumerate() {
+        if surface[a as usize].d2 > a2 {
+            break;
+        }
+        let pa = point(a);
+        for (j, &b) in nearest.iter().enumerate().skip(i + 1) {
+            let pb = point(b);
+            if dist2(pa, pb) > e2 {
+                continue;
+            }
+            for &c in &nearest[j + 1..] {
+                let pc = point(c);
+                if dist2(pa, pc) <= e2 && dist2(pb, pc) <= e2 && contains_origin(pa, pb, pc) {
+                    return Some([a as usize, b as usize, c as usize]);
+                }
+            }
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn hit(dx: f32, dy: f32) -> Hit {
+        Hit {
+            index: 0,
+            dx,
+            dy,
+            d2: dx * dx + dy * dy,
+            w: 1.0,
+            coc: 0.0,
+            mx: 0.0,
+            my: 0.0,
+        }
+    }
+
+    #[test]
+    fn triangle_containment() {
+        assert!(contains_origin((1.0, 0.0), (-1.0, 1.0), (-1.0, -1.0)));
+        assert!(contains_origin((-1.0, -1.0), (-1.0, 1.0), (1.0, 0.0)));
+        assert!(!contains_origin((1.0, 0.2), (2.0, 1.0), (1.0, 1.0)));
+        // On an edge counts as inside.
+        assert!(contains_origin((-1.0, 0.0), (1.0, 0.0), (0.0, 1.0)));
+    }
+
+    #[test]
+    fn quadrants() {
+        let three = [hit(0.1, 0.1), hit(-0.1, 0.1), hit(-0.1, -0.1)];
+        assert!(!fills_quadrants(&three));
+        let four = [
+            hit(0.1, 0.1),
+            hit(-0.1, 0.1),
+            hit(-0.1, -0.1),
+            hit(0.2, -0.3),
+        ];
+        assert!(fills_quadrants(&four));
+    }
+
+    #[test]
+    fn covering_triangle_respects_edges_and_anchor() {
+        let mut scratch = Vec::new();
+        let surface = [
+            hit(0.4, 0.0),
+            hit(-0.4, 0.4),
+            hit(-0.4, -0.4),
+            hit(3.0, 3.0),
+        ];
+        let tri = covering_triangle(&surface, 1.0, 0.5, &mut scratch).unwrap();
+        let mut sorted = tri;
+        sorted.sort();
+        assert_eq!(sorted, [0, 1, 2]);
+        // Edges too long.
+        assert_eq!(covering_triangle(&surface, 0.7, 0.5, &mut scratch), None);
+        // No vertex near enough.
+        assert_eq!(covering_triangle(&surface, 1.0, 0.3, &mut scratch), None);
+        // A surface entirely on one side never covers.
+        let side = [hit(0.4, 0.0), hit(0.5, 0.4), hit(0.3, -0.4)];
+        assert_eq!(covering_triangle(&side, 2.0, 1.0, &mut scratch), None);
+    }
+}

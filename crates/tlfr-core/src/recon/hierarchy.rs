@@ -1,0 +1,460 @@
+//! A bounding-volume hierarchy over sample trajectories.
+//!
+//! Every sample's screen trajectory is bounded by a linear model in (u, v, t) plus an error
+//! term ([`LinearTrajectory`]); a node stores intervals of the model's coefficients over its
+//! samples, so the screen region its samples can reach from any box of lens positions and
+//! times follows by interval arithmetic. The tree is built top-down by median splits along
+//! the coefficient that spreads the samples' reach the most, so leaves gather samples with
+//! similar positions *and* slopes, keeping the bounds tight for blurred and sharp samples
+//! alike. Leaves are fixed-size runs of the reordered samples, which makes the tree's shape a
+//! function of the sample count alone: it is laid out in pre-order with skip links, built in
+//! parallel into disjoint parts of one array and traversed without a stack.
+//!
+//! Samples whose trajectories cannot be bounded (they pass behind or arbitrarily close to the
+//! camera during the shutter) are kept aside and offered to every query.
+
+use super::preprocess::{LinearTrajectory, Prepared};
+use crate::camera::CocCoefficients;
+
+/// Samples per leaf.
+pub const LEAF_SIZE: usize = 8;
+
+/// Sub-trees larger than this many samples are built in parallel.
+const PARALLEL_BUILD: usize = 1 << 15;
+
+/// A box of lens positions and times and a screen rectangle, for one hierarchy query.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QueryBox {
+    /// Range of the lens coordinate u.
+    pub u: [f32; 2],
+    /// Range of the lens coordinate v.
+    pub v: [f32; 2],
+    /// Range of the time offset from mid-shutter, `t - 0.5`.
+    pub s: [f32; 2],
+    /// Screen x range that a trajectory must reach.
+    pub x: [f32; 2],
+    /// Screen y range that a trajectory must reach.
+    pub y: [f32; 2],
+}
+
+impl QueryBox {
+    /// The query of one location: trajectories that can pass within `radius` of `(x, y)` at
+    /// lens point `(u, v)` and time `t`.
+    pub fn point(x: f32, y: f32, u: f32, v: f32, t: f32, radius: f32) -> QueryBox {
+        QueryBox {
+            u: [u, u],
+            v: [v, v],
+            s: [t - 0.5, t - 0.5],
+            x: [x - radius, x + radius],
+            y: [y - radius, y + radius],
+        }
+    }
+}
+
+#[inline]
+fn product_range(a: [f32; 2], b: [f32; 2]) -> [f32; 2] {
+    let p = [a[0] * b[0], a[0] * b[1], a[1] * b[0], a[1] * b[1]];
+    [
+        p[0].min(p[1]).min(p[2].min(p[3])),
+        p[0].max(p[1]).max(p[2].max(p[3])),
+    ]
+}
+
+/// Interval bounds of the linear-model coefficients of a set of samples.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Bounds {
+    x0: [f32; 2],
+    y0: [f32; 2],
+    k: [f32; 2],
+    mx: [f32; 2],
+    my: [f32; 2],
+    err: f32,
+}
+
+impl Bounds {
+    const EMPTY: Bounds = Bounds {
+        x0: [f32::INFINITY, f32::NEG_INFINITY],
+        y0: [f32::INFINITY, f32::NEG_INFINITY],
+        k: [f32::INFINITY, f32::NEG_INFINITY],
+        mx: [f32::INFINITY, f32::NEG_INFINITY],
+        my: [f32::INFINITY, f32::NEG_INFINITY],
+        err: 0.0,
+    };
+
+    fn of(lin: &LinearTrajectory) -> Bounds {
+        Bounds {
+            x0: [lin.x0; 2],
+            y0: [lin.y0; 2],
+            k: [lin.k; 2],
+            mx: [lin.mx; 2],
+            my: [lin.my; 2],
+            err: lin.err,
+        }
+    }
+
+    fn union(&self, o: &Bounds) -> Bounds {
+        let join = |a: [f32; 2], b: [f32; 2]| [a[0].min(b[0]), a[1].max(b[1])];
+        Bounds {
+            x0: join(self.x0, o.x0),
+            y0: join(self.y0, o.y0),
+            k: join(self.k, o.k),
+            mx: join(self.mx, o.mx),
+            my: join(self.my, o.my),
+            err: self.err.max(o.err),
+        }
+    }
+
+    /// Whether some trajectory within the bounds can reach the query's rectangle.
+    #[inline]
+    fn reaches(&self, q: &QueryBox) -> bool {
+        let ku = product_range(self.k, q.u);
+        let ms = product_range(self.mx, q.s);
+        let x_lo = self.x0[0] + ku[0] + ms[0] - self.err;
+        let x_hi = self.x0[1] + ku[1] + ms[1] + self.err;
+        if x_lo > q.x[1] || x_hi < q.x[0] {
+            return false;
+        }
+        let kv = product_range(self.k, q.v);
+        let ms = product_range(self.my, q.s);
+        let y_lo = self.y0[0] + kv[0] + ms[0] - self.err;
+        let y_hi = self.y0[1] + kv[1] + ms[1] + self.err;
+        y_lo <= q.y[1] && y_hi >= q.y[0]
+    }
+}
+
+/// Whether one sample's trajectory can reach the query's rectangle.
+#[inline]
+fn trajectory_reaches(lin: &LinearTrajectory, q: &QueryBox) -> bool {
+    let ku = [lin.k * q.u[0], lin.k * q.u[1]];
+    let ms = [lin.mx * q.s[0], lin.mx * q.s[1]];
+    let x_lo = lin.x0 + ku[0].min(ku[1]) + ms[0].min(ms[1]) - lin.err;
+    let x_hi = lin.x0 + ku[0].max(ku[1]) + ms[0].max(ms[1]) + lin.err;
+    if x_lo > q.x[1] || x_hi < q.x[0] {
+        return false;
+    }
+    let kv = [lin.k * q.v[0], lin.k * q.v[1]];
+    let ms = [lin.my * q.s[0], lin.my * q.s[1]];
+    let y_lo = lin.y0 + kv[0].min(kv[1]) + ms[0].min(ms[1]) - lin.err;
+    let y_hi = lin.y0 + kv[0].max(kv[1]) + ms[0].max(ms[1]) + lin.err;
+    y_lo <= q.y[1] && y_hi >= q.y[0]
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Node {
+    bounds: Bounds,
+    /// Index of the node following this sub-tree in pre-order.
+    skip: u32,
+    /// Leaf number, or `u32::MAX` for an inner node.
+    leaf: u32,
+}
+
+impl Default for Node {
+    fn default() -> Self {
+        Node {
+            bounds: Bounds::EMPTY,
+            skip: 0,
+            leaf: u32::MAX,
+        }
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Item {
+    sample: Prepared,
+    lin: LinearTrajectory,
+}
+
+impl Item {
+    /// The split keys, each scaled by how far it moves a trajectory over the (u, t) domain.
+    #[inline]
+    fn key(&self, axis: usize) -> f32 {
+        match axis {
+            0 => self.lin.x0,
+            1 => self.lin.y0,
+            2 => self.lin.k,
+            3 => 0.5 * self.lin.mx,
+            4 => 0.5 * self.lin.my,
+            _ => self.lin.err,
+        }
+    }
+}
+
+/// The hierarchy and the samples it indexes.
+pub struct Hierarchy {
+    nodes: Vec<Node>,
+    /// Bounded samples in leaf order, then the unbounded ones.
+    samples: Vec<Prepared>,
+    /// Linear models of the bounded samples, in leaf order.
+    lins: Vec<LinearTrajectory>,
+}
+
+impl Hierarchy {
+    /// Builds the hierarchy over pre-processed samples (in parallel on the current rayon pool).
+    pub fn build(samples: Vec<Prepared>, coc: &CocCoefficients) -> Hierarchy {
+        let mut items = Vec::with_capacity(samples.len());
+        let mut unbounded = Vec::new();
+        for sample in samples {
+            match LinearTrajectory::new(&sample, coc) {
+                Some(lin) => items.push(Item { sample, lin }),
+                None => unbounded.push(sample),
+            }
+        }
+        let leaves = items.len().div_ceil(LEAF_SIZE);
+        let mut nodes = vec![Node::default(); (2 * leaves).saturating_sub(1)];
+        if !items.is_empty() {
+            build_subtree(&mut items, &mut nodes, 0, 0);
+        }
+        let lins = items.iter().map(|i| i.lin).collect();
+        let mut ordered: Vec<Prepared> = items.into_iter().map(|i| i.sample).collect();
+        ordered.extend(unbounded);
+        Hierarchy {
+            nodes,
+            samples: ordered,
+            lins,
+        }
+    }
+
+    /// All samples, indexed as the candidates that queries report.
+    pub fn samples(&self) -> &[Prepared] {
+        &self.samples
+    }
+
+    /// Number of samples whose trajectories could not be bounded.
+    pub fn unbounded_count(&self) -> usize {
+        self.samples.len() - self.lins.len()
+    }
+
+    /// Number of nodes.
+    pub fn node_count(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// Bytes held by the hierarchy and its samples.
+    pub fn memory_bytes(&self) -> usize {
+        self.nodes.len() * std::mem::size_of::<Node>()
+            + self.samples.len() * std::mem::size_of::<Prepared>()
+            + self.lins.len() * std::mem::size_of::<LinearTrajectory>()
+    }
+
+    /// Calls `found` with the index of every sample whose trajectory may reach the query's
+    /// rectangle from some lens point and time in its box (conservative: never misses one),
+    /// in a fixed order.
+    pub fn for_each_candidate(&self, q: &QueryBox, mut found: impl FnMut(u32)) {
+        let mut i = 0;
+        while i < self.nodes.len() {
+            let node = &self.nodes[i];
+            if !node.bounds.reaches(q) {
+                i = node.skip as usize;
+                continue;
+            }
+            if node.leaf != u32::MAX {
+                let first = node.leaf as usize * LEAF_SIZE;
+                let last = (first + LEAF_SIZE).min(self.lins.len());
+                for (j, lin) in self.lins[first..last].iter().enumerate() {
+                    if trajectory_reaches(lin, q) {
+                        found((first + j) as u32);
+                    }
+                }
+            }
+            i += 1;
+        }
+        (self.lins.len()..self.samples.len()).for_each(|j| found(j as u32));
+    }
+}
+
+/// Builds the sub-tree over `items` into `nodes` (exactly `2 * leaves - 1` entries, the first
+/// at global index `base`), whose first leaf is number `first_leaf`; returns its bounds.
+fn build_subtree(items: &mut [Item], nodes: &mut [Node], base: u32, first_leaf: u32) -> Bounds {
+    let leaves = items.len().div_ceil(LEAF_SIZE);
+    debug_assert_eq!(nodes.len(), 2 * leaves - 1);
+    let bounds = if leaves == 1 {
+        nodes[0].leaf = first_leaf;
+        items
+            .iter()
+            .fold(Bounds::EMPTY, |b, item| b.union(&Bounds::of(&item.lin)))
+    } else {
+        let left_leaves = leaves.div_ceil(2);
+        let split = left_leaves * LEAF_SIZE;
+        let axis = widest_axis(items);
+        let parallel = items.len() > PARALLEL_BUILD;
+        items.select_nth_unstable_by(split, |a, b| a.key(axis).total_cmp(&b.key(axis)));
+        let (left_items, right_items) = items.split_at_mut(split);
+        let (_, children) = nodes.split_at_mut(1);
+        let (left_nodes, right_nodes) = children.split_at_mut(2 * left_leaves - 1);
+        let left_base = base + 1;
+        let right_base = base + 2 * left_leaves as u32;
+        let right_first = first_leaf + left_leaves as u32;
+        let (l, r) = if parallel {
+            rayon::join(
+                || build_subtree(left_items, left_nodes, left_base, first_leaf),
+                || build_subtree(right_items, right_nodes, right_base, right_first),
+            )
+        } else {
+            (
+                build_subtree(left_items, left_nodes, left_base, first_leaf),
+                build_subtree(right_items, right_nodes, right_base, right_first),
+            )
+        };
+        l.union(&r)
+    };
+    nodes[0].bounds = bounds;
+    nodes[0].skip = base + nodes.len() as u32;
+    bounds
+}
+
+/// The split key with the largest spread over `items`.
+fn widest_axis(items: &[Item]) -> usize {
+    let mut lo = [f32::INFINITY; 6];
+    let mut hi = [f32::NEG_INFINITY; 6];
+    for item in items {
+        for axis in 0..6 {
+            let key = item.key(axis);
+            lo[axis] = lo[axis].min(key);
+            hi[axis] = hi[axis].max(key);
+        }
+    }
+    (0..6)
+        .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])))
+        .unwrap_or(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sample::Sample;
+    use crate::sampling::{hash_u32, hash_words};
+
+    fn random(seed: u32) -> f32 {
+        (hash_u32(seed) >> 8) as f32 / (1 << 24) as f32
+    }
+
+    /// Samples of every kind: sharp, defocused, moving, moving in depth, crossing the camera.
+    fn samples(count: u32, coc: &CocCoefficients) -> Vec<Prepared> {
+        samples_of_kinds(count, 5, coc)
+    }
+
+    /// Kinds 0 and 1 have straight trajectories, the others curved ones.
+    fn samples_of_kinds(count: u32, kinds: u32, coc: &CocCoefficients) -> Vec<Prepared> {
+        (0..count)
+            .filter_map(|i| {
+                let r = |d: u32| random(hash_words(&[i, d]));
+                let kind = i % kinds;
+                let w = 1.0 + 9.0 * r(0);
+                let motion = match kind {
+                    0 => [0.0; 3],
+                    1 => [60.0 * (r(1) - 0.5) * w, 60.0 * (r(2) - 0.5) * w, 0.0],
+                    2 => [20.0 * (r(1) - 0.5) * w, 5.0 * w, 1.5 * w * (r(3) - 0.5)],
+                    3 => [4.0 * w, 3.0 * w, -1.9 * w * r(3)],
+                    _ => [10.0 * w, 0.0, -3.0 * w],
+                };
+                let s = Sample {
+                    x: 64.0 * r(4),
+                    y: 48.0 * r(5),
+                    u: 2.0 * r(6) - 1.0,
+                    v: 2.0 * r(7) - 1.0,
+                    t: r(8),
+                    w,
+                    motion,
+                    ..Default::default()
+                };
+                Prepared::new(&s, coc)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn queries_never_miss_a_sample() {
+        queries_find_every_sample(5, false);
+    }
+
+    #[test]
+    fn straight_trajectories_are_bounded_tightly() {
+        queries_find_every_sample(2, true);
+    }
+
+    fn queries_find_every_sample(kinds: u32, tight: bool) {
+        let coc = CocCoefficients { c0: -20.0, c1: 5.0 };
+        let pair = (coc.c0 as f32, coc.c1 as f32);
+        let hierarchy = Hierarchy::build(samples_of_kinds(5000, kinds, &coc), &coc);
+        assert_eq!(hierarchy.unbounded_count() > 0, kinds > 2);
+        let mut found = Vec::new();
+        let mut total_candidates = 0;
+        let mut total_hits = 0;
+        for q in 0..400u32 {
+            let r = |d: u32| random(hash_words(&[q, d, 77]));
+            let (x, y) = (70.0 * r(0) - 3.0, 52.0 * r(1) - 2.0);
+            let (u, v, t) = (2.0 * r(2) - 1.0, 2.0 * r(3) - 1.0, r(4));
+            let radius = 0.5 + 3.0 * r(5);
+            found.clear();
+            hierarchy
+                .for_each_candidate(&QueryBox::point(x, y, u, v, t, radius), |i| found.push(i));
+            total_candidates += found.len();
+            for (i, p) in hierarchy.samples().iter().enumerate() {
+                let pr = p.project(pair, u, v, t);
+                let d2 = (pr.x - x).powi(2) + (pr.y - y).powi(2);
+                if pr.w > 0.0 && d2 <= radius * radius {
+                    total_hits += 1;
+                    assert!(found.contains(&(i as u32)), "query {q} missed sample {i}");
+                }
+            }
+        }
+        if tight {
+            // A square around the gather circle: at most 4 / pi as many candidates as hits.
+            assert!(
+                total_candidates * 3 <= total_hits * 4 + 400,
+                "{total_candidates} {total_hits}"
+            );
+        }
+    }
+
+    #[test]
+    fn box_queries_cover_all_their_points() {
+        let coc = CocCoefficients { c0: -20.0, c1: 5.0 };
+        let pair = (coc.c0 as f32, coc.c1 as f32);
+        let hierarchy = Hierarchy::build(samples(3000, &coc), &coc);
+        let mut found = Vec::new();
+        for q in 0..40u32 {
+            let r = |d: u32| random(hash_words(&[q, d, 99]));
+            let (x0, y0) = (60.0 * r(0), 44.0 * r(1));
+            let (u0, v0, t0) = (1.5 * r(2) - 1.0, 1.5 * r(3) - 1.0, 0.75 * r(4));
+            let query = QueryBox {
+                u: [u0, u0 + 0.5],
+                v: [v0, v0 + 0.5],
+                s: [t0 - 0.5, t0 - 0.25],
+                x: [x0, x0 + 4.0],
+                y: [y0, y0 + 4.0],
+            };
+            found.clear();
+            hierarchy.for_each_candidate(&query, |i| found.push(i));
+            for j in 0..200u32 {
+                let r = |d: u32| random(hash_words(&[q, j, d]));
+                let (u, v, t) = (u0 + 0.5 * r(0), v0 + 0.5 * r(1), t0 + 0.25 * r(2));
+                for (i, p) in hierarchy.samples().iter().enumerate() {
+                    let pr = p.project(pair, u, v, t);
+                    let inside = (x0..=x0 + 4.0).contains(&pr.x) && (y0..=y0 + 4.0).contains(&pr.y);
+                    if pr.w > 0.0 && inside {
+                        assert!(found.contains(&(i as u32)));
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn layout_is_complete() {
+        let coc = CocCoefficients::default();
+        for count in [0, 1, 7, 8, 9, 100, 1000] {
+            let h = Hierarchy::build(samples(count, &coc), &coc);
+            let mut all = Vec::new();
+            let everything = QueryBox {
+                u: [-1.0, 1.0],
+                v: [-1.0, 1.0],
+                s: [-0.5, 0.5],
+                x: [-1e9, 1e9],
+                y: [-1e9, 1e9],
+            };
+            h.for_each_candidate(&everything, |i| all.push(i));
+            assert_eq!(all, (0..h.samples().len() as u32).collect::<Vec<_>>());
+        }
+    }
+}

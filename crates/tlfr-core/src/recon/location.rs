@@ -1,0 +1,128 @@
+//! Reconstruction of one location (x, y, u, v, t): gather, separate apparent surfaces, find
+//! the front-most one that covers the location, filter it.
+
+use super::coverage::{covering_triangle, fills_quadrants};
+use super::filter;
+use super::gather::{gather_point, Hit, Location};
+use super::hierarchy::Hierarchy;
+use super::surfaces::{merge_small, separate, Neighbourhood};
+
+/// How many times the gather radius may double when no surface covers the location.
+pub const MAX_DOUBLINGS: u32 = 3;
+
+/// Surfaces of fewer samples are merged into the next one back after a regather.
+pub const MIN_SURFACE_SAMPLES: usize = 4;
+
+/// The constants of one reconstruction.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Params {
+    /// Base gather radius in pixels (the input's dispersion).
+    pub radius: f32,
+    /// Circle-of-confusion coefficients `(c0, c1)`.
+    pub coc: (f32, f32),
+    /// Neighbourhood of the surface-separation test.
+    pub neighbourhood: Neighbourhood,
+}
+
+/// Counters of what the reconstruction of locations did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Locations reconstructed.
+    pub queries: u64,
+    /// Gathers repeated at a doubled radius.
+    pub regathers: u64,
+    /// Candidates reprojected by candidate-list gathers.
+    pub candidates: u64,
+    /// Samples gathered at the base radius.
+    pub hits: u64,
+    /// Locations no surface covered, which took the back-most surface at the largest radius.
+    pub uncovered: u64,
+    /// Locations with no sample at all within the largest radius (black).
+    pub empty: u64,
+}
+
+impl Counters {
+    /// Adds `other` to these counters.
+    pub fn add(&mut self, other: &Counters) {
+        self.queries += other.queries;
+        self.regathers += other.regathers;
+        self.candidates += other.candidates;
+        self.hits += other.hits;
+        self.uncovered += other.uncovered;
+        self.empty += other.empty;
+    }
+}
+
+/// Per-thread working memory of location reconstruction; reused, so the hot loop never
+/// allocates once the buffers have grown.
+#[derive(Default)]
+pub struct Scratch {
+    /// Gathered samples.
+    pub hits: Vec<Hit>,
+    starts: Vec<u32>,
+    nearest: Vec<u16>,
+    /// What this scratch's locations did.
+    pub counters: Counters,
+}
+
+/// Reconstructs location `q` from scratch: gathers at the base radius through the hierarchy,
+/// then resolves it.
+pub fn reconstruct_location(
+    hierarchy: &Hierarchy,
+    params: &Params,
+    q: &Location,
+    scratch: &mut Scratch,
+) -> [f32; 3] {
+    gather_point(hierarchy, params.coc, q, params.radius, &mut scratch.hits);
+    resolve(hierarchy, params, q, scratch)
+}
+
+/// Reconstructs location `q` given the samples already gathered at the base radius in
+/// `scratch.hits` (in any order).
+pub fn resolve(
+    hierarchy: &Hierarchy,
+    params: &Params,
+    q: &Location,
+    scratch: &mut Scratch,
+) -> [f32; 3] {
+    let samples = hierarchy.samples();
+    scratch.counters.queries += 1;
+    scratch.counters.hits += scratch.hits.len() as u64;
+    let mut radius = params.radius;
+    for round in 0..=MAX_DOUBLINGS {
+        if round > 0 {
+            radius *= 2.0;
+            scratch.counters.regathers += 1;
+            gather_point(hierarchy, params.coc, q, radius, &mut scratch.hits);
+        }
+        if scratch.hits.is_empty() {
+            continue;
+        }
+        let Scratch {
+            hits,
+            starts,
+            nearest,
+            counters,
+        } = scratch;
+        separate(hits, &params.neighbourhood, starts);
+        if round > 0 {
+            merge_small(starts, MIN_SURFACE_SAMPLES);
+        }
+        for (i, &start) in starts.iter().enumerate() {
+            let end = starts.get(i + 1).map_or(hits.len(), |&e| e as usize);
+            let surface = &hits[start as usize..end];
+            let covered = fills_quadrants(surface)
+                || covering_triangle(surface, 2.0 * radius, params.radius, nearest).is_some();
+            if covered {
+                return filter::tent(surface, samples, radius);
+            }
+        }
+        if round == MAX_DOUBLINGS {
+            counters.uncovered += 1;
+            let last = *starts.last().unwrap_or(&0) as usize;
+            return filter::tent(&hits[last..], samples, radius);
+        }
+    }
+    scratch.counters.empty += 1;
+    [0.0; 3]
+}

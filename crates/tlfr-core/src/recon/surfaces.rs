@@ -1,0 +1,166 @@
+//! Apparent surfaces: groups of gathered samples whose trajectories do not cross.
+//!
+//! Two samples whose trajectories cross near the query in the light field undergo a
+//! visibility event there, so they cannot belong to one apparent surface; the nearer one (the
+//! larger slope) is in front. The gathered samples are sorted front to back by their depth at
+//! the query time and a new surface starts at the first sample that crosses one of the
+//! current surface's samples anywhere in the query's neighbourhood: a box of lens positions
+//! and times around the query.
+
+use super::gather::Hit;
+
+/// Size of the neighbourhood in which trajectories must not cross, and the tolerance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Neighbourhood {
+    /// Half-width of the lens box.
+    pub lens: f32,
+    /// Half-length of the time interval.
+    pub time: f32,
+    /// Crossings by less than this many pixels are ignored.
+    pub tolerance: f32,
+}
+
+impl Default for Neighbourhood {
+    fn default() -> Self {
+        let spacing = 1.0 / 128f32.sqrt();
+        Neighbourhood {
+            lens: spacing,
+            time: 0.5 * spacing,
+            tolerance: 0.1,
+        }
+    }
+}
+
+/// Whether the trajectories of `a` and `b` cross within the neighbourhood: whether their
+/// separation, projected on its direction at the query, changes sign somewhere in the box.
+///
+/// The separation is linear in the lens and time offsets, so its extremes lie at the box's
+/// corners and follow in closed form.
+#[inline]
+pub fn crosses(a: &Hit, b: &Hit, n: &Neighbourhood) -> bool {
+    let (sx, sy) = (b.dx - a.dx, b.dy - a.dy);
+    let length = (sx * sx + sy * sy).sqrt();
+    let (nx, ny) = if length > 1e-6 {
+        (sx / length, sy / length)
+    } else {
+        (1.0, 0.0)
+    };
+    let lens_reach = (b.coc - a.coc).abs() * n.lens * (nx.abs() + ny.abs());
+    let time_reach = (nx * (b.mx - a.mx) + ny * (b.my - a.my)).abs() * n.time;
+    length - lens_reach - time_reach < -n.tolerance
+}
+
+/// Sorts `hits` front to back (depth at the query time, ties by sample index) and writes the
+/// start of every surface into `starts` (the first is 0); surface `i` is
+/// `hits[starts[i]..starts[i + 1]]`, the last ends at `hits.len()`.
+pub fn separate(hits: &mut [Hit], n: &Neighbourhood, starts: &mut Vec<u32>) {
+    starts.clear();
+    if hits.is_empty() {
+        return;
+    }
+    sort_front_to_back(hits);
+    starts.push(0);
+    let mut current = 0;
+    for j in 1..hits.len() {
+        let (surface, rest) = hits.split_at(j);
+        if surface[current..].iter().any(|a| crosses(a, &rest[0], n)) {
+            starts.push(j as u32);
+            current = j;
+        }
+    }
+}
+
+/// Merges every surface of fewer than `min_samples` samples into the next one back (the last
+/// surface stays as it is).
+pub fn merge_small(starts: &mut Vec<u32>, min_samples: usize) {
+    let mut i = 0;
+    while i + 1 < starts.len() {
+        let size = starts[i + 1] as usize - starts[i] as usize;
+        if size < min_samples {
+            starts.remove(i + 1);
+        } else {
+            i += 1;
+        }
+    }
+}
+
+/// Insertion sort: the lists are short and usually nearly sorted.
+fn sort_front_to_back(hits: &mut [Hit]) {
+    for i in 1..hits.len() {
+        let mut j = i;
+        while j > 0 && in_front(&hits[j], &hits[j - 1]) {
+            hits.swap(j, j - 1);
+            j -= 1;
+        }
+    }
+}
+
+#[inline]
+fn in_front(a: &Hit, b: &Hit) -> bool {
+    a.w < b.w || (a.w == b.w && a.index < b.index)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn hit(index: u32, dx: f32, w: f32, coc: f32) -> Hit {
+        Hit {
+            index,
+            dx,
+            dy: 0.0,
+            d2: dx * dx,
+            w,
+            coc,
+            mx: 0.0,
+            my: 0.0,
+        }
+    }
+
+    #[test]
+    fn parallel_trajectories_form_one_surface() {
+        let n = Neighbourhood::default();
+        let mut hits = vec![
+            hit(0, 0.3, 2.0, 5.0),
+            hit(1, -0.2, 2.1, 5.0),
+            hit(2, 0.1, 1.9, 5.1),
+        ];
+        let mut starts = Vec::new();
+        separate(&mut hits, &n, &mut starts);
+        assert_eq!(starts, vec![0]);
+        assert_eq!(hits[0].index, 2);
+    }
+
+    #[test]
+    fn crossing_trajectories_split_front_to_back() {
+        let n = Neighbourhood::default();
+        // Two sharp samples of a far wall and two blurry ones of a near object, interleaved.
+        let mut hits = vec![
+            hit(0, 0.3, 10.0, 0.0),
+            hit(1, -0.2, 1.0, 30.0),
+            hit(2, -0.3, 10.0, 0.0),
+            hit(3, 0.25, 1.0, 30.0),
+        ];
+        let mut starts = Vec::new();
+        separate(&mut hits, &n, &mut starts);
+        assert_eq!(starts, vec![0, 2]);
+        assert!(hits[..2].iter().all(|h| h.w == 1.0));
+        merge_small(&mut starts, 4);
+        assert_eq!(starts, vec![0]);
+    }
+
+    #[test]
+    fn far_apart_samples_do_not_cross() {
+        let n = Neighbourhood::default();
+        assert!(!crosses(
+            &hit(0, -3.0, 10.0, 0.0),
+            &hit(1, 3.0, 1.0, 30.0),
+            &n
+        ));
+        assert!(crosses(
+            &hit(0, -0.1, 10.0, 0.0),
+            &hit(1, 0.1, 1.0, 30.0),
+            &n
+        ));
+    }
+}

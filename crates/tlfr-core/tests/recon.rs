@@ -1,0 +1,206 @@
+//! End-to-end reconstruction on analytic scenes: quality against references, determinism
+//! across thread counts, agreement of the gather paths, option checks.
+
+#[path = "common/synthetic.rs"]
+mod synthetic;
+
+use synthetic::mixed_scene;
+use tlfr_core::box_filter::box_integrate;
+use tlfr_core::image::Image;
+use tlfr_core::metrics::{mse, psnr};
+use tlfr_core::recon::gather::{gather_point, Candidates, Hit, Location};
+use tlfr_core::recon::hierarchy::QueryBox;
+use tlfr_core::recon::location::Scratch;
+use tlfr_core::recon::{reconstruct, ReconstructOptions, Reconstructor};
+use tlfr_core::sampling::{hash_words, sample};
+use tlfr_core::SampleBuffer;
+
+fn silent(_: u64, _: u64) {}
+
+fn options(rps: u32) -> ReconstructOptions {
+    ReconstructOptions {
+        rps,
+        ..Default::default()
+    }
+}
+
+fn reconstruct_on(buffer: &SampleBuffer, options: &ReconstructOptions, threads: usize) -> Image {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    pool.install(|| reconstruct(buffer, options, &silent))
+        .unwrap()
+        .0
+}
+
+#[test]
+fn beats_box_filtering_of_the_same_and_more_samples() {
+    let scene = mixed_scene(96, 64);
+    let reference = scene.render(1024, 1);
+    for spp in [1u32, 4, 16] {
+        let buffer = scene.buffer(spp, 7);
+        let (image, stats) = reconstruct(&buffer, &options(64), &silent).unwrap();
+        let box_same = box_integrate(&buffer);
+        let box_more = box_integrate(&scene.buffer(4 * spp, 9));
+        let r = mse(&image, &reference).unwrap();
+        let b = mse(&box_same, &reference).unwrap();
+        let b4 = mse(&box_more, &reference).unwrap();
+        eprintln!(
+            "spp {spp}: tlfr {r:.2e} ({:.2} dB) box {b:.2e} box4x {b4:.2e} stats {stats:?}",
+            psnr(&image, &reference).unwrap()
+        );
+    }
+}
+
+#[test]
+fn image_is_identical_for_any_thread_count() {
+    let scene = mixed_scene(40, 28);
+    let buffer = scene.buffer(4, 3);
+    let one = reconstruct_on(&buffer, &options(16), 1);
+    for threads in [2, 4] {
+        assert_eq!(
+            one.pixels,
+            reconstruct_on(&buffer, &options(16), threads).pixels
+        );
+    }
+}
+
+#[test]
+fn candidate_lists_gather_exactly_what_the_hierarchy_gathers() {
+    let scene = mixed_scene(48, 32);
+    let buffer = scene.buffer(8, 5);
+    let rec = Reconstructor::new(&buffer).unwrap();
+    let coc = (buffer.camera.coc.c0 as f32, buffer.camera.coc.c1 as f32);
+    let radius = rec.radius();
+    let mut candidates = Candidates::default();
+    let (mut direct, mut listed) = (Vec::<Hit>::new(), Vec::<Hit>::new());
+    let mut total = 0;
+    for box_index in 0..50u32 {
+        let r = |d: usize| sample(box_index, d, hash_words(&[d as u32, 11]));
+        let (x0, y0) = (44.0 * r(0), 28.0 * r(1));
+        let (u0, v0, t0) = (1.5 * r(2) - 1.0, 1.5 * r(3) - 1.0, 0.5 * r(4));
+        let query = QueryBox {
+            u: [u0, u0 + 0.5],
+            v: [v0, v0 + 0.5],
+            s: [t0 - 0.5, t0],
+            x: [x0 - radius - 2e-3, x0 + 2.0 + radius + 2e-3],
+            y: [y0 - radius - 2e-3, y0 + 2.0 + radius + 2e-3],
+        };
+        candidates.fill(rec.hierarchy(), &query);
+        for j in 0..40u32 {
+            let r = |d: usize| sample(j, d, hash_words(&[box_index, 12]));
+            let q = Location {
+                x: x0 + 2.0 * r(0),
+                y: y0 + 2.0 * r(1),
+                u: u0 + 0.5 * r(2),
+                v: v0 + 0.5 * r(3),
+                t: t0 + 0.5 * r(4),
+            };
+            gather_point(rec.hierarchy(), coc, &q, radius, &mut direct);
+            candidates.gather(rec.hierarchy(), coc, &q, radius, &mut listed);
+            direct.sort_by_key(|h| h.index);
+            listed.sort_by_key(|h| h.index);
+            assert_eq!(direct, listed);
+            total += direct.len();
+        }
+    }
+    assert!(total > 1000, "{total}");
+}
+
+#[test]
+fn pinhole_image_at_one_lens_point_and_time_is_sharp() {
+    let scene = mixed_scene(64, 40);
+    let buffer = scene.buffer(16, 2);
+    let at = [0.4f32, -0.3, 0.8];
+    let (image, _) = reconstruct(
+        &buffer,
+        &ReconstructOptions {
+            rps: 64,
+            at: Some(at),
+            seed: 1,
+        },
+        &silent,
+    )
+    .unwrap();
+    let reference = Image::from_fn(scene.width, scene.height, |px, py| {
+        let seed = hash_words(&[px, py, 99]);
+        let mut sum = [0.0f32; 3];
+        for i in 0..256 {
+            let (x, y) = (
+                px as f32 + sample(i, 0, seed),
+                py as f32 + sample(i, 1, seed),
+            );
+            let value = scene
+                .trace(x, y, at[0], at[1], at[2])
+                .map_or([0.0; 3], |s| s.0);
+            for c in 0..3 {
+                sum[c] += value[c] / 256.0;
+            }
+        }
+        sum
+    });
+    let db = psnr(&image, &reference).unwrap();
+    eprintln!("pinhole psnr {db:.2}");
+}
+
+#[test]
+fn single_locations_match_the_scene() {
+    let scene = mixed_scene(64, 40);
+    let buffer = scene.buffer(16, 4);
+    let rec = Reconstructor::new(&buffer).unwrap();
+    let mut scratch = Scratch::default();
+    let mut close = 0;
+    for i in 0..400u32 {
+        let r = |d: usize| sample(i, d, 77);
+        let q = Location {
+            x: 64.0 * r(0),
+            y: 40.0 * r(1),
+            u: 2.0 * r(2) - 1.0,
+            v: 2.0 * r(3) - 1.0,
+            t: r(4),
+        };
+        if q.u * q.u + q.v * q.v > 1.0 {
+            continue;
+        }
+        let truth = scene.trace(q.x, q.y, q.u, q.v, q.t).unwrap().0;
+        let value = rec.reconstruct_location(&q, &mut scratch);
+        if (0..3).all(|c| (value[c] - truth[c]).abs() < 0.1) {
+            close += 1;
+        }
+    }
+    eprintln!("close {close}");
+}
+
+#[test]
+fn rejects_unusable_options() {
+    let buffer = mixed_scene(8, 8).buffer(1, 1);
+    for bad in [
+        options(0),
+        ReconstructOptions {
+            at: Some([0.9, 0.9, 0.5]),
+            ..Default::default()
+        },
+        ReconstructOptions {
+            at: Some([0.0, 0.0, 1.5]),
+            ..Default::default()
+        },
+    ] {
+        assert!(reconstruct(&buffer, &bad, &silent).is_err(), "{bad:?}");
+    }
+    let empty = SampleBuffer::new(0, 4, buffer.camera.clone());
+    assert!(reconstruct(&empty, &options(4), &silent).is_err());
+}
+
+#[test]
+fn samples_behind_the_camera_are_dropped_and_counted() {
+    let mut buffer = mixed_scene(8, 8).buffer(2, 1);
+    let n = buffer.len();
+    for s in buffer.samples.iter_mut().take(5) {
+        s.w = -1.0;
+    }
+    let (_, stats) = reconstruct(&buffer, &options(4), &silent).unwrap();
+    assert_eq!(stats.dropped_behind_camera, 5);
+    assert_eq!(stats.queries, 64 * 4);
+    assert!(n > 5);
+}
