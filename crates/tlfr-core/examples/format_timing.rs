@@ -1,7 +1,8 @@
 //! Writes a large synthetic sample buffer or times reading one, for measuring the readers.
 //!
 //! `format_timing write PATH WIDTH HEIGHT SPP` writes a buffer in the format of PATH's
-//! extension; `format_timing read PATH` loads PATH and prints the time taken.
+//! extension; `format_timing read PATH` loads PATH and prints the time taken;
+//! `format_timing convert FROM TO` converts between formats.
 
 use std::path::Path;
 use std::time::Instant;
@@ -51,7 +52,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 buffer.channels.len()
             );
         }
-        _ => return Err("usage: format_timing write PATH WIDTH HEIGHT SPP | read PATH".into()),
+        [cmd, from, to] if cmd == "convert" => {
+            format::save(&format::load(Path::new(from))?, Path::new(to))?;
+        }
+        _ => {
+            let usage =
+                "usage: format_timing write PATH WIDTH HEIGHT SPP | read PATH | convert FROM TO";
+            return Err(usage.into());
+        }
     }
     Ok(())
 }
