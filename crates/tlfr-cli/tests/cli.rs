@@ -1,6 +1,9 @@
 //! End-to-end tests of the `tlfr` binary: each test writes its own inputs, runs the real
 //! executable and checks its output files, stdout, stderr and exit status.
 
+#[path = "../../tlfr-core/tests/common/malformed_corpus.rs"]
+mod corpus;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -417,4 +420,30 @@ fn convert_rejects_unknown_extensions_before_writing() {
         "scene.csv",
     );
     assert!(!output.exists());
+}
+
+#[test]
+fn info_refuses_every_malformed_file_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = corpus::write_corpus(dir.path());
+    assert!(!cases.is_empty());
+    let mut failures = Vec::new();
+    for case in &cases {
+        let run = tlfr(&["info", path_str(&case.path)]);
+        let err = stderr(&run);
+        let clean = run.status.code() == Some(1)
+            && err.starts_with("error: ")
+            && !err.contains("panicked")
+            && err.contains(case.expected);
+        if !clean {
+            failures.push(format!(
+                "{}: status {:?}, stderr `{}` (expected `{}`)",
+                case.name,
+                run.status.code(),
+                err.trim_end(),
+                case.expected
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
