@@ -23,6 +23,10 @@ pub enum GeneratorDesc {
         position: Vec3,
         /// Heading about +y in degrees (0 faces +z).
         heading_deg: f32,
+        /// Body pitch about its local x axis in degrees, applied before the heading
+        /// (-90 points the body up, wings facing +z).
+        #[serde(default)]
+        pitch_deg: f32,
         /// Wingspan scale (body length).
         size: f32,
         /// Wing angle at t = 0 and t = 1, degrees.
@@ -86,12 +90,15 @@ pub fn generate(desc: &GeneratorDesc) -> Result<Vec<Part>, String> {
         GeneratorDesc::Butterfly {
             position,
             heading_deg,
+            pitch_deg,
             size,
             flap_degrees,
             wing_material,
             body_material,
         } => {
-            let place = placement(*position, *heading_deg, *size);
+            let pitch = pitch_deg.to_radians();
+            let turn = placement(*position, *heading_deg, *size);
+            let place = move |p: Vec3| turn(p.rotate(Vec3::new(1.0, 0.0, 0.0), pitch));
             let mut body = MeshData::default();
             body.cuboid(Vec3::new(-0.04, -0.04, -0.45), Vec3::new(0.04, 0.04, 0.4));
             body.transform(&place);
@@ -300,7 +307,7 @@ fn leaf_blade(base: Vec3, len: f32, facing: Vec3, turn: f32, tilt: f32, curl: f3
     let mut rows = Vec::new();
     for i in 0..=SEGMENTS {
         let s = i as f32 / SEGMENTS as f32;
-        let half = width * (PI * s).sin().powf(0.8);
+        let half = width * (PI * s).sin().max(0.0).powf(0.8);
         let centre = base + along * (s * len) + normal * (bend * s * s);
         let droop = normal * (0.15 * half);
         rows.push([
@@ -361,6 +368,7 @@ mod tests {
         let desc = GeneratorDesc::Butterfly {
             position: Vec3::new(0.0, 1.0, 0.0),
             heading_deg: 30.0,
+            pitch_deg: -60.0,
             size: 0.5,
             flap_degrees: [-20.0, 60.0],
             wing_material: "w".into(),
