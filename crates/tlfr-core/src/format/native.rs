@@ -73,10 +73,16 @@ const CORE_FIELDS: [(&str, u32); 10] = [
 /// Bytes of the core fields of a record.
 const CORE_BYTES: usize = 56;
 
-/// The whole JSON header.
-#[derive(Serialize, Deserialize)]
+/// The whole JSON header as read: sections of any kind.
+#[derive(Deserialize)]
 struct FileHeader {
     sections: Vec<serde_json::Value>,
+}
+
+/// The JSON header as written by this version: the camera samples only.
+#[derive(Serialize)]
+struct WrittenHeader<'a> {
+    sections: [&'a SamplesSection; 1],
 }
 
 /// Where a section's data lies; every section kind has these keys.
@@ -183,10 +189,8 @@ fn check_layout(
 /// Serialises the header with the single section, padded with spaces to `len` bytes when
 /// given, or to the next multiple of [`ALIGNMENT`] (counting the prefix) otherwise.
 fn header_bytes(section: &SamplesSection, len: Option<usize>) -> Result<Vec<u8>> {
-    let value = serde_json::to_value(section)
-        .map_err(|e| Error::Invalid(format!("cannot encode the .tlfr header: {e}")))?;
-    let header = FileHeader {
-        sections: vec![value],
+    let header = WrittenHeader {
+        sections: [section],
     };
     let mut bytes = serde_json::to_vec(&header)
         .map_err(|e| Error::Invalid(format!("cannot encode the .tlfr header: {e}")))?;

@@ -323,14 +323,11 @@ pub fn read(path: &Path) -> Result<SampleBuffer> {
         },
     );
     buffer.samples = decoded.samples;
-    let [z_over_w, alpha]: [Vec<f32>; 2] = decoded
-        .extras
-        .try_into()
-        .map_err(|_| Error::Invalid("v1.3 decoding lost its extra fields".into()))?;
-    for (name, values, default) in [
-        (channel_names::Z_OVER_W, z_over_w, DEFAULT_Z_OVER_W),
-        (channel_names::ALPHA, alpha, DEFAULT_ALPHA),
-    ] {
+    let defaults = [
+        (channel_names::Z_OVER_W, DEFAULT_Z_OVER_W),
+        (channel_names::ALPHA, DEFAULT_ALPHA),
+    ];
+    for ((name, default), values) in defaults.into_iter().zip(decoded.extras) {
         if !all_bits_equal(&values, default) {
             buffer.channels.push(Channel {
                 name: name.to_string(),
@@ -387,6 +384,7 @@ fn decode_record(r: &[u8]) -> Sample {
 /// Result of decoding a data file, before the buffer is assembled.
 type Decoded = records::Decoded;
 
+/// Maps and decodes a binary data file after checking its size against the header.
 fn read_binary(
     path: &Path,
     file: &File,
@@ -430,6 +428,7 @@ fn read_binary(
     Ok(records::decode(&data, &layout, header.width, header.height))
 }
 
+/// Parses a text data file after checking that it can hold the claimed samples.
 fn read_text(
     path: &Path,
     file: &File,

@@ -548,8 +548,8 @@ pub fn write_corpus(dir: &Path) -> Vec<MalformedCase> {
         (
             "native wrong record layout",
             "native_bad_layout",
-            "{\"components\":3,\"name\":\"radiance\"",
-            "{\"components\":4,\"name\":\"radiance\"",
+            "\"name\":\"radiance\",\"type\":\"f32\",\"components\":3",
+            "\"name\":\"radiance\",\"type\":\"f32\",\"components\":4",
             "unexpected record layout",
         ),
         (
