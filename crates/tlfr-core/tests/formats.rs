@@ -344,3 +344,35 @@ fn empty_native_buffer_round_trips() {
     format::save(&buffer, &path).unwrap();
     assert_eq!(format::load(&path).unwrap(), buffer);
 }
+
+#[test]
+fn multi_chunk_reads_are_exact_and_report_the_first_bad_sample_whatever_the_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    // More samples than one decoding chunk holds, so that chunks are combined.
+    let buffer = pixel_ordered(200, 110, 2, 18);
+    let native_path = dir.path().join("many.tlfr");
+    format::save(&buffer, &native_path).unwrap();
+    assert_eq!(bits(&format::load(&native_path).unwrap()), bits(&buffer));
+
+    let path = dir.path().join("many.bin");
+    format::save(&buffer, &path).unwrap();
+    let mut bytes = read_bytes(&path);
+    for (index, field) in [(43_000usize, 6usize), (36_000, 4)] {
+        bytes[index * 64 + field * 4..][..4].copy_from_slice(&2.0f32.to_le_bytes());
+    }
+    std::fs::write(&path, bytes).unwrap();
+    for threads in [1, 2, 3] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let err = pool
+            .install(|| format::load(&path))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("sample 36000: field `u` is 2"),
+            "{threads}: {err}"
+        );
+    }
+}
