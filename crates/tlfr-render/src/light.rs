@@ -76,8 +76,8 @@ mod tests {
     fn light_faces_its_normal_only() {
         let light = RectLight {
             corner: Vec3::new(-0.5, 2.0, -0.5),
-            edge_u: Vec3::new(0.0, 0.0, 1.0),
-            edge_v: Vec3::new(1.0, 0.0, 0.0),
+            edge_u: Vec3::new(1.0, 0.0, 0.0),
+            edge_v: Vec3::new(0.0, 0.0, 1.0),
             radiance: Vec3::splat(1.0),
         };
         assert!(light.normal().y < -0.99);
