@@ -18,19 +18,8 @@ pub fn box_integrate(buffer: &SampleBuffer) -> Image {
     if image.pixels.is_empty() {
         return image;
     }
-    let samples = &buffer.samples;
-    let rows = image.pixels.par_chunks_mut(width as usize);
-    if let Some(row_starts) = row_ranges_if_sorted(samples, width, height) {
-        rows.enumerate().for_each(|(y, row)| {
-            let range = row_starts[y]..row_starts[y + 1];
-            integrate_row(row, samples[range].iter(), width, height);
-        });
-    } else {
-        let (row_starts, order) = bucket_by_row(samples, width, height);
-        rows.enumerate().for_each(|(y, row)| {
-            let indices = &order[row_starts[y]..row_starts[y + 1]];
-            integrate_row(row, indices.iter().map(|&i| &samples[i]), width, height);
-        });
+    if !integrate_if_sorted(&mut image, &buffer.samples) {
+        integrate_bucketed(&mut image, &buffer.samples);
     }
     image
 }
@@ -51,22 +40,75 @@ fn pixel_key(s: &Sample, width: u32, height: u32) -> usize {
     })
 }
 
-/// For samples already stored pixel by pixel (the v1.3 order) with none outside the image:
-/// the start of each row's samples, plus the end. `None` otherwise.
-fn row_ranges_if_sorted(samples: &[Sample], width: u32, height: u32) -> Option<Vec<usize>> {
-    let keys_sorted = samples
-        .par_windows(2)
-        .all(|pair| pixel_key(&pair[0], width, height) <= pixel_key(&pair[1], width, height));
-    let last_inside = samples
-        .last()
-        .is_none_or(|s| pixel_key(s, width, height) != usize::MAX);
-    if !(keys_sorted && last_inside) {
-        return None;
-    }
-    let starts = (0..=height as usize)
+/// Fast path for samples stored row by row and pixel by pixel (the v1.3 order), with none
+/// outside the image: each row's samples are one contiguous run, found by binary search and
+/// checked while integrating, so the samples are read once. Returns `false` when the storage
+/// is not in that order; `image` then holds partial results and must be recomputed.
+fn integrate_if_sorted(image: &mut Image, samples: &[Sample]) -> bool {
+    let (width, height) = (image.width, image.height);
+    let row_starts: Vec<usize> = (0..=height as usize)
         .map(|y| samples.partition_point(|s| pixel_key(s, width, height) < y * width as usize))
         .collect();
-    Some(starts)
+    let contiguous = row_starts.windows(2).all(|w| w[0] <= w[1]);
+    if !contiguous || row_starts[height as usize] != samples.len() {
+        return false;
+    }
+    image
+        .pixels
+        .par_chunks_mut(width as usize)
+        .enumerate()
+        .all(|(y, row)| {
+            let run = &samples[row_starts[y]..row_starts[y + 1]];
+            integrate_sorted_row(row, run, y as u32, height)
+        })
+}
+
+/// Integrates the samples of row `y`, which must all lie in that row with non-decreasing
+/// columns; returns `false` at the first that does not. Pixels without samples are left as
+/// they are (black).
+fn integrate_sorted_row(row: &mut [[f32; 3]], run: &[Sample], y: u32, height: u32) -> bool {
+    let width = row.len() as u32;
+    // The pixel being summed: its column and its running sum.
+    let mut current: Option<(u32, ([f64; 3], u32))> = None;
+    for s in run {
+        let in_row = pixel_of(s.x, s.y, width, height).filter(|&(_, py)| py == y);
+        let Some((px, _)) = in_row else {
+            return false;
+        };
+        match &mut current {
+            Some((column, cell)) if *column == px => add_radiance(cell, s.radiance),
+            Some((column, _)) if *column > px => return false,
+            _ => {
+                store_mean(row, current);
+                let mut cell = ([0.0; 3], 0);
+                add_radiance(&mut cell, s.radiance);
+                current = Some((px, cell));
+            }
+        }
+    }
+    store_mean(row, current);
+    true
+}
+
+fn store_mean(row: &mut [[f32; 3]], pixel: Option<(u32, ([f64; 3], u32))>) {
+    if let Some((column, (sum, count))) = pixel {
+        row[column as usize] = mean(&sum, count);
+    }
+}
+
+/// General path: buckets sample indices by row, then integrates rows in parallel, each
+/// pixel's samples in storage order.
+fn integrate_bucketed(image: &mut Image, samples: &[Sample]) {
+    let (width, height) = (image.width, image.height);
+    let (row_starts, order) = bucket_by_row(samples, width, height);
+    image
+        .pixels
+        .par_chunks_mut(width as usize)
+        .enumerate()
+        .for_each(|(y, row)| {
+            let indices = &order[row_starts[y]..row_starts[y + 1]];
+            integrate_row(row, indices.iter().map(|&i| &samples[i]), width, height);
+        });
 }
 
 /// Counting sort of sample indices by row, keeping storage order within each row: returns
@@ -216,17 +258,39 @@ mod tests {
         assert_eq!(pixel_of(f32::NAN, 0.0, 2, 2), None);
     }
 
-    #[test]
-    fn bucketing_keeps_storage_order_within_rows() {
-        let at = |x: f32, y: f32| Sample {
+    fn at(x: f32, y: f32) -> Sample {
+        Sample {
             x,
             y,
+            radiance: [x; 3],
             ..Default::default()
-        };
+        }
+    }
+
+    #[test]
+    fn fast_path_takes_only_pixel_ordered_storage() {
+        let sorted = [at(0.5, 0.5), at(0.75, 0.1), at(1.5, 0.5), at(1.25, 1.9)];
+        let mut image = Image::new(2, 2);
+        assert!(integrate_if_sorted(&mut image, &sorted));
+        assert_eq!(image.get(0, 0), [0.625; 3]);
+        assert_eq!(image.get(1, 1), [1.25; 3]);
+        assert_eq!(image.get(0, 1), [0.0; 3]);
+        let unordered: [&[Sample]; 4] = [
+            &[at(1.5, 0.5), at(0.5, 0.5)],
+            &[at(0.5, 1.5), at(0.5, 0.5)],
+            &[at(0.5, 0.5), at(5.0, 0.5), at(1.5, 1.5)],
+            &[at(0.5, 0.5), at(-1.0, 0.5)],
+        ];
+        for samples in unordered {
+            assert!(!integrate_if_sorted(&mut Image::new(2, 2), samples));
+        }
+    }
+
+    #[test]
+    fn bucketing_keeps_storage_order_within_rows() {
         let samples = [at(1.5, 1.5), at(0.5, 0.5), at(9.0, 0.0), at(0.5, 1.5)];
         let (starts, order) = bucket_by_row(&samples, 2, 2);
         assert_eq!(starts, [0, 1, 3]);
         assert_eq!(order, [1, 0, 3]);
-        assert_eq!(row_ranges_if_sorted(&samples, 2, 2), None);
     }
 }

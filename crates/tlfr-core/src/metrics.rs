@@ -249,9 +249,7 @@ mod tests {
     fn gaussian_weights_are_normalised_and_symmetric() {
         let w = gaussian_weights();
         assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-15);
-        for i in 0..w.len() {
-            assert_eq!(w[i], w[w.len() - 1 - i]);
-        }
+        assert!(w.iter().eq(w.iter().rev()));
         assert!(w[5] > w[4] && w[4] > w[0]);
     }
 

@@ -554,9 +554,9 @@ fn box_integrate_is_the_per_pixel_mean() {
             let got = image.get(px, py);
             match per_pixel_mean(&buffer, px, py) {
                 Some(mean) => {
-                    for c in 0..3 {
-                        let tolerance = 1e-6 * mean[c].abs().max(1e-3);
-                        assert!((got[c] as f64 - mean[c]).abs() < tolerance, "({px}, {py})");
+                    for (got, mean) in got.iter().zip(mean) {
+                        let tolerance = 1e-6 * mean.abs().max(1e-3);
+                        assert!((*got as f64 - mean).abs() < tolerance, "({px}, {py})");
                     }
                 }
                 None => {
