@@ -231,9 +231,11 @@ mod tests {
         assert_eq!(validate_sample(&valid(), 4, 4), None);
     }
 
+    type Mutation = fn(&mut Sample);
+
     #[test]
     fn each_rule_names_its_field() {
-        let cases: [(fn(&mut Sample), &str); 6] = [
+        let cases: [(Mutation, &str); 6] = [
             (|s| s.x = 4.0, "x"),
             (|s| s.y = -0.1, "y"),
             (|s| s.u = 1.5, "u"),
