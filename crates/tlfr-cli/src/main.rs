@@ -28,6 +28,8 @@ enum Command {
     Reconstruct(commands::reconstruct::Args),
     /// Compare an image with a reference: PSNR, relMSE and SSIM.
     Compare(commands::compare::Args),
+    /// Render a preset or scene file with the built-in ray tracer (samples or reference image).
+    Render(commands::render::Args),
 }
 
 impl Command {
@@ -37,6 +39,7 @@ impl Command {
             Command::Convert(args) => commands::convert::run(args),
             Command::Reconstruct(args) => commands::reconstruct::run(args),
             Command::Compare(args) => commands::compare::run(args),
+            Command::Render(args) => commands::render::run(args),
         }
     }
 }

@@ -1,0 +1,143 @@
+//! `tlfr render SCENE`: render a preset or scene file with the built-in ray tracer, to a
+//! sample buffer (`-o`, format by extension) or a box-filtered image (`--image`).
+
+use crate::progress::{should_draw, with_threads};
+use anyhow::{bail, Context};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use tlfr_core::format::{self, FormatKind};
+use tlfr_core::image::{self, WriteOptions};
+use tlfr_render::{
+    load_scene, render_image, render_samples, render_to_native, RenderOptions, Scene,
+};
+
+/// Arguments of `tlfr render`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Preset name (butterflies, chairs, foliage, shadows, excavator) or scene JSON file.
+    pub scene: String,
+    /// Samples per pixel.
+    #[arg(long)]
+    pub spp: u32,
+    /// Image width in pixels.
+    #[arg(long, default_value_t = 320)]
+    pub width: u32,
+    /// Image height in pixels.
+    #[arg(long, default_value_t = 180)]
+    pub height: u32,
+    /// Seed of the sampling patterns.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u32,
+    /// Sample buffer to write (.tlfr, .bin or .txt); .tlfr is streamed to disk.
+    #[arg(
+        short,
+        long,
+        conflicts_with = "image",
+        required_unless_present = "image"
+    )]
+    pub output: Option<PathBuf>,
+    /// Box-filtered image to write instead (.exr, .pfm or .png), in constant memory.
+    #[arg(long)]
+    pub image: Option<PathBuf>,
+    /// Also store albedo, normal, direct and indirect channels (.tlfr only).
+    #[arg(long)]
+    pub extra_channels: bool,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print neither progress nor statistics.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Renders the scene as asked and reports the sample rate.
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    let options = RenderOptions {
+        width: args.width,
+        height: args.height,
+        spp: args.spp,
+        seed: args.seed,
+        extra_channels: args.extra_channels,
+    };
+    // Check output names before the (possibly long) render.
+    let target = match (&args.output, &args.image) {
+        (Some(out), None) => Target::Samples(FormatKind::from_path(out)?, out.clone()),
+        (None, Some(img)) => Target::Image(check_image_name(img)?),
+        _ => bail!("give exactly one of -o/--output and --image"),
+    };
+    if args.extra_channels && !matches!(target, Target::Samples(FormatKind::Native, _)) {
+        bail!("--extra-channels needs a .tlfr output (v1.3 and images have no channels)");
+    }
+    let scene =
+        load_scene(&args.scene).with_context(|| format!("cannot load scene `{}`", args.scene))?;
+    let total = options.width as u64 * options.height as u64 * options.spp as u64;
+    let bar = progress_bar(total, args.quiet);
+    let start = Instant::now();
+    let tick = |n: u64| bar.inc(n);
+    with_threads(args.threads, || render(&scene, &options, &target, &tick))??;
+    bar.finish_and_clear();
+    let seconds = start.elapsed().as_secs_f64();
+    if !args.quiet {
+        eprintln!(
+            "{}: {total} samples in {seconds:.2} s, {:.3} M samples/s",
+            args.scene,
+            total as f64 / seconds.max(1e-9) / 1e6
+        );
+    }
+    Ok(())
+}
+
+enum Target {
+    Samples(FormatKind, PathBuf),
+    Image(PathBuf),
+}
+
+fn check_image_name(path: &Path) -> anyhow::Result<PathBuf> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("exr" | "pfm" | "png") => Ok(path.to_path_buf()),
+        _ => bail!(
+            "{}: unknown image extension (expected .exr, .pfm or .png)",
+            path.display()
+        ),
+    }
+}
+
+fn render(
+    scene: &Scene,
+    options: &RenderOptions,
+    target: &Target,
+    tick: &(dyn Fn(u64) + Sync),
+) -> anyhow::Result<()> {
+    match target {
+        Target::Samples(FormatKind::Native, path) => render_to_native(scene, options, path, tick)?,
+        Target::Samples(_, path) => {
+            let buffer = render_samples(scene, options, tick)?;
+            format::save(&buffer, path)?;
+        }
+        Target::Image(path) => {
+            let img = render_image(scene, options, tick)?;
+            image::write(&img, path, &WriteOptions::default())?;
+        }
+    }
+    Ok(())
+}
+
+fn progress_bar(total: u64, quiet: bool) -> ProgressBar {
+    let target = if should_draw(quiet) {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    };
+    let bar = ProgressBar::with_draw_target(Some(total), target);
+    let style = ProgressStyle::with_template(
+        "{bar:40} {percent:>3}% {human_pos}/{human_len} samples, {per_sec} [{elapsed} / {eta}]",
+    )
+    .unwrap_or_else(|_| ProgressStyle::default_bar());
+    bar.set_style(style);
+    bar
+}
