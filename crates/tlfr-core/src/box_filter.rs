@@ -96,43 +96,67 @@ fn store_mean(row: &mut [[f32; 3]], pixel: Option<(u32, ([f64; 3], u32))>) {
     }
 }
 
-/// General path: buckets sample indices by row, then integrates rows in parallel, each
-/// pixel's samples in storage order.
+/// Samples per bucketing chunk: fixed (not derived from the thread count) so that results
+/// are the same on any machine, and small enough for 16-bit indices.
+const BUCKET_CHUNK: usize = 1 << 16;
+
+/// General path: each fixed-size chunk of the samples is bucketed by row in parallel; each
+/// row then visits its buckets chunk by chunk, so every pixel still adds its samples in
+/// storage order.
 fn integrate_bucketed(image: &mut Image, samples: &[Sample]) {
     let (width, height) = (image.width, image.height);
-    let (row_starts, order) = bucket_by_row(samples, width, height);
+    let buckets: Vec<RowBuckets> = samples
+        .par_chunks(BUCKET_CHUNK)
+        .map(|chunk| RowBuckets::new(chunk, width, height))
+        .collect();
     image
         .pixels
         .par_chunks_mut(width as usize)
         .enumerate()
         .for_each(|(y, row)| {
-            let indices = &order[row_starts[y]..row_starts[y + 1]];
-            integrate_row(row, indices.iter().map(|&i| &samples[i]), width, height);
+            let in_row = samples
+                .chunks(BUCKET_CHUNK)
+                .zip(&buckets)
+                .flat_map(|(chunk, b)| b.row(y).iter().map(|&i| &chunk[i as usize]));
+            integrate_row(row, in_row, width, height);
         });
 }
 
-/// Counting sort of sample indices by row, keeping storage order within each row: returns
-/// the start of each row in `order` (plus the end) and `order` itself.
-fn bucket_by_row(samples: &[Sample], width: u32, height: u32) -> (Vec<usize>, Vec<usize>) {
-    let row_of = |s: &Sample| pixel_of(s.x, s.y, width, height).map(|(_, py)| py as usize);
-    let mut starts = vec![0usize; height as usize + 1];
-    for row in samples.iter().filter_map(row_of) {
-        starts[row + 1] += 1;
+/// The indices of one chunk's samples sorted by row (a counting sort, stable, so storage
+/// order is kept within each row); samples outside the image are left out.
+#[derive(Debug, PartialEq)]
+struct RowBuckets {
+    /// Start of each row in `order`, plus the end.
+    starts: Vec<u32>,
+    /// Indices into the chunk.
+    order: Vec<u16>,
+}
+
+impl RowBuckets {
+    fn new(chunk: &[Sample], width: u32, height: u32) -> RowBuckets {
+        debug_assert!(chunk.len() <= BUCKET_CHUNK);
+        let row_of = |s: &Sample| pixel_of(s.x, s.y, width, height).map(|(_, py)| py as usize);
+        let mut starts = vec![0u32; height as usize + 1];
+        for row in chunk.iter().filter_map(row_of) {
+            starts[row + 1] += 1;
+        }
+        for y in 0..height as usize {
+            starts[y + 1] += starts[y];
+        }
+        let mut next = starts.clone();
+        let mut order = vec![0u16; starts[height as usize] as usize];
+        for (i, s) in chunk.iter().enumerate() {
+            if let Some(row) = row_of(s) {
+                order[next[row] as usize] = i as u16;
+                next[row] += 1;
+            }
+        }
+        RowBuckets { starts, order }
     }
-    for y in 0..height as usize {
-        starts[y + 1] += starts[y];
+
+    fn row(&self, y: usize) -> &[u16] {
+        &self.order[self.starts[y] as usize..self.starts[y + 1] as usize]
     }
-    let mut next = starts.clone();
-    let mut order = vec![0usize; starts[height as usize]];
-    for (i, row) in samples
-        .iter()
-        .enumerate()
-        .filter_map(|(i, s)| Some((i, row_of(s)?)))
-    {
-        order[next[row]] = i;
-        next[row] += 1;
-    }
-    (starts, order)
 }
 
 /// Box-integrates the samples of one row (given in storage order) into `row`.
@@ -289,8 +313,9 @@ mod tests {
     #[test]
     fn bucketing_keeps_storage_order_within_rows() {
         let samples = [at(1.5, 1.5), at(0.5, 0.5), at(9.0, 0.0), at(0.5, 1.5)];
-        let (starts, order) = bucket_by_row(&samples, 2, 2);
-        assert_eq!(starts, [0, 1, 3]);
-        assert_eq!(order, [1, 0, 3]);
+        let buckets = RowBuckets::new(&samples, 2, 2);
+        assert_eq!(buckets.starts, [0, 1, 3]);
+        assert_eq!(buckets.order, [1, 0, 3]);
+        assert_eq!(buckets.row(1), [0, 3]);
     }
 }

@@ -571,11 +571,16 @@ fn box_integrate_is_the_per_pixel_mean() {
 
 #[test]
 fn box_integrate_handles_sorted_and_scattered_storage_alike() {
-    let scattered = scattered_buffer(13, 7, 1000);
+    let scattered = scattered_buffer(40, 30, 150_000);
     let sorted = sorted_by_pixel(&scattered);
     assert_ne!(scattered.samples, sorted.samples);
-    // A stable sort keeps each pixel's samples in the same relative order.
-    assert_bit_exact(&box_integrate(&scattered), &box_integrate(&sorted));
+    // More samples than one bucketing chunk (65536). A stable sort keeps each pixel's
+    // samples in the same relative order.
+    let image = box_integrate(&scattered);
+    assert_bit_exact(&image, &box_integrate(&sorted));
+    let mut streamed = BoxAccumulator::new(40, 30);
+    scattered.samples.iter().for_each(|s| streamed.add(s));
+    assert_bit_exact(&image, &streamed.into_image());
 }
 
 #[test]
@@ -605,8 +610,8 @@ fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
 #[test]
 fn results_do_not_depend_on_the_thread_count() {
     for buffer in [
-        scattered_buffer(64, 48, 20_000),
-        sorted_by_pixel(&scattered_buffer(64, 48, 20_000)),
+        scattered_buffer(64, 48, 150_000),
+        sorted_by_pixel(&scattered_buffer(64, 48, 150_000)),
     ] {
         let one = on_threads(1, || box_integrate(&buffer));
         let four = on_threads(4, || box_integrate(&buffer));
