@@ -208,18 +208,22 @@ fn decode_pfm(path: &Path, bytes: &[u8]) -> Result<Image> {
             f32::from_be_bytes(raw)
         }
     };
-    let floats: Vec<f32> = data.chunks_exact(4).map(decode).collect();
-    let row_values = header.width as usize * header.channels;
+    let width = header.width as usize;
+    let pixel_bytes = 4 * header.channels;
     let mut image = Image::new(header.width, header.height);
     // PFM stores the bottom row first.
-    for (file_row, values) in floats.chunks_exact(row_values).enumerate() {
+    for (file_row, bytes) in data.chunks_exact(width * pixel_bytes).enumerate() {
         let y = header.height as usize - 1 - file_row;
-        let row = &mut image.pixels[y * header.width as usize..][..header.width as usize];
-        for (pixel, value) in row.iter_mut().zip(values.chunks_exact(header.channels)) {
+        let row = &mut image.pixels[y * width..][..width];
+        for (pixel, bytes) in row.iter_mut().zip(bytes.chunks_exact(pixel_bytes)) {
             *pixel = if header.channels == 3 {
-                [value[0], value[1], value[2]]
+                [
+                    decode(&bytes[0..4]),
+                    decode(&bytes[4..8]),
+                    decode(&bytes[8..12]),
+                ]
             } else {
-                [value[0]; 3]
+                [decode(bytes); 3]
             };
         }
     }
