@@ -308,7 +308,7 @@ fn clip(text: &str) -> String {
 /// Decoded pixels never exceed this many per byte of file: lossless EXR compression
 /// (ZIP at best about 1000:1 on half-float data) cannot expand further.
 const EXR_MAX_PIXELS_PER_BYTE: u64 = 2048;
-/// Hard limit on the pixel count of an EXR image (16 GiB of RGB float32).
+/// Hard limit on the pixel count of an EXR image (12 GiB as RGB float32).
 const EXR_MAX_PIXELS: u64 = 1 << 30;
 
 fn write_exr(image: &Image, path: &Path) -> Result<()> {
