@@ -120,6 +120,17 @@ pub fn sample(index: u32, dim: usize, seed: u32) -> f32 {
     bits_to_unit(owen_scramble(bits, hash_words(&[seed, dim as u32])))
 }
 
+/// The coordinate `pixel + offset` for an offset in [0, 1), kept strictly inside the pixel.
+///
+/// In float32, `300 + 0.99999994` rounds to 301: such a sample would fall in the next pixel
+/// (or outside the image), so the sum is clamped to the largest float below `pixel + 1`.
+#[inline]
+pub fn pixel_coordinate(pixel: u32, offset: f32) -> f32 {
+    let end = (pixel + 1) as f32;
+    let largest_inside = f32::from_bits(end.to_bits() - 1);
+    (pixel as f32 + offset).min(largest_inside)
+}
+
 /// Maps a point of the unit square to the unit disk, preserving stratification
 /// (Shirley-Chiu concentric mapping).
 pub fn square_to_disk(a: f32, b: f32) -> (f32, f32) {
@@ -175,6 +186,15 @@ mod tests {
         let a: Vec<f32> = (0..8).map(|i| sample(i, 0, 1)).collect();
         let b: Vec<f32> = (0..8).map(|i| sample(i, 0, 2)).collect();
         assert_ne!(a, b);
+    }
+
+    #[test]
+    fn pixel_coordinates_stay_inside_their_pixel() {
+        for pixel in [0, 1, 300, 4095, 65_535] {
+            let x = pixel_coordinate(pixel, 0.999_999_94);
+            assert!(x < (pixel + 1) as f32 && x >= pixel as f32, "pixel {pixel}: {x}");
+            assert_eq!(pixel_coordinate(pixel, 0.0), pixel as f32);
+        }
     }
 
     #[test]

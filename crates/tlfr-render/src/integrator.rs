@@ -6,7 +6,7 @@
 use crate::camera::RenderCamera;
 use crate::math::{Ray, Vec3};
 use crate::scene::Scene;
-use tlfr_core::sampling::{hash_words, sample, square_to_disk};
+use tlfr_core::sampling::{hash_words, pixel_coordinate, sample, square_to_disk};
 use tlfr_core::Sample;
 
 /// Depth given to samples whose ray leaves the scene: far, but finite for every reader.
@@ -51,8 +51,8 @@ pub fn sample_point(px: u32, py: u32, index: u32, global_seed: u32) -> SamplePoi
     let d = |dim| sample(index, dim, seed);
     let (u, v) = square_to_disk(d(2), d(3));
     SamplePoint {
-        x: px as f32 + d(0),
-        y: py as f32 + d(1),
+        x: pixel_coordinate(px, d(0)),
+        y: pixel_coordinate(py, d(1)),
         u,
         v,
         t: d(4),
