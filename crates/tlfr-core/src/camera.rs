@@ -4,6 +4,7 @@
 //! the pixel-to-camera transform are kept when a renderer knows them, for refocusing and for
 //! recovering camera-space positions.
 
+use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 
 /// Coefficients of the signed circle of confusion `coc(w) = c0 / w + c1`, in pixels.
@@ -119,6 +120,126 @@ impl Default for Camera {
     }
 }
 
+/// A change of focus and aperture applied after rendering (see [`Camera::refocused`]).
+///
+/// Refocusing does not change the 4D set of rays the lens integrates over, so the same samples
+/// can be reconstructed with new circle-of-confusion coefficients.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Refocus {
+    /// Absolute thin-lens parameters; `None` keeps the current value. Needs [`Camera::thin_lens`].
+    ThinLens {
+        /// New distance to the plane in focus, in camera-space units.
+        focus_distance: Option<f64>,
+        /// New lens radius, in camera-space units (0 gives a pinhole).
+        aperture: Option<f64>,
+    },
+    /// Relative change, usable with circle-of-confusion coefficients alone.
+    Scale {
+        /// Factor applied to the focus distance.
+        focus_scale: f64,
+        /// Factor applied to the aperture (0 gives a pinhole).
+        aperture_scale: f64,
+    },
+}
+
+impl Camera {
+    /// This camera with a new focus and aperture, for a `width` x `height` image.
+    ///
+    /// With thin-lens parameters the coefficients are recomputed by [`ThinLens::coc`]. With
+    /// coefficients alone, `coc(w) = a (1/F - 1/w)` with `a = -C0` and `F = -C0 / C1`: the
+    /// aperture scales `a` and the focus sets `F`. Errors on absolute parameters without a thin
+    /// lens, non-positive or non-finite focus, negative apertures, and coefficients that
+    /// describe no positive focus distance.
+    pub fn refocused(&self, width: u32, height: u32, focus: Refocus) -> Result<Camera> {
+        let mut camera = self.clone();
+        match focus {
+            Refocus::ThinLens {
+                focus_distance,
+                aperture,
+            } => {
+                let Some(mut lens) = self.thin_lens else {
+                    return Err(Error::Invalid(
+                        "absolute focus distance or aperture needs the camera's thin-lens \
+                         parameters, which this buffer lacks; use a focus or aperture scale"
+                            .into(),
+                    ));
+                };
+                if let Some(distance) = focus_distance {
+                    lens.focus_distance = check_positive("focus distance", distance)?;
+                }
+                if let Some(radius) = aperture {
+                    lens.lens_radius = check_non_negative("aperture", radius)?;
+                }
+                camera.coc = if lens.lens_radius == 0.0 {
+                    CocCoefficients::default()
+                } else {
+                    lens.coc(width, height)
+                };
+                camera.thin_lens = Some(lens);
+            }
+            Refocus::Scale {
+                focus_scale,
+                aperture_scale,
+            } => {
+                check_positive("focus scale", focus_scale)?;
+                check_non_negative("aperture scale", aperture_scale)?;
+                camera.coc = self.coc.rescaled(focus_scale, aperture_scale)?;
+                if let Some(lens) = &mut camera.thin_lens {
+                    lens.focus_distance *= focus_scale;
+                    lens.lens_radius *= aperture_scale;
+                }
+            }
+        }
+        Ok(camera)
+    }
+}
+
+impl CocCoefficients {
+    /// The coefficients with the focus distance scaled by `focus_scale` and the aperture by
+    /// `aperture_scale` (`a = -C0` scales, `F = -C0 / C1` is multiplied).
+    fn rescaled(&self, focus_scale: f64, aperture_scale: f64) -> Result<CocCoefficients> {
+        let a = -self.c0 * aperture_scale;
+        if a == 0.0 {
+            return Ok(CocCoefficients::default());
+        }
+        if self.c1 == 0.0 {
+            // In focus at infinity, which no scale moves.
+            return Ok(CocCoefficients { c0: -a, c1: 0.0 });
+        }
+        let focus = -self.c0 / self.c1;
+        if !(focus > 0.0) {
+            return Err(Error::Invalid(format!(
+                "circle-of-confusion coefficients ({}, {}) describe no positive focus distance",
+                self.c0, self.c1
+            )));
+        }
+        Ok(CocCoefficients {
+            c0: -a,
+            c1: a / (focus * focus_scale),
+        })
+    }
+}
+
+fn check_positive(what: &str, value: f64) -> Result<f64> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(Error::Invalid(format!(
+            "{what} must be positive and finite, got {value}"
+        )))
+    }
+}
+
+fn check_non_negative(what: &str, value: f64) -> Result<f64> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(value)
+    } else {
+        Err(Error::Invalid(format!(
+            "{what} must be non-negative and finite, got {value}"
+        )))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -136,5 +257,110 @@ mod tests {
         let expected_c1 = 0.1 * lens.pixels_per_unit(320, 180) / 5.0;
         assert!((coc.c1 - expected_c1).abs() < 1e-9);
         assert_eq!(coc.focus_distance(), Some(5.0));
+    }
+
+    fn lens_camera() -> Camera {
+        let lens = ThinLens {
+            fov_y: 0.7,
+            focus_distance: 5.0,
+            lens_radius: 0.1,
+        };
+        Camera {
+            coc: lens.coc(320, 180),
+            thin_lens: Some(lens),
+            ..Camera::default()
+        }
+    }
+
+    fn close(a: CocCoefficients, b: CocCoefficients) -> bool {
+        (a.c0 - b.c0).abs() < 1e-9 * b.c0.abs().max(1.0) && (a.c1 - b.c1).abs() < 1e-9
+    }
+
+    #[test]
+    fn thin_lens_refocus_recomputes_coefficients() {
+        let cam = lens_camera();
+        let refocus = Refocus::ThinLens {
+            focus_distance: Some(8.0),
+            aperture: Some(0.2),
+        };
+        let out = cam.refocused(320, 180, refocus).unwrap();
+        let lens = out.thin_lens.unwrap();
+        assert_eq!((lens.focus_distance, lens.lens_radius), (8.0, 0.2));
+        assert!(close(out.coc, lens.coc(320, 180)));
+        assert!((out.coc.focus_distance().unwrap() - 8.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn scaling_matches_thin_lens_and_works_without_it() {
+        let cam = lens_camera();
+        let by_lens = cam
+            .refocused(
+                320,
+                180,
+                Refocus::ThinLens {
+                    focus_distance: Some(7.5),
+                    aperture: Some(0.05),
+                },
+            )
+            .unwrap();
+        let mut bare = cam.clone();
+        bare.thin_lens = None;
+        let scale = Refocus::Scale {
+            focus_scale: 1.5,
+            aperture_scale: 0.5,
+        };
+        let by_scale = bare.refocused(320, 180, scale).unwrap();
+        assert!(close(by_scale.coc, by_lens.coc));
+        let with_lens = cam.refocused(320, 180, scale).unwrap();
+        assert!((with_lens.thin_lens.unwrap().focus_distance - 7.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn zero_aperture_gives_a_pinhole() {
+        let cam = lens_camera();
+        let scale = Refocus::Scale {
+            focus_scale: 1.0,
+            aperture_scale: 0.0,
+        };
+        assert!(cam.refocused(320, 180, scale).unwrap().coc.is_pinhole());
+        let lens = Refocus::ThinLens {
+            focus_distance: None,
+            aperture: Some(0.0),
+        };
+        assert!(cam.refocused(320, 180, lens).unwrap().coc.is_pinhole());
+    }
+
+    #[test]
+    fn refocus_rejects_unusable_requests() {
+        let cam = lens_camera();
+        let bad_focus = Refocus::ThinLens {
+            focus_distance: Some(0.0),
+            aperture: None,
+        };
+        assert!(cam.refocused(320, 180, bad_focus).is_err());
+        let bad_scale = Refocus::Scale {
+            focus_scale: -1.0,
+            aperture_scale: 1.0,
+        };
+        assert!(cam.refocused(320, 180, bad_scale).is_err());
+        let bad_aperture = Refocus::Scale {
+            focus_scale: 1.0,
+            aperture_scale: f64::NAN,
+        };
+        assert!(cam.refocused(320, 180, bad_aperture).is_err());
+        let mut bare = cam.clone();
+        bare.thin_lens = None;
+        let absolute = Refocus::ThinLens {
+            focus_distance: Some(3.0),
+            aperture: None,
+        };
+        let message = bare.refocused(320, 180, absolute).unwrap_err().to_string();
+        assert!(message.contains("thin-lens"), "{message}");
+        bare.coc = CocCoefficients { c0: 1.0, c1: 1.0 };
+        let scale = Refocus::Scale {
+            focus_scale: 2.0,
+            aperture_scale: 1.0,
+        };
+        assert!(bare.refocused(320, 180, scale).is_err());
     }
 }

@@ -13,7 +13,7 @@ pub mod recon;
 pub mod sample;
 pub mod sampling;
 
-pub use camera::{Camera, CocCoefficients, MotionModel, ThinLens};
+pub use camera::{Camera, CocCoefficients, MotionModel, Refocus, ThinLens};
 pub use error::{Error, Result};
 pub use image::Image;
 pub use sample::{Channel, Sample, SampleBuffer};
