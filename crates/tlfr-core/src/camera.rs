@@ -207,7 +207,7 @@ impl CocCoefficients {
             return Ok(CocCoefficients { c0: -a, c1: 0.0 });
         }
         let focus = -self.c0 / self.c1;
-        if !(focus > 0.0) {
+        if focus.is_nan() || focus <= 0.0 {
             return Err(Error::Invalid(format!(
                 "circle-of-confusion coefficients ({}, {}) describe no positive focus distance",
                 self.c0, self.c1
