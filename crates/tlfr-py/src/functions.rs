@@ -1,0 +1,292 @@
+//! Module-level functions: loading, reconstruction with refocusing, rendering, metrics.
+
+use crate::arrays::{image_to_numpy, numpy_to_image};
+use crate::buffer::PySampleBuffer;
+use crate::errors::{core_error, render_error};
+use numpy::PyArray3;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::borrow::Cow;
+use std::path::PathBuf;
+use tlfr_core::image::Image;
+use tlfr_core::recon::{ReconstructOptions, ReconstructStats};
+use tlfr_core::{CocCoefficients, SampleBuffer};
+use tlfr_render::RenderOptions;
+
+/// Adds the functions to the extension module.
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(load, m)?)?;
+    m.add_function(wrap_pyfunction!(reconstruct, m)?)?;
+    m.add_function(wrap_pyfunction!(render, m)?)?;
+    m.add_function(wrap_pyfunction!(render_reference, m)?)?;
+    m.add_function(wrap_pyfunction!(preset_names, m)?)?;
+    m.add_function(wrap_pyfunction!(psnr, m)?)?;
+    m.add_function(wrap_pyfunction!(relmse, m)?)?;
+    m.add_function(wrap_pyfunction!(ssim, m)?)?;
+    Ok(())
+}
+
+/// Reads and validates a sample buffer (`.bin`, `.txt` v1.3 or `.tlfr`).
+#[pyfunction]
+fn load(py: Python<'_>, path: PathBuf) -> PyResult<PySampleBuffer> {
+    let inner = py
+        .detach(|| tlfr_core::format::load(&path))
+        .map_err(core_error)?;
+    Ok(PySampleBuffer { inner })
+}
+
+/// Runs `work` on a rayon pool of `threads` threads, or on the global pool.
+fn on_pool<T: Send>(threads: Option<usize>, work: impl FnOnce() -> T + Send) -> PyResult<T> {
+    match threads {
+        None => Ok(work()),
+        Some(0) => Err(PyValueError::new_err("threads must be at least 1")),
+        Some(n) => {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| PyRuntimeError::new_err(format!("thread pool: {e}")))?;
+            Ok(pool.install(work))
+        }
+    }
+}
+
+/// The circle-of-confusion coefficients after refocusing to `focus_distance` and/or changing
+/// the lens radius to `aperture`.
+///
+/// `coc(w) = a (1/F - 1/w)` with `a = -C0` and `F = -C0/C1`: a new focus distance sets `F`, a
+/// new lens radius scales `a` by `new/old` (which needs the thin-lens parameters).
+pub fn refocused(
+    buffer: &SampleBuffer,
+    focus_distance: Option<f64>,
+    aperture: Option<f64>,
+) -> PyResult<CocCoefficients> {
+    let coc = buffer.camera.coc;
+    let mut a = -coc.c0;
+    let mut focus = coc.focus_distance();
+    if let Some(radius) = aperture {
+        if !(radius.is_finite() && radius >= 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "aperture {radius}: the lens radius must be finite and >= 0"
+            )));
+        }
+        let old =
+            match buffer.camera.thin_lens {
+                Some(lens) if lens.lens_radius > 0.0 => lens.lens_radius,
+                _ => return Err(PyValueError::new_err(
+                    "aperture: the buffer carries no thin-lens parameters with a positive lens \
+                     radius, so a new radius cannot be related to its circle of confusion",
+                )),
+            };
+        a *= radius / old;
+    }
+    if let Some(f) = focus_distance {
+        if !(f.is_finite() && f > 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "focus_distance {f}: must be finite and positive"
+            )));
+        }
+        if coc.c0 == 0.0 {
+            return Err(PyValueError::new_err(
+                "focus_distance: the buffer's circle of confusion has C0 = 0 (a pinhole or \
+                 points at infinity only), so the lens size is unknown and it cannot be refocused",
+            ));
+        }
+        focus = Some(f);
+    }
+    Ok(match focus {
+        Some(f) => CocCoefficients { c0: -a, c1: a / f },
+        None => CocCoefficients { c0: -a, c1: coc.c1 },
+    })
+}
+
+fn stats_dict<'py>(py: Python<'py>, stats: &ReconstructStats) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("queries", stats.queries)?;
+    d.set_item("dropped_behind_camera", stats.dropped_behind_camera)?;
+    d.set_item("hierarchy_seconds", stats.hierarchy_seconds)?;
+    d.set_item("reconstruct_seconds", stats.reconstruct_seconds)?;
+    d.set_item("nominal_spp", stats.nominal_spp)?;
+    d.set_item("radius", stats.radius)?;
+    d.set_item("regathers", stats.regathers)?;
+    d.set_item("uncovered", stats.uncovered)?;
+    d.set_item("empty", stats.empty)?;
+    Ok(d)
+}
+
+/// Reconstructs an image from a sample buffer.
+///
+/// Returns a `(height, width, 3)` float32 array, or `(image, stats)` with `stats=True`.
+#[pyfunction]
+#[pyo3(signature = (
+    buffer, rps=128, method="tlfr", threads=None, focus_distance=None, aperture=None, seed=0,
+    stats=false
+))]
+#[allow(clippy::too_many_arguments)]
+fn reconstruct<'py>(
+    py: Python<'py>,
+    buffer: &PySampleBuffer,
+    rps: u32,
+    method: &str,
+    threads: Option<usize>,
+    focus_distance: Option<f64>,
+    aperture: Option<f64>,
+    seed: u32,
+    stats: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    let source = &buffer.inner;
+    let refocus = focus_distance.is_some() || aperture.is_some();
+    let target: Cow<'_, SampleBuffer> = if refocus {
+        let coc = refocused(source, focus_distance, aperture)?;
+        let mut copy = source.clone();
+        copy.camera.coc = coc;
+        if let Some(lens) = copy.camera.thin_lens.as_mut() {
+            lens.focus_distance = coc.focus_distance().unwrap_or(lens.focus_distance);
+            lens.lens_radius = aperture.unwrap_or(lens.lens_radius);
+        }
+        Cow::Owned(copy)
+    } else {
+        Cow::Borrowed(source)
+    };
+    let target = target.as_ref();
+    let (image, run_stats): (Image, ReconstructStats) = match method {
+        "tlfr" => {
+            let options = ReconstructOptions {
+                rps,
+                seed,
+                ..Default::default()
+            };
+            py.detach(|| {
+                on_pool(threads, || {
+                    tlfr_core::recon::reconstruct(target, &options, &|_, _| {})
+                })
+            })?
+            .map_err(core_error)?
+        }
+        "box" => {
+            if refocus {
+                return Err(PyValueError::new_err(
+                    "method \"box\" cannot refocus: it averages the samples as rendered",
+                ));
+            }
+            let image =
+                py.detach(|| on_pool(threads, || tlfr_core::box_filter::box_integrate(target)))?;
+            (image, ReconstructStats::default())
+        }
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "unknown method {other:?}: expected \"tlfr\" or \"box\""
+            )))
+        }
+    };
+    let array = image_to_numpy(py, image)?.into_any();
+    if stats {
+        Ok((array, stats_dict(py, &run_stats)?)
+            .into_pyobject(py)?
+            .into_any())
+    } else {
+        Ok(array)
+    }
+}
+
+fn render_options(
+    spp: u32,
+    width: u32,
+    height: u32,
+    seed: u32,
+    extra_channels: bool,
+) -> RenderOptions {
+    RenderOptions {
+        width,
+        height,
+        spp,
+        seed,
+        extra_channels,
+    }
+}
+
+/// Renders a sample buffer of a built-in preset or a JSON scene file with the built-in ray
+/// tracer; `extra_channels` adds albedo, normal, direct and indirect channels.
+#[pyfunction]
+#[pyo3(signature = (scene, spp, width=320, height=180, seed=0, extra_channels=false, threads=None))]
+fn render(
+    py: Python<'_>,
+    scene: &str,
+    spp: u32,
+    width: u32,
+    height: u32,
+    seed: u32,
+    extra_channels: bool,
+    threads: Option<usize>,
+) -> PyResult<PySampleBuffer> {
+    let options = render_options(spp, width, height, seed, extra_channels);
+    let inner = py
+        .detach(|| {
+            on_pool(threads, || {
+                let scene = tlfr_render::load_scene(scene)?;
+                tlfr_render::render_samples(&scene, &options, &|_| {})
+            })
+        })?
+        .map_err(render_error)?;
+    Ok(PySampleBuffer { inner })
+}
+
+/// Renders a box-filtered image at `spp` samples per pixel without keeping the samples (for
+/// high-spp references), as a `(height, width, 3)` float32 array.
+#[pyfunction]
+#[pyo3(signature = (scene, spp, width=320, height=180, seed=0, threads=None))]
+fn render_reference<'py>(
+    py: Python<'py>,
+    scene: &str,
+    spp: u32,
+    width: u32,
+    height: u32,
+    seed: u32,
+    threads: Option<usize>,
+) -> PyResult<Bound<'py, PyArray3<f32>>> {
+    let options = render_options(spp, width, height, seed, false);
+    let image = py
+        .detach(|| {
+            on_pool(threads, || {
+                let scene = tlfr_render::load_scene(scene)?;
+                tlfr_render::render_image(&scene, &options, &|_| {})
+            })
+        })?
+        .map_err(render_error)?;
+    image_to_numpy(py, image)
+}
+
+/// Names of the built-in scenes.
+#[pyfunction]
+fn preset_names() -> Vec<&'static str> {
+    tlfr_render::preset_names().to_vec()
+}
+
+fn compare(
+    py: Python<'_>,
+    test: &Bound<'_, PyAny>,
+    reference: &Bound<'_, PyAny>,
+    metric: fn(&Image, &Image) -> tlfr_core::Result<f64>,
+) -> PyResult<f64> {
+    let test = numpy_to_image(py, "test", test)?;
+    let reference = numpy_to_image(py, "reference", reference)?;
+    py.detach(|| metric(&test, &reference)).map_err(core_error)
+}
+
+/// Peak signal-to-noise ratio in dB of `test` against `reference` (peak 1).
+#[pyfunction]
+fn psnr(py: Python<'_>, test: &Bound<'_, PyAny>, reference: &Bound<'_, PyAny>) -> PyResult<f64> {
+    compare(py, test, reference, tlfr_core::metrics::psnr)
+}
+
+/// Relative mean squared error of `test` against `reference`.
+#[pyfunction]
+fn relmse(py: Python<'_>, test: &Bound<'_, PyAny>, reference: &Bound<'_, PyAny>) -> PyResult<f64> {
+    compare(py, test, reference, tlfr_core::metrics::relmse)
+}
+
+/// Structural similarity of `test` against `reference`.
+#[pyfunction]
+fn ssim(py: Python<'_>, test: &Bound<'_, PyAny>, reference: &Bound<'_, PyAny>) -> PyResult<f64> {
+    compare(py, test, reference, tlfr_core::metrics::ssim)
+}
