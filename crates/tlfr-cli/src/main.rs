@@ -30,6 +30,8 @@ enum Command {
     Compare(commands::compare::Args),
     /// Render a preset or scene file with the built-in ray tracer (samples or reference image).
     Render(commands::render::Args),
+    /// Reconstruct a focus pull after the fact: one frame per focus distance, same samples.
+    Refocus(commands::refocus::Args),
 }
 
 impl Command {
@@ -40,6 +42,7 @@ impl Command {
             Command::Reconstruct(args) => commands::reconstruct::run(args),
             Command::Compare(args) => commands::compare::run(args),
             Command::Render(args) => commands::render::run(args),
+            Command::Refocus(args) => commands::refocus::run(args),
         }
     }
 }

@@ -194,6 +194,69 @@ impl Camera {
     }
 }
 
+/// The focus distances of an `frames`-frame focus pull from `from` to `to`, evenly spaced in
+/// inverse distance so that the circle of confusion changes by the same amount every frame.
+pub fn focus_pull(from: f64, to: f64, frames: u32) -> Result<Vec<f64>> {
+    check_positive("start focus distance", from)?;
+    check_positive("end focus distance", to)?;
+    if frames == 0 {
+        return Err(Error::Invalid(
+            "a focus pull needs at least one frame".into(),
+        ));
+    }
+    let steps = (frames - 1).max(1) as f64;
+    Ok((0..frames)
+        .map(|i| {
+            let s = i as f64 / steps;
+            1.0 / ((1.0 - s) / from + s / to)
+        })
+        .collect())
+}
+
+impl Camera {
+    /// This camera focused at `distance` (camera-space units), with lens radius `aperture`
+    /// when given: absolute through the thin lens when known, otherwise by rescaling the
+    /// coefficients' own focus distance (which then must exist, and the aperture stay).
+    pub fn focused_at(
+        &self,
+        width: u32,
+        height: u32,
+        distance: f64,
+        aperture: Option<f64>,
+    ) -> Result<Camera> {
+        if self.thin_lens.is_some() {
+            let refocus = Refocus::ThinLens {
+                focus_distance: Some(distance),
+                aperture,
+            };
+            return self.refocused(width, height, refocus);
+        }
+        if aperture.is_some() {
+            return Err(Error::Invalid(
+                "an absolute aperture needs the camera's thin-lens parameters, which this \
+                 buffer lacks"
+                    .into(),
+            ));
+        }
+        check_positive("focus distance", distance)?;
+        match self.coc.focus_distance() {
+            Some(current) if current > 0.0 => self.refocused(
+                width,
+                height,
+                Refocus::Scale {
+                    focus_scale: distance / current,
+                    aperture_scale: 1.0,
+                },
+            ),
+            _ => Err(Error::Invalid(
+                "the buffer has neither thin-lens parameters nor a finite focus distance to \
+                 refocus from"
+                    .into(),
+            )),
+        }
+    }
+}
+
 impl CocCoefficients {
     /// The coefficients with the focus distance scaled by `focus_scale` and the aperture by
     /// `aperture_scale` (`a = -C0` scales, `F = -C0 / C1` is multiplied).
@@ -362,5 +425,30 @@ mod tests {
             aperture_scale: 1.0,
         };
         assert!(bare.refocused(320, 180, scale).is_err());
+    }
+
+    #[test]
+    fn focus_pull_is_even_in_inverse_distance() {
+        let d = focus_pull(2.0, 8.0, 4).unwrap();
+        assert_eq!(d.len(), 4);
+        assert!((d[0] - 2.0).abs() < 1e-12 && (d[3] - 8.0).abs() < 1e-12);
+        let steps: Vec<f64> = d.windows(2).map(|w| 1.0 / w[0] - 1.0 / w[1]).collect();
+        assert!((steps[0] - steps[2]).abs() < 1e-12);
+        assert_eq!(focus_pull(3.0, 5.0, 1).unwrap(), vec![3.0]);
+        assert!(focus_pull(3.0, 5.0, 0).is_err());
+        assert!(focus_pull(-3.0, 5.0, 2).is_err());
+    }
+
+    #[test]
+    fn focused_at_works_with_and_without_a_thin_lens() {
+        let cam = lens_camera();
+        let a = cam.focused_at(320, 180, 9.0, None).unwrap();
+        let mut bare = cam.clone();
+        bare.thin_lens = None;
+        let b = bare.focused_at(320, 180, 9.0, None).unwrap();
+        assert!(close(a.coc, b.coc));
+        assert!(bare.focused_at(320, 180, 9.0, Some(0.1)).is_err());
+        bare.coc = CocCoefficients::default();
+        assert!(bare.focused_at(320, 180, 9.0, None).is_err());
     }
 }

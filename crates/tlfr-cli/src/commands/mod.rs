@@ -4,6 +4,7 @@ pub mod compare;
 pub mod convert;
 pub mod info;
 pub mod reconstruct;
+pub mod refocus;
 pub mod render;
 
 use anyhow::{bail, Context};

@@ -1,0 +1,183 @@
+//! `tlfr refocus IN --from D1 --to D2 --frames N -o DIR`: a focus pull reconstructed after the
+//! fact from one sample buffer, and the focus options `tlfr reconstruct` shares.
+
+use crate::progress::{should_draw, with_threads};
+use anyhow::{bail, Context};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::path::PathBuf;
+use tlfr_core::camera::focus_pull;
+use tlfr_core::image::{self, WriteOptions};
+use tlfr_core::recon::{ReconstructOptions, Reconstructor};
+use tlfr_core::{format, Camera, Refocus, SampleBuffer};
+
+/// Focus and aperture options of `tlfr reconstruct` (method `tlfr`).
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct FocusArgs {
+    /// Refocus at this distance (camera-space units) before reconstructing.
+    #[arg(long, conflicts_with_all = ["focus_scale", "aperture_scale"])]
+    pub focus_distance: Option<f64>,
+    /// Lens radius (camera-space units) to reconstruct with; 0 gives a pinhole.
+    #[arg(long, conflicts_with_all = ["focus_scale", "aperture_scale"])]
+    pub aperture: Option<f64>,
+    /// Multiply the focus distance by this factor before reconstructing.
+    #[arg(long)]
+    pub focus_scale: Option<f64>,
+    /// Multiply the aperture by this factor before reconstructing; 0 gives a pinhole.
+    #[arg(long)]
+    pub aperture_scale: Option<f64>,
+}
+
+impl FocusArgs {
+    /// Whether any focus option was given.
+    pub fn is_set(&self) -> bool {
+        self.refocus().is_some()
+    }
+
+    /// The requested change of focus, if any.
+    pub fn refocus(&self) -> Option<Refocus> {
+        if self.focus_scale.is_some() || self.aperture_scale.is_some() {
+            return Some(Refocus::Scale {
+                focus_scale: self.focus_scale.unwrap_or(1.0),
+                aperture_scale: self.aperture_scale.unwrap_or(1.0),
+            });
+        }
+        if self.focus_distance.is_some() || self.aperture.is_some() {
+            return Some(Refocus::ThinLens {
+                focus_distance: self.focus_distance,
+                aperture: self.aperture,
+            });
+        }
+        None
+    }
+
+    /// `buffer`'s camera with the requested focus; an absolute distance without a thin lens
+    /// is taken relative to the coefficients' own focus distance.
+    pub fn camera_for(&self, buffer: &SampleBuffer) -> anyhow::Result<Camera> {
+        let camera = &buffer.camera;
+        let (width, height) = (buffer.width, buffer.height);
+        let refocused = match self.refocus() {
+            None => Ok(camera.clone()),
+            Some(Refocus::ThinLens {
+                focus_distance: Some(distance),
+                aperture,
+            }) => camera.focused_at(width, height, distance, aperture),
+            Some(refocus) => camera.refocused(width, height, refocus),
+        };
+        refocused.context("cannot refocus")
+    }
+}
+
+/// Arguments of `tlfr refocus`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Sample buffer to reconstruct from (.bin, .txt or .tlfr).
+    pub input: PathBuf,
+    /// Focus distance of the first frame (camera-space units).
+    #[arg(long)]
+    pub from: f64,
+    /// Focus distance of the last frame (camera-space units).
+    #[arg(long)]
+    pub to: f64,
+    /// Number of frames, evenly spaced in inverse focus distance.
+    #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub frames: u32,
+    /// Lens radius of every frame (camera-space units; default: the buffer's own).
+    #[arg(long)]
+    pub aperture: Option<f64>,
+    /// Directory for the frames `frame_NNNN.exr` and `frame_NNNN.png` (created if missing).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Reconstructed locations per pixel.
+    #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u32).range(1..))]
+    pub rps: u32,
+    /// Seed of the reconstruction locations, the same for every frame.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u32,
+    /// Worker threads (default: all cores). The frames do not depend on it.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub threads: Option<u32>,
+    /// Exposure in stops applied to the PNG frames.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub exposure: f32,
+    /// Print no progress.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Reconstructs every frame of the focus pull independently from the same samples and seed.
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    let distances = focus_pull(args.from, args.to, args.frames)?;
+    if args.output.is_file() {
+        bail!("{}: is a file, expected a directory", args.output.display());
+    }
+    std::fs::create_dir_all(&args.output)
+        .with_context(|| format!("cannot create {}", args.output.display()))?;
+    let threads = args.threads.map(|n| n as usize);
+    with_threads(threads, || -> anyhow::Result<()> {
+        let mut buffer = format::load(&args.input)?;
+        let original = buffer.camera.clone();
+        // Check every frame's focus before the first long reconstruction.
+        let cameras = distances
+            .iter()
+            .map(|&d| original.focused_at(buffer.width, buffer.height, d, args.aperture))
+            .collect::<tlfr_core::Result<Vec<Camera>>>()
+            .context("cannot refocus")?;
+        let bar = progress_bar(args.frames as u64, args.quiet);
+        let options = ReconstructOptions {
+            rps: args.rps,
+            at: None,
+            seed: args.seed,
+        };
+        let write = WriteOptions {
+            exposure: args.exposure,
+        };
+        for (index, camera) in cameras.into_iter().enumerate() {
+            buffer.camera = camera;
+            let (frame, _) = Reconstructor::new(&buffer)?.reconstruct(&options, &|_, _| ())?;
+            let stem = args.output.join(format!("frame_{index:04}"));
+            image::write(
+                &frame,
+                &stem.with_extension("exr"),
+                &WriteOptions::default(),
+            )?;
+            image::write(&frame, &stem.with_extension("png"), &write)?;
+            bar.inc(1);
+        }
+        bar.finish_and_clear();
+        Ok(())
+    })?
+}
+
+fn progress_bar(total: u64, quiet: bool) -> ProgressBar {
+    let target = if should_draw(quiet) {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    };
+    let bar = ProgressBar::with_draw_target(Some(total), target);
+    let style = ProgressStyle::with_template("{bar:40} {pos}/{len} frames [{elapsed} / {eta}]")
+        .unwrap_or_else(|_| ProgressStyle::default_bar());
+    bar.set_style(style);
+    bar
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scale_flags_win_and_default_to_one() {
+        let args = FocusArgs {
+            aperture_scale: Some(0.5),
+            ..Default::default()
+        };
+        assert_eq!(
+            args.refocus(),
+            Some(Refocus::Scale {
+                focus_scale: 1.0,
+                aperture_scale: 0.5
+            })
+        );
+        assert!(!FocusArgs::default().is_set());
+    }
+}
