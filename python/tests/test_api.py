@@ -1,0 +1,175 @@
+"""Sample buffers, loading and saving, reconstruction and rendering through Python."""
+
+import threading
+
+import numpy as np
+import pytest
+
+import tlfr
+from conftest import random_columns
+
+FIELDS = ("x", "y", "u", "v", "t", "w", "dwdx", "dwdy", "radiance", "motion")
+
+
+def make(columns, **extra):
+    return tlfr.SampleBuffer.from_arrays(8, 4, coc=(-2.0, 0.5), **columns, **extra)
+
+
+def test_properties(columns):
+    buf = make(columns)
+    assert (buf.width, buf.height, buf.len, len(buf)) == (8, 4, 96, 96)
+    assert buf.coc == (-2.0, 0.5)
+    assert buf.spp_range == (3, 3)
+    assert buf.thin_lens is None
+    arrays = buf.arrays()
+    for name in FIELDS:
+        np.testing.assert_array_equal(arrays[name], columns[name])
+        np.testing.assert_array_equal(getattr(buf, name), columns[name])
+    assert arrays["radiance"].shape == (96, 3) and arrays["x"].dtype == np.float32
+
+
+@pytest.mark.parametrize("ext", ["tlfr", "bin"])
+def test_save_load_round_trip_is_exact(tmp_path, columns, ext):
+    lens = {"fov_y": 0.7, "focus_distance": 4.0, "lens_radius": 0.1}
+    buf = make(columns, thin_lens=lens, albedo=columns["radiance"] * 0.5)
+    path = tmp_path / f"buffer.{ext}"
+    buf.save(path)
+    back = tlfr.load(path)
+    assert (back.width, back.height, back.coc) == (8, 4, (-2.0, 0.5))
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(back, name), columns[name])
+    if ext == "tlfr":
+        assert back.thin_lens == lens
+        np.testing.assert_array_equal(back.channel("albedo"), columns["radiance"] * 0.5)
+
+
+def test_text_round_trip(tmp_path, columns):
+    buf = make(columns)
+    buf.save(str(tmp_path / "buffer.txt"))
+    back = tlfr.load(str(tmp_path / "buffer.txt"))
+    for name in FIELDS:
+        np.testing.assert_allclose(getattr(back, name), columns[name], rtol=1e-6, atol=1e-7)
+
+
+def test_from_arrays_accepts_float64_and_lists(columns):
+    as64 = {k: np.asarray(v, dtype=np.float64) for k, v in columns.items()}
+    as64["t"] = as64["t"].tolist()
+    buf = make(as64)
+    np.testing.assert_array_equal(buf.t, columns["t"])
+
+
+@pytest.mark.parametrize(
+    "field, index, value, message",
+    [
+        ("x", 5, 8.0, "sample 5: field `x`"),
+        ("u", 7, 1.5, "sample 7: field `u`"),
+        ("t", 0, -0.1, "sample 0: field `t`"),
+        ("w", 11, np.nan, "sample 11: field `w`"),
+    ],
+)
+def test_bad_values_name_sample_and_field(columns, field, index, value, message):
+    columns[field][index] = value
+    with pytest.raises(ValueError, match=message):
+        make(columns)
+
+
+def test_bad_shapes_name_the_field(columns):
+    bad = dict(columns, radiance=columns["radiance"][:, :2])
+    with pytest.raises(ValueError, match="field `radiance`: expected shape \\(96, 3\\)"):
+        make(bad)
+    bad = dict(columns, y=columns["y"][:-1])
+    with pytest.raises(ValueError, match="field `y`"):
+        make(bad)
+    with pytest.raises(ValueError, match="channel `normal`"):
+        make(columns, normal=np.full((96, 3), np.inf))
+    with pytest.raises(ValueError, match="thin_lens"):
+        make(columns, thin_lens={"fov_y": 0.7, "focus_distance": -1.0, "lens_radius": 0.1})
+    with pytest.raises(ValueError, match="width and height"):
+        tlfr.SampleBuffer.from_arrays(0, 4, **columns)
+
+
+def test_load_errors(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        tlfr.load(tmp_path / "missing.tlfr")
+    with pytest.raises(ValueError, match="unknown sample-buffer extension"):
+        tlfr.load(tmp_path / "buffer.xyz")
+    (tmp_path / "junk.tlfr").write_bytes(b"not a sample buffer")
+    with pytest.raises(ValueError, match="junk.tlfr"):
+        tlfr.load(tmp_path / "junk.tlfr")
+
+
+def test_box_reconstruction_is_the_pixel_mean(columns):
+    buf = make(columns)
+    image = tlfr.reconstruct(buf, method="box")
+    assert image.shape == (4, 8, 3) and image.dtype == np.float32
+    expected = columns["radiance"].reshape(4, 8, 3, 3).mean(axis=2)
+    np.testing.assert_allclose(image, expected, rtol=1e-6)
+
+
+def test_reconstruct_shape_dtype_and_stats():
+    buf = tlfr.render("chairs", 2, 48, 27, seed=3)
+    image, stats = tlfr.reconstruct(buf, rps=16, stats=True)
+    assert image.shape == (27, 48, 3) and image.dtype == np.float32
+    assert np.isfinite(image).all() and image.max() > 0
+    assert stats["queries"] == 48 * 27 * 16 and stats["nominal_spp"] == 2
+
+
+def test_reconstruct_options_are_checked(columns):
+    buf = make(columns)
+    with pytest.raises(ValueError, match="unknown method"):
+        tlfr.reconstruct(buf, method="magic")
+    with pytest.raises(ValueError, match="threads"):
+        tlfr.reconstruct(buf, threads=0)
+    with pytest.raises(ValueError, match="thin-lens"):
+        tlfr.reconstruct(buf, aperture=0.2)
+    with pytest.raises(ValueError, match="cannot refocus"):
+        tlfr.reconstruct(buf, method="box", focus_distance=2.0)
+    pinhole = tlfr.SampleBuffer.from_arrays(8, 4, **columns)
+    with pytest.raises(ValueError, match="C0 = 0"):
+        tlfr.reconstruct(pinhole, focus_distance=2.0)
+
+
+def test_refocus_to_the_same_lens_changes_nothing_and_a_new_focus_does():
+    buf = tlfr.render("foliage", 2, 48, 27, seed=1)
+    lens = buf.thin_lens
+    plain = tlfr.reconstruct(buf, rps=8)
+    same = tlfr.reconstruct(
+        buf, rps=8, focus_distance=lens["focus_distance"], aperture=lens["lens_radius"]
+    )
+    np.testing.assert_allclose(same, plain, atol=1e-6)
+    refocused = tlfr.reconstruct(buf, rps=8, focus_distance=lens["focus_distance"] * 3)
+    assert np.abs(refocused - plain).mean() > 1e-3
+    pinhole = tlfr.reconstruct(buf, rps=8, aperture=0.0)
+    assert np.abs(pinhole - plain).mean() > 1e-3
+
+
+def test_results_do_not_depend_on_threads_and_run_concurrently():
+    buf = tlfr.render("chairs", 2, 48, 27, seed=2)
+    one = tlfr.reconstruct(buf, rps=8, threads=1)
+    results = [None, None]
+
+    def work(i):
+        results[i] = tlfr.reconstruct(buf, rps=8, threads=2)
+
+    workers = [threading.Thread(target=work, args=(i,)) for i in range(2)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    for r in results:
+        np.testing.assert_array_equal(r, one)
+
+
+def test_render_and_reference():
+    assert "butterflies" in tlfr.preset_names()
+    buf = tlfr.render("shadows", 2, 32, 18, extra_channels=True)
+    assert buf.len == 32 * 18 * 2 and buf.spp_range == (2, 2)
+    assert {"albedo", "normal"} <= set(buf.channel_names)
+    assert buf.channel("normal").shape == (buf.len, 3)
+    assert buf.channel("missing") is None
+    ref = tlfr.render_reference("shadows", 8, 32, 18)
+    assert ref.shape == (18, 32, 3) and ref.dtype == np.float32
+    with pytest.raises(ValueError, match="unknown scene"):
+        tlfr.render("no-such-scene", 1)
+    with pytest.raises(ValueError):
+        tlfr.render("chairs", 0)

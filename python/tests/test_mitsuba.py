@@ -1,0 +1,111 @@
+"""The Mitsuba 3 adapter: lens and motion conventions, and reconstruction quality."""
+
+import numpy as np
+import pytest
+
+import tlfr
+
+mi = pytest.importorskip("mitsuba")
+tm = pytest.importorskip("tlfr.mitsuba")
+
+MOTION = np.array([0.3, 0.1, -0.2])
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return tm.load(tm.cornell_box(48, 48, aperture_radius=0.25, focus_distance=3.0, max_depth=2))
+
+
+@pytest.fixture(scope="module")
+def moving(scene):
+    return tm.sample_scene(scene, 2, seed=3, camera_motion=MOTION)
+
+
+def world_points(buf, frame):
+    """Inverts tlfr's lens model: each sample's surface point, lens centres and lens points."""
+    c0, c1 = buf.coc
+    w = buf.w.astype(np.float64)
+    coc = c0 / w + c1
+    u, v = buf.u.astype(np.float64), buf.v.astype(np.float64)
+    px = buf.x - coc * u
+    py = buf.y - coc * v
+    k = frame.pixels_per_unit
+    centre = frame.origin + buf.t[:, None].astype(np.float64) * MOTION
+    cam_x = (px - buf.width / 2) * w / k
+    cam_y = (py - buf.height / 2) * w / k
+    world = centre + np.outer(cam_x, frame.right) + np.outer(cam_y, frame.down)
+    world += np.outer(w, frame.forward)
+    lens = centre + frame.aperture_radius * (np.outer(u, frame.right) + np.outer(v, frame.down))
+    return world, lens, centre
+
+
+def test_coc_constants_follow_the_thin_lens_formula(scene, moving):
+    frame = tm.camera_frame(scene.sensors()[0])
+    assert frame.aperture_radius == pytest.approx(0.25)
+    c0, c1 = moving.coc
+    assert c0 / 3.0 + c1 == pytest.approx(0.0, abs=1e-9)  # in focus at 3.0
+    assert c1 == pytest.approx(0.25 * frame.pixels_per_unit / 3.0, rel=1e-9)
+    assert moving.thin_lens["lens_radius"] == pytest.approx(0.25)
+
+
+def test_samples_sit_at_pinhole_projection_plus_coc_times_lens_position(scene, moving):
+    """x, y = pinhole(P) + coc(w) (u, v): the point rebuilt that way is where the ray from
+    the lens point (u, v) really hits the scene."""
+    frame = tm.camera_frame(scene.sensors()[0])
+    world, lens, _ = world_points(moving, frame)
+    assert np.abs(moving.u).max() > 0.9  # the whole lens is sampled
+    seen = moving.w < 100.0
+    d = world - lens
+    dist = np.linalg.norm(d, axis=1)
+    d /= dist[:, None]
+    ray = mi.Ray3f(mi.Point3f(*lens[seen].T), mi.Vector3f(*d[seen].T))
+    hit = np.array(scene.ray_intersect(ray).t).reshape(-1)
+    np.testing.assert_allclose(hit, dist[seen], rtol=2e-3, atol=2e-3)
+
+
+def test_image_orientation_red_wall_on_the_left(moving):
+    albedo = moving.channel("albedo")
+    red = (albedo[:, 0] > 2 * albedo[:, 1]) & (moving.w < 100)
+    green = (albedo[:, 1] > 2 * albedo[:, 0]) & (moving.w < 100)
+    assert red.sum() > 50 and green.sum() > 50
+    assert moving.x[red].mean() < moving.width / 2 < moving.x[green].mean()
+
+
+def test_motion_vectors_move_points_with_the_camera(scene, moving):
+    """Reprojected to t = 0 with the motion vector, each point lands where the camera at
+    t = 0 sees it."""
+    frame = tm.camera_frame(scene.sensors()[0])
+    world, _, _ = world_points(moving, frame)
+    c0, c1 = moving.coc
+    w = moving.w.astype(np.float64)
+    p = np.stack([moving.x, moving.y], axis=1) - (c0 / w + c1)[:, None] * np.stack(
+        [moving.u, moving.v], axis=1
+    )
+    hom = np.concatenate([p * w[:, None], w[:, None]], axis=1)
+    at0 = hom - moving.t[:, None] * moving.motion
+    cam0 = frame.to_camera(world, frame.origin[None, :])
+    expected = frame.project(cam0)
+    seen = w < 100.0
+    np.testing.assert_allclose(at0[seen, 2], cam0[seen, 2], rtol=1e-4)
+    np.testing.assert_allclose(at0[seen, :2] / at0[seen, 2:], expected[seen], atol=2e-3)
+    assert np.abs(moving.motion[:, 0]).max() > 1.0
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="spp"):
+        tm.sample_scene(tm.cornell_box(16, 16), 0)
+    with pytest.raises(ValueError, match="camera_motion"):
+        tm.sample_scene(tm.cornell_box(16, 16), 1, camera_motion=(1.0, 2.0))
+
+
+def test_tlfr_from_4_spp_beats_box_at_32_spp_on_the_cornell_box():
+    """Against Mitsuba's own 1024-spp render of a strongly defocused Cornell box."""
+    scene = tm.load(tm.cornell_box(160, 160, aperture_radius=0.25, focus_distance=3.0, max_depth=4))
+    reference = tm.render_reference(scene, 1024, seed=7)
+    sparse = tm.sample_scene(scene, 4, seed=1)
+    dense = tm.sample_scene(scene, 32, seed=2)
+    ours = tlfr.reconstruct(sparse, rps=128)
+    brute = tlfr.reconstruct(dense, method="box")
+    mse = lambda image: float(((image - reference) ** 2).mean())  # noqa: E731
+    assert ours.shape == reference.shape == (160, 160, 3)
+    assert mse(ours) < mse(brute)

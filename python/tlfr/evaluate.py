@@ -1,0 +1,495 @@
+"""Evaluation report: tlfr against box integration (brute force) and Intel Open Image Denoise.
+
+``python -m tlfr.evaluate --out DIR [--scenes ...] [--spp 1,4,16]`` renders every scene at
+each input sample rate, reconstructs it with box integration, tlfr and OIDN (on the box
+image, colour only and with the albedo / normal averaged from the samples), measures PSNR,
+relMSE, NVIDIA FLIP and time against a high-spp reference, and writes ``DIR/index.html``
+(side-by-side images with zoomed crops, FLIP maps, PSNR-vs-spp and PSNR-vs-rps plots, a
+table), ``DIR/results.json`` and ``DIR/table.md``.
+
+Scenes: the built-in presets (rendered by tlfr's ray tracer) and ``cornell`` (Mitsuba 3's
+Cornell box with a thin lens, sampled by :mod:`tlfr.mitsuba`; its reference is Mitsuba's own
+render with a box filter).
+"""
+
+from __future__ import annotations
+
+import argparse
+import html
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Dict, List, Optional, Sequence
+
+import numpy as np
+
+import tlfr
+from tlfr import metrics
+
+#: Scenes the report covers by default.
+DEFAULT_SCENES = ("butterflies", "chairs", "foliage", "shadows", "excavator", "cornell")
+#: Name of the Mitsuba scene.
+MITSUBA_SCENE = "cornell"
+METHODS = ("box", "oidn", "oidn_aux", "tlfr")
+LABELS = {
+    "box": "box (brute force)",
+    "oidn": "OIDN (colour)",
+    "oidn_aux": "OIDN (+albedo, normal)",
+    "tlfr": "tlfr",
+}
+
+
+@dataclass
+class Config:
+    """What the report renders and measures."""
+
+    out: Path
+    scenes: Sequence[str] = DEFAULT_SCENES
+    spp: Sequence[int] = (1, 4, 16)
+    width: int = 160
+    height: int = 90
+    mitsuba_size: int = 128
+    reference_spp: int = 1024
+    rps: int = 128
+    rps_sweep: Sequence[int] = (8, 16, 32, 64, 128)
+    sweep_spp: int = 4
+    threads: Optional[int] = None
+    seed: int = 1
+
+
+@dataclass
+class Outcome:
+    """One method's image and figures for one scene and input rate."""
+
+    image: np.ndarray
+    seconds: float
+    psnr: float = 0.0
+    relmse: float = 0.0
+    flip: float = 0.0
+    flip_map: Optional[np.ndarray] = None
+
+
+@dataclass
+class SceneResult:
+    """Everything measured for one scene."""
+
+    name: str
+    width: int
+    height: int
+    reference_seconds: float
+    reference: np.ndarray
+    runs: Dict[int, Dict[str, Outcome]] = field(default_factory=dict)
+    render_seconds: Dict[int, float] = field(default_factory=dict)
+    sweep: Dict[int, float] = field(default_factory=dict)
+
+
+def timed(work: Callable[[], np.ndarray]):
+    """``(result, seconds)`` of ``work()``."""
+    start = time.perf_counter()
+    result = work()
+    return result, time.perf_counter() - start
+
+
+def pixel_mean(buffer, values: np.ndarray) -> np.ndarray:
+    """Per-pixel means (H, W, C) of per-sample values (N, C)."""
+    w, h = buffer.width, buffer.height
+    index = buffer.y.astype(np.int64) * w + buffer.x.astype(np.int64)
+    sums = np.zeros((w * h, values.shape[1]))
+    np.add.at(sums, index, values)
+    counts = np.bincount(index, minlength=w * h)[:, None]
+    return (sums / np.maximum(counts, 1)).reshape(h, w, -1).astype(np.float32)
+
+
+def oidn_denoise(box: np.ndarray, albedo=None, normal=None) -> np.ndarray:
+    """OIDN's RT filter (HDR, high quality, CPU) on a box image, with optional aux images."""
+    import pyoidn
+
+    color = np.ascontiguousarray(np.maximum(box, 0.0), dtype=np.float32)
+    if albedo is None:
+        return np.asarray(pyoidn.denoise(color, hdr=True), dtype=np.float32)
+    albedo = np.ascontiguousarray(np.clip(albedo, 0.0, 1.0), dtype=np.float32)
+    normal = np.ascontiguousarray(np.clip(normal, -1.0, 1.0), dtype=np.float32)
+    return np.asarray(pyoidn.denoise(color, albedo, normal, hdr=True), dtype=np.float32)
+
+
+class SceneSource:
+    """Renders samples and references of one scene."""
+
+    def __init__(self, name: str, config: Config):
+        self.name = name
+        self.config = config
+        if name == MITSUBA_SCENE:
+            from tlfr import mitsuba as tm
+
+            size = config.mitsuba_size
+            self.width, self.height = size, size
+            self.scene = tm.load(tm.cornell_box(size, size))
+        else:
+            self.width, self.height = config.width, config.height
+
+    def reference(self) -> np.ndarray:
+        c = self.config
+        if self.name == MITSUBA_SCENE:
+            from tlfr import mitsuba as tm
+
+            return tm.render_reference(self.scene, c.reference_spp, seed=12345)
+        return tlfr.render_reference(
+            self.name, c.reference_spp, self.width, self.height, seed=12345, threads=c.threads
+        )
+
+    def samples(self, spp: int):
+        c = self.config
+        if self.name == MITSUBA_SCENE:
+            from tlfr import mitsuba as tm
+
+            return tm.sample_scene(self.scene, spp, seed=c.seed)
+        return tlfr.render(
+            self.name,
+            spp,
+            self.width,
+            self.height,
+            seed=c.seed,
+            extra_channels=True,
+            threads=c.threads,
+        )
+
+
+def run_methods(buffer, config: Config) -> Dict[str, Outcome]:
+    """Box, OIDN (both ways) and tlfr on one buffer, timed."""
+    threads = config.threads
+    box, box_s = timed(lambda: tlfr.reconstruct(buffer, method="box", threads=threads))
+    out = {"box": Outcome(box, box_s)}
+    denoised, s = timed(lambda: oidn_denoise(box))
+    out["oidn"] = Outcome(denoised, box_s + s)
+    names = set(buffer.channel_names)
+    if {"albedo", "normal"} <= names:
+        albedo = pixel_mean(buffer, buffer.channel("albedo"))
+        normal = pixel_mean(buffer, buffer.channel("normal"))
+        denoised, s = timed(lambda: oidn_denoise(box, albedo, normal))
+        out["oidn_aux"] = Outcome(denoised, box_s + s)
+    image, s = timed(
+        lambda: tlfr.reconstruct(buffer, rps=config.rps, seed=config.seed, threads=threads)
+    )
+    out["tlfr"] = Outcome(image, s)
+    return out
+
+
+def score(outcome: Outcome, reference: np.ndarray) -> None:
+    """Fills in the error figures of ``outcome``."""
+    outcome.psnr = metrics.psnr(outcome.image, reference)
+    outcome.relmse = metrics.relmse(outcome.image, reference)
+    outcome.flip, outcome.flip_map = metrics.flip_map(outcome.image, reference)
+
+
+def evaluate_scene(name: str, config: Config, log: Callable[[str], None]) -> SceneResult:
+    """Renders, reconstructs and scores one scene at every input rate."""
+    source = SceneSource(name, config)
+    reference, ref_s = timed(source.reference)
+    log(f"{name}: reference {config.reference_spp} spp in {ref_s:.1f} s")
+    result = SceneResult(name, source.width, source.height, ref_s, reference)
+    for spp in config.spp:
+        buffer, render_s = timed(lambda: source.samples(spp))
+        result.render_seconds[spp] = render_s
+        runs = run_methods(buffer, config)
+        for outcome in runs.values():
+            score(outcome, reference)
+        result.runs[spp] = runs
+        log(
+            f"{name} {spp:>3} spp: "
+            + ", ".join(f"{m} {o.psnr:.2f} dB {o.seconds:.2f} s" for m, o in runs.items())
+        )
+        if spp == config.sweep_spp:
+            for rps in config.rps_sweep:
+                image = tlfr.reconstruct(buffer, rps=rps, seed=config.seed, threads=config.threads)
+                result.sweep[rps] = metrics.psnr(image, reference)
+    return result
+
+
+# ---- report writing ----
+
+
+def save_png(path: Path, image: np.ndarray) -> None:
+    """Writes a linear image as an 8-bit sRGB PNG."""
+    import matplotlib.pyplot as plt
+
+    plt.imsave(path, metrics.linear_to_srgb(image))
+
+
+def save_flip_png(path: Path, error: np.ndarray) -> None:
+    """Writes a FLIP error map with the magma colour map (0 black, 1 white-yellow)."""
+    import matplotlib.pyplot as plt
+
+    plt.imsave(path, error, cmap="magma", vmin=0.0, vmax=1.0)
+
+
+def crop_box(reference: np.ndarray, test: np.ndarray, fraction: float = 0.3):
+    """``(y0, x0, size)``: the square window where ``test`` differs most from the reference."""
+    h, w = reference.shape[:2]
+    size = max(8, int(min(h, w) * fraction))
+    err = ((test - reference) ** 2).sum(axis=2)
+    integral = np.pad(err.cumsum(0).cumsum(1), ((1, 0), (1, 0)))
+    sums = (
+        integral[size:, size:]
+        - integral[:-size, size:]
+        - integral[size:, :-size]
+        + integral[:-size, :-size]
+    )
+    y0, x0 = np.unravel_index(np.argmax(sums), sums.shape)
+    return int(y0), int(x0), size
+
+
+def zoom(image: np.ndarray, box, factor: int = 4) -> np.ndarray:
+    """The crop ``box`` of ``image`` enlarged ``factor`` times (nearest neighbour)."""
+    y0, x0, size = box
+    crop = image[y0 : y0 + size, x0 : x0 + size]
+    return crop.repeat(factor, axis=0).repeat(factor, axis=1)
+
+
+def plot_spp(path: Path, result: SceneResult) -> None:
+    """PSNR against input samples per pixel for every method."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(4.2, 3.0), dpi=100)
+    spps = sorted(result.runs)
+    for method in METHODS:
+        values = [result.runs[s][method].psnr for s in spps if method in result.runs[s]]
+        if len(values) == len(spps):
+            ax.plot(spps, values, marker="o", label=LABELS[method])
+    ax.set_xscale("log", base=2)
+    ax.set_xticks(spps, [str(s) for s in spps])
+    ax.set_xlabel("input samples per pixel")
+    ax.set_ylabel("PSNR (dB)")
+    ax.set_title(result.name)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def plot_rps(path: Path, result: SceneResult, spp: int) -> None:
+    """PSNR of tlfr against reconstruction locations per pixel, with box and OIDN lines."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(4.2, 3.0), dpi=100)
+    rates = sorted(result.sweep)
+    ax.plot(rates, [result.sweep[r] for r in rates], marker="o", label=f"tlfr from {spp} spp")
+    for method, style in (("box", ":"), ("oidn_aux", "--"), ("oidn", "-.")):
+        if method in result.runs.get(spp, {}):
+            ax.axhline(result.runs[spp][method].psnr, ls=style, color="grey", lw=1)
+            ax.text(rates[0], result.runs[spp][method].psnr, f" {LABELS[method]}", fontsize=6,
+                    va="bottom")
+    ax.set_xscale("log", base=2)
+    ax.set_xticks(rates, [str(r) for r in rates])
+    ax.set_xlabel("reconstruction rate (locations per pixel)")
+    ax.set_ylabel("PSNR (dB)")
+    ax.set_title(f"{result.name}, {spp} spp input")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def write_scene_images(out: Path, result: SceneResult, config: Config) -> str:
+    """Writes one scene's images and plots; returns its HTML section."""
+    name = result.name
+    save_png(out / f"{name}_reference.png", result.reference)
+    parts = [f'<section id="{name}"><h2>{html.escape(name)} ({result.width}x{result.height})</h2>']
+    for spp, runs in sorted(result.runs.items()):
+        box = crop_box(result.reference, runs["box"].image)
+        ref_zoom = f"{name}_reference_zoom{spp}.png"
+        save_png(out / ref_zoom, zoom(result.reference, box))
+        cells = [figure(f"{name}_reference.png", ref_zoom, None, f"reference {config.reference_spp} spp")]
+        for method in METHODS:
+            if method not in runs:
+                continue
+            o = runs[method]
+            stem = f"{name}_{spp}spp_{method}"
+            save_png(out / f"{stem}.png", o.image)
+            save_png(out / f"{stem}_zoom.png", zoom(o.image, box))
+            save_flip_png(out / f"{stem}_flip.png", o.flip_map)
+            caption = f"{LABELS[method]}: {o.psnr:.2f} dB, FLIP {o.flip:.3f}, {o.seconds:.2f} s"
+            cells.append(figure(f"{stem}.png", f"{stem}_zoom.png", f"{stem}_flip.png", caption))
+        parts.append(f"<h3>{spp} spp input</h3><div class=row>{''.join(cells)}</div>")
+    plot_spp(out / f"{name}_psnr_spp.png", result)
+    plots = [f'<img src="{name}_psnr_spp.png" alt="PSNR against input spp, {name}">']
+    if result.sweep:
+        plot_rps(out / f"{name}_psnr_rps.png", result, config.sweep_spp)
+        plots.append(f'<img src="{name}_psnr_rps.png" alt="PSNR against rps, {name}">')
+    parts.append(f"<div class=row>{''.join(plots)}</div></section>")
+    return "\n".join(parts)
+
+
+def figure(image: str, zoomed: str, flip: Optional[str], caption: str) -> str:
+    """One image column: full image, zoomed crop, FLIP map, caption."""
+    imgs = [f'<img src="{image}" alt="{html.escape(caption)}">',
+            f'<img src="{zoomed}" alt="zoomed crop" class=zoom>']
+    if flip:
+        imgs.append(f'<img src="{flip}" alt="FLIP error map">')
+    return f"<figure>{''.join(imgs)}<figcaption>{html.escape(caption)}</figcaption></figure>"
+
+
+def table_rows(results: List[SceneResult]) -> List[dict]:
+    """One row per scene and input rate with every method's figures."""
+    rows = []
+    for r in results:
+        for spp, runs in sorted(r.runs.items()):
+            row = {"scene": r.name, "size": f"{r.width}x{r.height}", "spp": spp,
+                   "render_seconds": r.render_seconds[spp]}
+            for method, o in runs.items():
+                row[method] = {"psnr": o.psnr, "relmse": o.relmse, "flip": o.flip,
+                               "seconds": o.seconds}
+            rows.append(row)
+    return rows
+
+
+def markdown_table(rows: List[dict]) -> str:
+    """The table as Markdown: PSNR (dB) / FLIP / time (s) per method."""
+    head = "| scene | spp | " + " | ".join(LABELS[m] for m in METHODS) + " |"
+    lines = [head, "|" + "---|" * (len(METHODS) + 2)]
+    for row in rows:
+        cells = []
+        for m in METHODS:
+            o = row.get(m)
+            cells.append("n/a" if o is None else
+                         f"{o['psnr']:.2f} dB, FLIP {o['flip']:.3f}, {o['seconds']:.2f} s")
+        lines.append(f"| {row['scene']} ({row['size']}) | {row['spp']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def html_table(rows: List[dict]) -> str:
+    """The table as HTML: PSNR, relMSE, FLIP and time per method, best PSNR in bold."""
+    head = "".join(f"<th colspan=4>{html.escape(LABELS[m])}</th>" for m in METHODS)
+    sub = "<th>PSNR dB</th><th>relMSE</th><th>FLIP</th><th>s</th>" * len(METHODS)
+    body = []
+    for row in rows:
+        best = max((row[m]["psnr"] for m in METHODS if m in row), default=0.0)
+        cells = []
+        for m in METHODS:
+            o = row.get(m)
+            if o is None:
+                cells.append("<td colspan=4>n/a</td>")
+                continue
+            p = f"{o['psnr']:.2f}"
+            p = f"<b>{p}</b>" if o["psnr"] == best else p
+            cells.append(f"<td>{p}</td><td>{o['relmse']:.4f}</td><td>{o['flip']:.3f}</td>"
+                         f"<td>{o['seconds']:.2f}</td>")
+        body.append(f"<tr><td>{row['scene']}</td><td>{row['size']}</td><td>{row['spp']}</td>"
+                    + "".join(cells) + "</tr>")
+    return (f"<table><tr><th rowspan=2>scene</th><th rowspan=2>size</th><th rowspan=2>spp</th>"
+            f"{head}</tr><tr>{sub}</tr>{''.join(body)}</table>")
+
+
+STYLE = """
+body { font-family: sans-serif; margin: 1em; background: #fafafa; color: #222; }
+.row { display: flex; flex-wrap: wrap; gap: 8px; align-items: flex-start; }
+figure { margin: 0; width: 200px; }
+figure img { width: 100%; image-rendering: pixelated; display: block; margin-bottom: 2px; }
+figcaption { font-size: 11px; }
+table { border-collapse: collapse; font-size: 12px; }
+td, th { border: 1px solid #bbb; padding: 2px 5px; text-align: right; }
+"""
+
+
+def write_report(results: List[SceneResult], config: Config, total_seconds: float) -> Path:
+    """Writes index.html, results.json and table.md into ``config.out``."""
+    out = config.out
+    sections = [write_scene_images(out, r, config) for r in results]
+    rows = table_rows(results)
+    (out / "results.json").write_text(json.dumps(
+        {"config": {"spp": list(config.spp), "rps": config.rps,
+                    "reference_spp": config.reference_spp, "rps_sweep": list(config.rps_sweep),
+                    "sweep_spp": config.sweep_spp},
+         "rows": rows,
+         "sweeps": {r.name: r.sweep for r in results},
+         "reference_seconds": {r.name: r.reference_seconds for r in results},
+         "total_seconds": total_seconds}, indent=1))
+    (out / "table.md").write_text(markdown_table(rows) + "\n")
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>tlfr evaluation</title>
+<link rel="icon" href="data:,">
+<style>{STYLE}</style></head><body>
+<h1>tlfr against OIDN and brute force</h1>
+<p>Each scene is rendered at {', '.join(map(str, config.spp))} samples per pixel and
+reconstructed by box integration (the brute-force average of the samples), Intel Open Image
+Denoise on the box image (colour only, and with albedo and normal averaged from the samples),
+and tlfr at {config.rps} locations per pixel. Figures are measured against a
+{config.reference_spp}-spp reference. Columns: full image, zoomed crop (the window where box
+integration errs most), FLIP error map. Times are wall-clock seconds of the reconstruction
+(OIDN's include the box integration it denoises). Whole report: {total_seconds:.0f} s.</p>
+{html_table(rows)}
+{''.join(sections)}
+</body></html>
+"""
+    path = out / "index.html"
+    path.write_text(page)
+    return path
+
+
+def run(config: Config, log: Callable[[str], None] = print) -> Path:
+    """Runs the whole evaluation and writes the report; returns the index.html path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    config.out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    results = [evaluate_scene(name, config, log) for name in config.scenes]
+    path = write_report(results, config, time.perf_counter() - start)
+    log(f"wrote {path} in {time.perf_counter() - start:.0f} s")
+    return path
+
+
+def _int_list(text: str) -> List[int]:
+    values = [int(v) for v in text.split(",") if v.strip()]
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected positive integers, comma-separated")
+    return values
+
+
+def _size(text: str):
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected WIDTHxHEIGHT") from None
+    if w < 16 or h < 16:
+        raise argparse.ArgumentTypeError(f"{text!r}: at least 16x16 (SSIM and FLIP windows)")
+    return w, h
+
+
+def parse_args(argv: Optional[Sequence[str]] = None) -> Config:
+    """The command line as a :class:`Config`."""
+    parser = argparse.ArgumentParser(prog="python -m tlfr.evaluate", description=__doc__.split("\n")[0])
+    parser.add_argument("--out", type=Path, required=True, help="report directory")
+    parser.add_argument("--scenes", default=",".join(DEFAULT_SCENES),
+                        help=f"comma-separated presets and/or {MITSUBA_SCENE!r}")
+    parser.add_argument("--spp", type=_int_list, default=[1, 4, 16], help="input rates, e.g. 1,4,16")
+    parser.add_argument("--size", type=_size, default=(160, 90), help="preset resolution WxH")
+    parser.add_argument("--mitsuba-size", type=int, default=128, help="Cornell box side in pixels")
+    parser.add_argument("--reference-spp", type=int, default=1024)
+    parser.add_argument("--rps", type=int, default=128, help="tlfr locations per pixel")
+    parser.add_argument("--rps-sweep", type=_int_list, default=[8, 16, 32, 64, 128])
+    parser.add_argument("--sweep-spp", type=int, default=4, help="input rate of the rps sweep")
+    parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args(argv)
+    scenes = [s for s in args.scenes.split(",") if s]
+    known = set(tlfr.preset_names()) | {MITSUBA_SCENE}
+    unknown = [s for s in scenes if s not in known]
+    if unknown:
+        parser.error(f"unknown scenes {unknown}: choose from {sorted(known)}")
+    return Config(out=args.out, scenes=scenes, spp=args.spp, width=args.size[0],
+                  height=args.size[1], mitsuba_size=args.mitsuba_size,
+                  reference_spp=args.reference_spp, rps=args.rps, rps_sweep=args.rps_sweep,
+                  sweep_spp=args.sweep_spp, threads=args.threads, seed=args.seed)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of ``python -m tlfr.evaluate``."""
+    run(parse_args(argv))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
