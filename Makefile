@@ -1,15 +1,21 @@
 # Developer entry points. `make test` is what CI runs.
 
 CARGO ?= cargo
+# Interpreter that creates the virtual environment of the Python tests.
+PYTHON ?= python3
+# Virtual environment of the Python package and its tests (under the ignored target/).
+VENV ?= target/python-venv
+PYTHON_TEST_DEPS = "maturin==1.16.*" numpy mitsuba==3.9.1 pyoidn==2.5.1 flip-evaluator matplotlib pytest
 
-.PHONY: build test fmt clippy unit
+.PHONY: build test fmt clippy unit python-env python-test
 
 ## Build every crate with optimisations (the `tlfr` binary lands in target/release/).
 build:
 	$(CARGO) build --release --workspace
 
-## Formatting, lints and every test: the full check CI runs.
+## Formatting, lints and every test (Rust, then Python): the full check CI runs.
 test: fmt clippy unit
+	$(MAKE) python-test
 
 fmt:
 	$(CARGO) fmt --all -- --check
@@ -19,3 +25,13 @@ clippy:
 
 unit:
 	$(CARGO) test --workspace
+
+## A virtual environment with the Python test dependencies and the tlfr package (release build).
+python-env:
+	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install -q $(PYTHON_TEST_DEPS)
+	$(VENV)/bin/python -m pip install -q --no-build-isolation --force-reinstall --no-deps ./python
+
+## The Python package's tests (bindings, metrics, Mitsuba adapter, evaluation report), after the Rust tests.
+python-test: python-env
+	cd python && ../$(VENV)/bin/python -m pytest -q tests
