@@ -12,6 +12,7 @@ pub mod metrics;
 pub mod recon;
 pub mod sample;
 pub mod sampling;
+pub mod shadow;
 
 pub use camera::{Camera, CocCoefficients, MotionModel, Refocus, ThinLens};
 pub use error::{Error, Result};

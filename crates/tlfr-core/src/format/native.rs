@@ -23,6 +23,7 @@ use super::records::{self, ExtraField, MappedData, RecordLayout};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::sample::{validate_sample, Channel, Sample, SampleBuffer};
+use crate::shadow::{LightProjection, ShadowBuffer, SHADOW_SECTION};
 use memmap2::Mmap;
 use serde::{Deserialize, Serialize};
 use std::fs::File;
@@ -293,15 +294,7 @@ impl NativeWriter {
             });
         }
         self.record.clear();
-        let s = sample;
-        let core = [s.x, s.y, s.u, s.v, s.t, s.w]
-            .into_iter()
-            .chain(s.radiance)
-            .chain(s.motion)
-            .chain([s.dwdx, s.dwdy]);
-        for value in core.chain(extra.iter().copied()) {
-            self.record.extend_from_slice(&value.to_le_bytes());
-        }
+        encode_record(sample, extra, &mut self.record);
         self.crc.update(&self.record);
         self.out
             .write_all(&self.record)
@@ -327,6 +320,18 @@ impl NativeWriter {
             file.flush()
         };
         patch(&mut self.out).map_err(|e| Error::io(&path, e))
+    }
+}
+
+/// Appends the record of `s` and its extra values to `out`.
+fn encode_record(s: &Sample, extra: &[f32], out: &mut Vec<u8>) {
+    let core = [s.x, s.y, s.u, s.v, s.t, s.w]
+        .into_iter()
+        .chain(s.radiance)
+        .chain(s.motion)
+        .chain([s.dwdx, s.dwdy]);
+    for value in core.chain(extra.iter().copied()) {
+        out.extend_from_slice(&value.to_le_bytes());
     }
 }
 
@@ -490,19 +495,30 @@ fn check_extents(
     Ok(())
 }
 
-/// Finds and checks the camera samples section.
-fn camera_section(path: &Path, header: &FileHeader) -> Result<SamplesSection> {
-    let fail = |m: String| Error::format(path, m);
-    let value = header
+/// The header entry of the section called `name`, if any.
+fn find_section<'h>(header: &'h FileHeader, name: &str) -> Option<&'h serde_json::Value> {
+    header
         .sections
         .iter()
-        .find(|s| s.get("name").and_then(|n| n.as_str()) == Some(CAMERA_SECTION))
-        .ok_or_else(|| fail(format!("no `{CAMERA_SECTION}` section in the header")))?;
+        .find(|s| s.get("name").and_then(|n| n.as_str()) == Some(name))
+}
+
+/// Finds and checks the camera samples section.
+fn camera_section(path: &Path, header: &FileHeader) -> Result<SamplesSection> {
+    let value = find_section(header, CAMERA_SECTION).ok_or_else(|| {
+        Error::format(path, format!("no `{CAMERA_SECTION}` section in the header"))
+    })?;
+    samples_section(path, value, CAMERA_SECTION)
+}
+
+/// Parses and checks the samples section `value`, called `name`.
+fn samples_section(path: &Path, value: &serde_json::Value, name: &str) -> Result<SamplesSection> {
+    let fail = |m: String| Error::format(path, m);
     let section: SamplesSection = serde_json::from_value(value.clone())
-        .map_err(|e| fail(format!("malformed `{CAMERA_SECTION}` section: {e}")))?;
+        .map_err(|e| fail(format!("malformed `{name}` section: {e}")))?;
     if section.kind != SAMPLES_KIND {
         return Err(fail(format!(
-            "section `{CAMERA_SECTION}` has kind `{}`, expected `{SAMPLES_KIND}`",
+            "section `{name}` has kind `{}`, expected `{SAMPLES_KIND}`",
             section.kind
         )));
     }
@@ -514,7 +530,7 @@ fn camera_section(path: &Path, header: &FileHeader) -> Result<SamplesSection> {
     let expected = SamplesSection::new(section.width, section.height, &section.camera, &channels);
     if section.fields != expected.fields || section.record_bytes != expected.record_bytes {
         return Err(fail(format!(
-            "section `{CAMERA_SECTION}` has an unexpected record layout: the fields must be \
+            "section `{name}` has an unexpected record layout: the fields must be \
              the core fields x, y, u, v, t, w, radiance[3], motion[3], dwdx, dwdy followed by \
              f32 extra channels, packed in order, {} bytes per record",
             expected.record_bytes
@@ -544,12 +560,17 @@ pub fn read(path: &Path) -> Result<SampleBuffer> {
     let (header_end, header) = read_header(path, &mut file, file_len)?;
     check_extents(path, &header.sections, header_end as u64, file_len)?;
     let section = camera_section(path, &header)?;
-    let count = section.sample_count.unwrap_or(0);
-    let count = usize::try_from(count)
-        .map_err(|_| Error::format(path, format!("header claims {count} samples, too many")))?;
     // SAFETY: the file is only read and its size was checked against the header; truncating
     // it while it is mapped would be outside interference, as with any mapped reader.
     let map = unsafe { Mmap::map(&file) }.map_err(|e| Error::io(path, e))?;
+    decode_section(path, &map, section)
+}
+
+/// Decodes and validates the records of `section` from the mapped file.
+fn decode_section(path: &Path, map: &Mmap, section: SamplesSection) -> Result<SampleBuffer> {
+    let count = section.sample_count.unwrap_or(0);
+    let count = usize::try_from(count)
+        .map_err(|_| Error::format(path, format!("header claims {count} samples, too many")))?;
     let extras: Vec<ExtraField> = section
         .channels()
         .scan(CORE_BYTES / 4, |offset, (name, components)| {
@@ -570,7 +591,7 @@ pub fn read(path: &Path) -> Result<SampleBuffer> {
         checksum: true,
     };
     let data = MappedData {
-        map: &map,
+        map,
         offset: section.data_offset as usize,
         count,
     };
@@ -610,4 +631,183 @@ pub fn read(path: &Path) -> Result<SampleBuffer> {
         samples: decoded.samples,
         channels,
     })
+}
+
+/// The section holding the light-space samples: a samples section plus the light's projection.
+#[derive(Serialize, Deserialize)]
+struct ShadowSection {
+    #[serde(flatten)]
+    samples: SamplesSection,
+    light_projection: LightProjection,
+}
+
+/// A complete samples section for `buffer`, named `name`, its data at `data_offset`.
+fn full_section(
+    name: &str,
+    buffer: &SampleBuffer,
+    data: &[u8],
+    data_offset: u64,
+) -> SamplesSection {
+    let channels: Vec<(&str, u32)> = buffer
+        .channels
+        .iter()
+        .map(|c| (c.name.as_str(), c.components))
+        .collect();
+    let mut section = SamplesSection::new(buffer.width, buffer.height, &buffer.camera, &channels);
+    section.name = name.into();
+    section.sample_count = Some(buffer.len() as u64);
+    section.data_offset = data_offset;
+    section.data_bytes = Some(data.len() as u64);
+    section.data_crc32 = Some(crc32fast::hash(data));
+    section
+}
+
+/// The records of `buffer`, each sample and channel checked first.
+fn encode_buffer(buffer: &SampleBuffer, path: &Path) -> Result<Vec<u8>> {
+    let channels: Vec<(&str, u32)> = buffer
+        .channels
+        .iter()
+        .map(|c| (c.name.as_str(), c.components))
+        .collect();
+    check_layout(buffer.width, buffer.height, &channels).map_err(|m| Error::format(path, m))?;
+    for channel in &buffer.channels {
+        if channel.data.len() != channel.components as usize * buffer.len() {
+            return Err(Error::Invalid(format!(
+                "channel `{}` holds {} values for {} samples of {} components",
+                channel.name,
+                channel.data.len(),
+                buffer.len(),
+                channel.components
+            )));
+        }
+    }
+    let mut out = Vec::with_capacity(buffer.len() * (CORE_BYTES + 4 * channels.len()));
+    let mut extra = Vec::new();
+    for (index, sample) in buffer.samples.iter().enumerate() {
+        extra.clear();
+        for channel in &buffer.channels {
+            extra.extend_from_slice(channel.get(index));
+        }
+        let invalid = validate_sample(sample, buffer.width, buffer.height).or_else(|| {
+            extra
+                .iter()
+                .position(|v| !v.is_finite())
+                .map(|i| ("extra channel", format!("value {i} is not finite")))
+        });
+        if let Some((field, problem)) = invalid {
+            return Err(Error::Sample {
+                path: path.to_path_buf(),
+                index: index as u64,
+                field,
+                problem,
+            });
+        }
+        encode_record(sample, &extra, &mut out);
+    }
+    Ok(out)
+}
+
+/// Writes `buffer` to `path` as a `.tlfr` file with, when given, the shadow light field of
+/// its area light as a second section named [`SHADOW_SECTION`] (readers that know only the
+/// camera section ignore it).
+pub fn write_with_shadow(
+    buffer: &SampleBuffer,
+    shadow: Option<&ShadowBuffer>,
+    path: &Path,
+) -> Result<()> {
+    let Some(shadow) = shadow else {
+        return write(buffer, path);
+    };
+    shadow.validate()?;
+    let camera_data = encode_buffer(buffer, path)?;
+    let shadow_data = encode_buffer(&shadow.samples, path)?;
+    let header_for = |header_len: usize| -> Result<Vec<u8>> {
+        let camera_offset = (PREFIX_BYTES + header_len) as u64;
+        let shadow_offset = (camera_offset + camera_data.len() as u64).next_multiple_of(64);
+        let sections = serde_json::json!({
+            "sections": [
+                full_section(CAMERA_SECTION, buffer, &camera_data, camera_offset),
+                ShadowSection {
+                    samples: full_section(SHADOW_SECTION, &shadow.samples, &shadow_data, shadow_offset),
+                    light_projection: shadow.projection,
+                },
+            ]
+        });
+        serde_json::to_vec(&sections)
+            .map_err(|e| Error::Invalid(format!("cannot encode the .tlfr header: {e}")))
+    };
+    // The offsets depend on the header's length: grow the reserved room until it fits.
+    let mut header_len = ALIGNMENT - PREFIX_BYTES;
+    let header = loop {
+        let mut bytes = header_for(header_len)?;
+        if bytes.len() < header_len {
+            bytes.resize(header_len - 1, b' ');
+            bytes.push(b'\n');
+            break bytes;
+        }
+        header_len = (PREFIX_BYTES + bytes.len() + 1).next_multiple_of(ALIGNMENT) - PREFIX_BYTES;
+    };
+    let camera_end = PREFIX_BYTES + header.len() + camera_data.len();
+    let padding = vec![0u8; camera_end.next_multiple_of(64) - camera_end];
+    let file = File::create(path).map_err(|e| Error::io(path, e))?;
+    let mut out = BufWriter::with_capacity(1 << 20, file);
+    [
+        &prefix(&header)[..],
+        &header,
+        &camera_data,
+        &padding,
+        &shadow_data,
+    ]
+    .iter()
+    .try_for_each(|part| out.write_all(part))
+    .and_then(|()| out.flush())
+    .map_err(|e| Error::io(path, e))
+}
+
+/// Reads and validates the `.tlfr` file at `path`, with its shadow light field when it has
+/// a [`SHADOW_SECTION`] section.
+pub fn read_with_shadow(path: &Path) -> Result<(SampleBuffer, Option<ShadowBuffer>)> {
+    let buffer = read(path)?;
+    let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+    let (_, header) = read_header(path, &mut file, file_len)?;
+    let Some(value) = find_section(&header, SHADOW_SECTION) else {
+        return Ok((buffer, None));
+    };
+    let section = samples_section(path, value, SHADOW_SECTION)?;
+    let projection: LightProjection = value
+        .get("light_projection")
+        .cloned()
+        .map(serde_json::from_value)
+        .transpose()
+        .map_err(|e| Error::format(path, format!("malformed light projection: {e}")))?
+        .ok_or_else(|| {
+            Error::format(
+                path,
+                "section `shadow` has no `light_projection`".to_string(),
+            )
+        })?;
+    // SAFETY: as in `read`.
+    let map = unsafe { Mmap::map(&file) }.map_err(|e| Error::io(path, e))?;
+    let samples = decode_section(path, &map, section)?;
+    let shadow = ShadowBuffer {
+        projection,
+        samples,
+    };
+    shadow
+        .validate()
+        .map_err(|e| Error::format(path, e.to_string()))?;
+    Ok((buffer, Some(shadow)))
+}
+
+/// Names of the sections of the `.tlfr` file at `path`, in header order.
+pub fn section_names(path: &Path) -> Result<Vec<String>> {
+    let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+    let (_, header) = read_header(path, &mut file, file_len)?;
+    Ok(header
+        .sections
+        .iter()
+        .filter_map(|s| s.get("name").and_then(|n| n.as_str()).map(String::from))
+        .collect())
 }

@@ -1,0 +1,367 @@
+//! The shadow light field of a rectangular area light: light-space samples of occluder depth.
+//!
+//! An area light is like a lens and the receivers like a sensor. Light-space rays leave points
+//! on the light, `centre + u h_u e_u + v h_v e_v` with (u, v) in [-1, 1]^2 (`e_u`, `e_v` the
+//! unit edge directions, `h_u`, `h_v` the half edges), and cross a virtual plane parallel to
+//! the light at distance `D` along its normal `n`. Light space has X along `e_u`, Y along
+//! `e_v` and Z along `n`; a point projects through the light centre to the grid pixel
+//! `(K_x (X/Z - o_x), K_y (Y/Z - o_y))`. Choosing `K_x h_u = K_y h_v = a` makes a point at
+//! depth Z seen from light point (u, v) land at its centre projection plus `coc(Z) (u, v)`
+//! with `coc(Z) = -a / Z + a / D`: the camera model of the 5D samples, so the light-space
+//! samples form an ordinary [`SampleBuffer`] whose "radiance" is the depth Z of the first
+//! surface along the ray, reconstructed by the same machinery.
+
+use crate::camera::{Camera, CocCoefficients};
+use crate::error::{Error, Result};
+use crate::sample::SampleBuffer;
+use serde::{Deserialize, Serialize};
+
+/// Name of the camera-sample channel holding the world-space hit point (3 components).
+pub const POSITION_CHANNEL: &str = "position";
+
+/// Name of the `.tlfr` section holding the light-space samples.
+pub const SHADOW_SECTION: &str = "shadow";
+
+/// A one-sided rectangular emitter `corner + a edge_u + b edge_v`, (a, b) in [0, 1]^2,
+/// emitting towards `edge_u x edge_v`, in world space.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AreaLight {
+    /// One corner.
+    pub corner: [f64; 3],
+    /// First edge.
+    pub edge_u: [f64; 3],
+    /// Second edge, perpendicular to the first.
+    pub edge_v: [f64; 3],
+    /// Emitted radiance (linear RGB).
+    pub radiance: [f64; 3],
+}
+
+/// The light's frame and the virtual plane's pixel grid: how world points map to light space.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LightProjection {
+    /// The light geometry.
+    pub light: AreaLight,
+    /// Distance `D` of the virtual plane from the light, along its normal.
+    pub plane_depth: f64,
+    /// Grid pixels per unit of `X/Z` and `Y/Z`: `(K_x, K_y)` with `K_x h_u = K_y h_v`.
+    pub pixels_per_unit: [f64; 2],
+    /// `(o_x, o_y)`: the `X/Z`, `Y/Z` of the grid's corner (pixel 0, 0).
+    pub origin: [f64; 2],
+}
+
+/// A world point in light space: grid position through the light centre and depth.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LightPoint {
+    /// Grid x through the light centre.
+    pub x: f64,
+    /// Grid y through the light centre.
+    pub y: f64,
+    /// Depth along the light's normal (positive in front of the light).
+    pub z: f64,
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn scale(a: [f64; 3], s: f64) -> [f64; 3] {
+    a.map(|x| x * s)
+}
+
+fn length(a: [f64; 3]) -> f64 {
+    dot(a, a).sqrt()
+}
+
+impl AreaLight {
+    /// The centre of the rectangle.
+    pub fn centre(&self) -> [f64; 3] {
+        let half = |i: usize| self.corner[i] + 0.5 * (self.edge_u[i] + self.edge_v[i]);
+        [half(0), half(1), half(2)]
+    }
+
+    /// Half lengths of the two edges, `(h_u, h_v)`.
+    pub fn half_edges(&self) -> (f64, f64) {
+        (0.5 * length(self.edge_u), 0.5 * length(self.edge_v))
+    }
+
+    /// Unit axes of light space: along `edge_u`, along `edge_v`, and the emitting normal.
+    pub fn axes(&self) -> [[f64; 3]; 3] {
+        let eu = scale(self.edge_u, 1.0 / length(self.edge_u));
+        let ev = scale(self.edge_v, 1.0 / length(self.edge_v));
+        let n = cross(eu, ev);
+        [eu, ev, scale(n, 1.0 / length(n))]
+    }
+
+    /// The world point of light coordinates (u, v) in [-1, 1]^2.
+    pub fn point(&self, u: f64, v: f64) -> [f64; 3] {
+        let (a, b) = (0.5 * (u + 1.0), 0.5 * (v + 1.0));
+        [0, 1, 2].map(|i| self.corner[i] + a * self.edge_u[i] + b * self.edge_v[i])
+    }
+
+    /// Checks that the light is a finite, non-degenerate rectangle.
+    pub fn validate(&self) -> Result<()> {
+        let values = self
+            .corner
+            .iter()
+            .chain(&self.edge_u)
+            .chain(&self.edge_v)
+            .chain(&self.radiance);
+        if values.clone().any(|v| !v.is_finite()) {
+            return Err(Error::Invalid("area light: a value is not finite".into()));
+        }
+        let (lu, lv) = (length(self.edge_u), length(self.edge_v));
+        if lu <= 0.0 || lv <= 0.0 || dot(self.edge_u, self.edge_v).abs() > 1e-3 * lu * lv {
+            return Err(Error::Invalid(
+                "area light: the edges must be non-zero and perpendicular".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl LightProjection {
+    /// A projection whose grid of `width` x `height` pixels covers, from every point of the
+    /// light, the world points `receivers` (at least one in front of the light), with the
+    /// virtual plane at their mean depth. `None` when no receiver is in front of the light.
+    pub fn covering(
+        light: &AreaLight,
+        receivers: &[[f64; 3]],
+        width: u32,
+        height: u32,
+    ) -> Option<LightProjection> {
+        let [eu, ev, n] = light.axes();
+        let centre = light.centre();
+        let (hu, hv) = light.half_edges();
+        let local: Vec<[f64; 3]> = receivers
+            .iter()
+            .map(|p| {
+                let d = sub(*p, centre);
+                [dot(d, eu), dot(d, ev), dot(d, n)]
+            })
+            .filter(|l| l[2] > 1e-6 * (hu + hv))
+            .collect();
+        if local.is_empty() {
+            return None;
+        }
+        let plane_depth = local.iter().map(|l| l[2]).sum::<f64>() / local.len() as f64;
+        // Bounds of X/Z and Y/Z, widened by the lens offset h (1/D - 1/Z) of each point.
+        let mut lo = [f64::INFINITY; 2];
+        let mut hi = [f64::NEG_INFINITY; 2];
+        for l in &local {
+            let spread = (1.0 / plane_depth - 1.0 / l[2]).abs();
+            for (axis, half) in [(0, hu), (1, hv)] {
+                let centre_tan = l[axis] / l[2];
+                lo[axis] = lo[axis].min(centre_tan - half * spread);
+                hi[axis] = hi[axis].max(centre_tan + half * spread);
+            }
+        }
+        let extent = [0, 1].map(|a| (hi[a] - lo[a]).max(1e-9) * 1.02);
+        let margin = [0, 1].map(|a| 0.01 * (hi[a] - lo[a]).max(1e-9));
+        // K_x h_u = K_y h_v; the grid spans extent[0] K_x by extent[1] K_y pixels and must
+        // contain width x height pixels, so the binding axis decides the scale.
+        let kx = (width as f64 / extent[0]).min(height as f64 / extent[1] * hv / hu);
+        let ky = kx * hu / hv;
+        Some(LightProjection {
+            light: *light,
+            plane_depth,
+            pixels_per_unit: [kx, ky],
+            origin: [lo[0] - margin[0], lo[1] - margin[1]],
+        })
+    }
+
+    /// The defocus slope constant `a = K_x h_u`.
+    pub fn aperture_pixels(&self) -> f64 {
+        self.pixels_per_unit[0] * self.light.half_edges().0
+    }
+
+    /// Circle-of-confusion coefficients of the light-space samples: `coc(Z) = -a/Z + a/D`.
+    pub fn coc(&self) -> CocCoefficients {
+        let a = self.aperture_pixels();
+        CocCoefficients {
+            c0: -a,
+            c1: a / self.plane_depth,
+        }
+    }
+
+    /// The camera of the light-space sample buffer.
+    pub fn camera(&self) -> Camera {
+        Camera {
+            coc: self.coc(),
+            ..Camera::default()
+        }
+    }
+
+    /// A world point in light space.
+    pub fn to_light(&self, p: [f64; 3]) -> LightPoint {
+        let [eu, ev, n] = self.light.axes();
+        let d = sub(p, self.light.centre());
+        let (x, y, z) = (dot(d, eu), dot(d, ev), dot(d, n));
+        LightPoint {
+            x: self.pixels_per_unit[0] * (x / z - self.origin[0]),
+            y: self.pixels_per_unit[1] * (y / z - self.origin[1]),
+            z,
+        }
+    }
+
+    /// `(x z, y z, z)` of a world point, linear in the point (so motion stays affine).
+    pub fn homogeneous(&self, p: [f64; 3]) -> [f64; 3] {
+        let [eu, ev, n] = self.light.axes();
+        let d = sub(p, self.light.centre());
+        let (x, y, z) = (dot(d, eu), dot(d, ev), dot(d, n));
+        [
+            self.pixels_per_unit[0] * (x - self.origin[0] * z),
+            self.pixels_per_unit[1] * (y - self.origin[1] * z),
+            z,
+        ]
+    }
+
+    /// The world point on the virtual plane at grid position `(x, y)`.
+    pub fn plane_point(&self, x: f64, y: f64) -> [f64; 3] {
+        let [eu, ev, n] = self.light.axes();
+        let d = self.plane_depth;
+        let tx = x / self.pixels_per_unit[0] + self.origin[0];
+        let ty = y / self.pixels_per_unit[1] + self.origin[1];
+        let c = self.light.centre();
+        [0, 1, 2].map(|i| c[i] + d * (tx * eu[i] + ty * ev[i] + n[i]))
+    }
+
+    /// Checks the light and that the grid constants are finite and positive.
+    pub fn validate(&self) -> Result<()> {
+        self.light.validate()?;
+        let ok = self.plane_depth.is_finite()
+            && self.plane_depth > 0.0
+            && self
+                .pixels_per_unit
+                .iter()
+                .all(|k| k.is_finite() && *k > 0.0)
+            && self.origin.iter().all(|o| o.is_finite());
+        let (hu, hv) = self.light.half_edges();
+        let [kx, ky] = self.pixels_per_unit;
+        if !ok || ((kx * hu) - (ky * hv)).abs() > 1e-6 * kx * hu {
+            return Err(Error::Invalid(
+                "shadow light field: unusable virtual plane or grid scale".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The light-space samples of one area light and how they map to the world.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShadowBuffer {
+    /// Light frame and grid.
+    pub projection: LightProjection,
+    /// Light-space samples: x, y on the grid, (u, v) on the light in [-1, 1]^2, time, depth
+    /// w = Z of the first surface along the ray (also stored as its radiance), motion and
+    /// depth gradients in light space; the camera's CoC is [`LightProjection::coc`].
+    pub samples: SampleBuffer,
+}
+
+impl ShadowBuffer {
+    /// Checks that the samples' camera matches the projection.
+    pub fn validate(&self) -> Result<()> {
+        self.projection.validate()?;
+        let expected = self.projection.coc();
+        let coc = self.samples.camera.coc;
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1.0);
+        if !close(coc.c0, expected.c0) || !close(coc.c1, expected.c1) {
+            return Err(Error::Invalid(format!(
+                "shadow light field: CoC coefficients ({}, {}) do not match the light's \
+                 ({}, {})",
+                coc.c0, coc.c1, expected.c0, expected.c1
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// A camera sample buffer with the shadow light field of its area light.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShadowedBuffer {
+    /// Camera samples, with the `direct`, `indirect` and `position` channels.
+    pub camera: SampleBuffer,
+    /// Light-space samples.
+    pub shadow: ShadowBuffer,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn light() -> AreaLight {
+        AreaLight {
+            corner: [-1.0, 4.0, -0.5],
+            edge_u: [2.0, 0.0, 0.0],
+            edge_v: [0.0, 0.0, 1.0],
+            radiance: [5.0; 3],
+        }
+    }
+
+    #[test]
+    fn projection_follows_the_coc_model() {
+        let receivers = [[0.0, 0.0, 0.0], [2.0, 0.0, 1.0], [-2.0, 0.5, -1.0]];
+        let p = LightProjection::covering(&light(), &receivers, 64, 48).unwrap();
+        p.validate().unwrap();
+        let coc = p.coc();
+        // A point seen from light point (u, v) lands at its centre projection + coc (u, v).
+        let occluder = [0.3, 2.0, 0.2];
+        let c = p.to_light(occluder);
+        for (u, v) in [(0.5, -0.25), (-1.0, 1.0)] {
+            let from = p.light.point(u, v);
+            // Where the ray from `from` through the occluder crosses the virtual plane.
+            let d = sub(occluder, from);
+            let [_, _, n] = p.light.axes();
+            let s = (p.plane_depth - dot(sub(from, p.light.centre()), n)) / dot(d, n);
+            let hit = [0, 1, 2].map(|i| from[i] + s * d[i]);
+            let on_plane = p.to_light(hit);
+            let r = coc.c0 / c.z + coc.c1;
+            assert!((on_plane.x - (c.x + r * u)).abs() < 1e-9, "{on_plane:?}");
+            assert!((on_plane.y - (c.y + r * v)).abs() < 1e-9);
+        }
+        // The plane point of a grid position projects back to it.
+        let q = p.to_light(p.plane_point(10.5, 20.25));
+        assert!((q.x - 10.5).abs() < 1e-9 && (q.y - 20.25).abs() < 1e-9);
+        let h = p.homogeneous(occluder);
+        assert!((h[0] / h[2] - c.x).abs() < 1e-9);
+    }
+
+    #[test]
+    fn receivers_fit_in_the_grid_from_every_light_point() {
+        let receivers = [[0.0, 0.0, 0.0], [3.0, 0.0, 2.0], [-3.0, 1.0, -2.0]];
+        let p = LightProjection::covering(&light(), &receivers, 80, 40).unwrap();
+        let coc = p.coc();
+        for r in receivers {
+            let c = p.to_light(r);
+            for (u, v) in [(-1.0, -1.0), (1.0, 1.0), (1.0, -1.0)] {
+                let k = coc.c0 / c.z + coc.c1;
+                let (x, y) = (c.x + k * u, c.y + k * v);
+                assert!(
+                    (0.0..80.0).contains(&x) && (0.0..40.0).contains(&y),
+                    "{x} {y}"
+                );
+            }
+        }
+        assert!(LightProjection::covering(&light(), &[[0.0, 9.0, 0.0]], 8, 8).is_none());
+    }
+
+    #[test]
+    fn degenerate_lights_are_rejected() {
+        let mut l = light();
+        l.edge_v = [1.0, 0.0, 0.0];
+        assert!(l.validate().is_err());
+        l.edge_v = [0.0, 0.0, f64::NAN];
+        assert!(l.validate().is_err());
+    }
+}
