@@ -109,3 +109,28 @@ def test_tlfr_from_4_spp_beats_box_at_32_spp_on_the_cornell_box():
     mse = lambda image: float(((image - reference) ** 2).mean())  # noqa: E731
     assert ours.shape == reference.shape == (160, 160, 3)
     assert mse(ours) < mse(brute)
+
+
+SCALAR_SCRIPT = """
+import sys, numpy as np, mitsuba as mi
+mi.set_variant("scalar_rgb")
+from tlfr import mitsuba as tm
+scene = tm.load(tm.cornell_box(12, 12, aperture_radius=0.25, focus_distance=3.0, max_depth=2))
+buf = tm.sample_scene(scene, 2, seed=5, camera_motion=[0.3, 0.1, -0.2])
+np.savez(sys.argv[1], **buf.arrays(), coc=np.array(buf.coc))
+"""
+
+
+def test_scalar_variant_samples_the_same_geometry(tmp_path):
+    """The one-ray-at-a-time path of scalar variants agrees with the vectorised one."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "scalar.npz"
+    subprocess.run([sys.executable, "-c", SCALAR_SCRIPT, str(out)], check=True, timeout=300)
+    scalar = np.load(out)
+    scene = tm.load(tm.cornell_box(12, 12, aperture_radius=0.25, focus_distance=3.0, max_depth=2))
+    vector = tm.sample_scene(scene, 2, seed=5, camera_motion=MOTION).arrays()
+    np.testing.assert_allclose(scalar["coc"], tm.camera_frame(scene.sensors()[0]).coc(), rtol=1e-6)
+    for name in ("x", "y", "u", "v", "t", "w", "motion", "normal"):
+        np.testing.assert_allclose(scalar[name], vector[name], rtol=1e-4, atol=1e-4, err_msg=name)
