@@ -28,6 +28,7 @@ pub mod obj;
 pub mod presets;
 pub mod render;
 pub mod scene;
+pub mod shadow_field;
 pub mod texture;
 
 pub use error::RenderError;

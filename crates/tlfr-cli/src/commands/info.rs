@@ -6,7 +6,8 @@ use rayon::prelude::*;
 use serde_json::{json, Value};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use tlfr_core::format::{self, FormatKind};
+use tlfr_core::format::{self, native, FormatKind};
+use tlfr_core::shadow::{ShadowBuffer, SHADOW_SECTION};
 use tlfr_core::{Camera, Sample, SampleBuffer};
 
 /// Arguments of `tlfr info`.
@@ -27,12 +28,78 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .with_context(|| format!("{}: cannot read its size", args.file.display()))?
         .len();
     let summary = Summary::of(&args.file, kind.name(), file_size, &buffer);
+    let sections = match kind {
+        FormatKind::Native => Some(Sections::of(&args.file)?),
+        _ => None,
+    };
     let text = if args.json {
-        format!("{:#}\n", summary.to_json())
+        let mut value = summary.to_json();
+        if let (Some(sections), Some(object)) = (&sections, value.as_object_mut()) {
+            object.insert("sections".into(), sections.to_json());
+        }
+        format!("{value:#}\n")
     } else {
-        summary.to_text()
+        let mut text = summary.to_text();
+        if let Some(sections) = &sections {
+            text.push_str(&sections.to_text());
+        }
+        text
     };
     print_stdout(&text)
+}
+
+/// The sections of a `.tlfr` file and, when present, its shadow light field.
+struct Sections {
+    names: Vec<String>,
+    shadow: Option<ShadowBuffer>,
+}
+
+impl Sections {
+    fn of(path: &Path) -> anyhow::Result<Sections> {
+        let names = native::section_names(path)?;
+        let shadow = if names.iter().any(|n| n == SHADOW_SECTION) {
+            native::read_with_shadow(path)?.1
+        } else {
+            None
+        };
+        Ok(Sections { names, shadow })
+    }
+
+    fn to_text(&self) -> String {
+        let mut out = format!("{:<16}{}\n", "sections", self.names.join(", "));
+        if let Some(shadow) = &self.shadow {
+            let p = &shadow.projection;
+            let (min, max) = shadow.samples.spp_range();
+            let _ = writeln!(
+                out,
+                "{:<16}corner {:?}, edges {:?} and {:?}, radiance {:?}",
+                "area light", p.light.corner, p.light.edge_u, p.light.edge_v, p.light.radiance
+            );
+            let _ = writeln!(
+                out,
+                "{:<16}{} x {} grid, virtual plane at depth {:.4}, {} samples ({min} .. {max} per pixel)",
+                "shadow field",
+                shadow.samples.width,
+                shadow.samples.height,
+                p.plane_depth,
+                shadow.samples.len()
+            );
+        }
+        out
+    }
+
+    fn to_json(&self) -> Value {
+        let shadow = self.shadow.as_ref().map(|s| {
+            json!({
+                "light": s.projection.light,
+                "plane_depth": s.projection.plane_depth,
+                "width": s.samples.width,
+                "height": s.samples.height,
+                "sample_count": s.samples.len(),
+            })
+        });
+        json!({ "names": self.names, "shadow": shadow })
+    }
 }
 
 /// The v1.3 names of the numeric fields whose ranges are reported, in record order.

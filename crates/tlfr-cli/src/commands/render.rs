@@ -6,8 +6,9 @@ use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use tlfr_core::format::{self, FormatKind};
+use tlfr_core::format::{self, native, FormatKind};
 use tlfr_core::image::{self, WriteOptions};
+use tlfr_render::shadow_field::{render_shadowed, ShadowOptions};
 use tlfr_render::{
     load_scene, render_image, render_samples, render_to_native, RenderOptions, Scene,
 };
@@ -43,6 +44,14 @@ pub struct Args {
     /// Also store albedo, normal, direct and indirect channels (.tlfr only).
     #[arg(long)]
     pub extra_channels: bool,
+    /// Also render the shadow light field of the area light at this many light-space rays
+    /// per grid pixel, for soft-shadow reconstruction (.tlfr only; the camera samples then
+    /// trace no shadow rays and carry direct, indirect, position and normal channels).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub shadow_spp: Option<u32>,
+    /// Grid of the shadow light field, `WIDTHxHEIGHT` (default: the image size).
+    #[arg(long, value_name = "WxH", requires = "shadow_spp")]
+    pub shadow_grid: Option<String>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -69,8 +78,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if args.extra_channels && !matches!(target, Target::Samples(FormatKind::Native, _)) {
         bail!("--extra-channels needs a .tlfr output (v1.3 and images have no channels)");
     }
+    let shadow = shadow_options(args)?;
+    if shadow.is_some() && !matches!(target, Target::Samples(FormatKind::Native, _)) {
+        bail!("--shadow-spp needs a .tlfr output, which stores the shadow light field");
+    }
     let scene =
         load_scene(&args.scene).with_context(|| format!("cannot load scene `{}`", args.scene))?;
+    if let (Some(shadow), Target::Samples(_, path)) = (shadow, &target) {
+        return render_with_shadows(&scene, &options, &shadow, path, args);
+    }
     let total = options.width as u64 * options.height as u64 * options.spp as u64;
     let bar = progress_bar(total, args.quiet);
     let start = Instant::now();
@@ -83,6 +99,60 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             "{}: {total} samples in {seconds:.2} s, {:.3} M samples/s",
             args.scene,
             total as f64 / seconds.max(1e-9) / 1e6
+        );
+    }
+    Ok(())
+}
+
+/// The shadow light field's options, when `--shadow-spp` asks for one.
+fn shadow_options(args: &Args) -> anyhow::Result<Option<ShadowOptions>> {
+    let Some(spp) = args.shadow_spp else {
+        return Ok(None);
+    };
+    let (width, height) = match &args.shadow_grid {
+        None => (args.width, args.height),
+        Some(text) => parse_grid(text)?,
+    };
+    Ok(Some(ShadowOptions { width, height, spp }))
+}
+
+fn parse_grid(text: &str) -> anyhow::Result<(u32, u32)> {
+    let parsed = text
+        .split_once(['x', 'X'])
+        .and_then(|(w, h)| Some((w.trim().parse::<u32>().ok()?, h.trim().parse::<u32>().ok()?)));
+    match parsed {
+        Some((w, h)) if w > 0 && h > 0 && w <= 1 << 16 && h <= 1 << 16 => Ok((w, h)),
+        _ => bail!("--shadow-grid `{text}`: expected WIDTHxHEIGHT, each in 1..=65536"),
+    }
+}
+
+/// Renders camera samples and the shadow light field into one `.tlfr` file.
+fn render_with_shadows(
+    scene: &Scene,
+    options: &RenderOptions,
+    shadow: &ShadowOptions,
+    path: &Path,
+    args: &Args,
+) -> anyhow::Result<()> {
+    let camera_rays = options.width as u64 * options.height as u64 * options.spp as u64;
+    let total = camera_rays + shadow.width as u64 * shadow.height as u64 * shadow.spp as u64;
+    let bar = progress_bar(total, args.quiet);
+    let start = Instant::now();
+    let tick = |n: u64| bar.inc(n);
+    let (shadowed, rays) = with_threads(args.threads, || {
+        render_shadowed(scene, options, shadow, &tick)
+    })??;
+    bar.finish_and_clear();
+    native::write_with_shadow(&shadowed.camera, Some(&shadowed.shadow), path)?;
+    if !args.quiet {
+        let pixels = options.width as f64 * options.height as f64;
+        eprintln!(
+            "{}: {} camera rays + {} light-space rays ({:.1} rays per pixel) in {:.2} s",
+            args.scene,
+            rays.camera,
+            rays.light,
+            (rays.camera + rays.light) as f64 / pixels,
+            start.elapsed().as_secs_f64()
         );
     }
     Ok(())

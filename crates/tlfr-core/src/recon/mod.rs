@@ -17,6 +17,7 @@ pub mod gather;
 pub mod hierarchy;
 pub mod location;
 pub mod preprocess;
+pub mod shadow;
 pub mod surfaces;
 
 use crate::error::{Error, Result};

@@ -1,0 +1,141 @@
+//! Soft-shadow quality at equal ray budgets: box integration of brute-force samples (camera
+//! plus shadow rays) against the 7D reconstruction (camera plus light-space rays), measured
+//! against a high-rate reference. `cargo run --release -p tlfr-render --example shadow_quality
+//! -- SCENE WIDTH HEIGHT SPP REFERENCE_SPP RPS OUT_DIR`.
+
+use std::path::PathBuf;
+use std::time::Instant;
+use tlfr_core::box_filter::box_integrate;
+use tlfr_core::image::{self, Image, WriteOptions};
+use tlfr_core::metrics::mse;
+use tlfr_core::recon::shadow::reconstruct_shadowed;
+use tlfr_core::recon::ReconstructOptions;
+use tlfr_render::shadow_field::{render_shadowed, ShadowOptions};
+use tlfr_render::{load_scene, render_image, render_samples, RenderOptions};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let [scene_name, width, height, spp, reference_spp, rps, out] = &args[..] else {
+        return Err("usage: SCENE WIDTH HEIGHT SPP REFERENCE_SPP RPS OUT_DIR".into());
+    };
+    let (width, height): (u32, u32) = (width.parse()?, height.parse()?);
+    let (spp, reference_spp, rps): (u32, u32, u32) =
+        (spp.parse()?, reference_spp.parse()?, rps.parse()?);
+    let out = PathBuf::from(out);
+    std::fs::create_dir_all(&out)?;
+    let scene = load_scene(scene_name)?;
+    let options = |spp, seed| RenderOptions {
+        width,
+        height,
+        spp,
+        seed,
+        extra_channels: false,
+    };
+    let save = |img: &Image, name: &str| -> Result<(), Box<dyn std::error::Error>> {
+        image::write(
+            img,
+            &out.join(format!("{name}.exr")),
+            &WriteOptions::default(),
+        )?;
+        image::write(
+            img,
+            &out.join(format!("{name}.png")),
+            &WriteOptions::default(),
+        )?;
+        Ok(())
+    };
+    let start = Instant::now();
+    let reference = render_image(&scene, &options(reference_spp, 77), &|_| ())?;
+    eprintln!(
+        "reference {reference_spp} spp: {:.1} s",
+        start.elapsed().as_secs_f64()
+    );
+    save(&reference, "reference")?;
+    // 7D: camera rays + light-space rays, as many light-space rays as camera rays.
+    let start = Instant::now();
+    let light_spp = std::env::var("LIGHT_SPP").map_or(Ok(spp), |s| s.parse())?;
+    let shadow = ShadowOptions {
+        width,
+        height,
+        spp: light_spp,
+    };
+    let (shadowed, rays) = render_shadowed(&scene, &options(spp, 1), &shadow, &|_| ())?;
+    let render_s = start.elapsed().as_secs_f64();
+    let start = Instant::now();
+    let recon_options = ReconstructOptions {
+        rps,
+        at: None,
+        seed: 0,
+    };
+    let tlfr = reconstruct_shadowed(&shadowed, &recon_options, &|_, _| ())?;
+    let recon_s = start.elapsed().as_secs_f64();
+    save(&tlfr, "tlfr")?;
+    let pixels = (width * height) as f64;
+    let budget = (rays.camera + rays.light) as f64 / pixels;
+    println!(
+        "tlfr: {spp} camera spp + {light_spp} light-space spp = {budget:.1} rays/pixel, MSE {:.3e} (render {render_s:.1} s, reconstruction {recon_s:.1} s)",
+        mse(&tlfr, &reference)?
+    );
+    // Brute force: every camera sample traces one shadow ray, 2 rays per sample.
+    for factor in [1u32, 4, 16] {
+        let box_spp = spp * factor;
+        let buffer = render_samples(&scene, &options(box_spp, 2), &|_| ())?;
+        if factor == 1 {
+            let (img, _) = tlfr_core::recon::reconstruct(&buffer, &recon_options, &|_, _| ())?;
+            save(&img, "tlfr_5d")?;
+            println!(
+                "5D tlfr of the brute-force {box_spp} spp buffer (shadow rays in the samples): MSE {:.3e}",
+                mse(&img, &reference)?
+            );
+        }
+        let img = box_integrate(&buffer);
+        save(&img, &format!("box_{box_spp}"))?;
+        println!(
+            "box: {box_spp} spp = {} rays/pixel ({factor}x budget), MSE {:.3e}",
+            2 * box_spp,
+            mse(&img, &reference)?
+        );
+    }
+    let box_equal = image::read(&out.join(format!("box_{spp}.exr")))?;
+    let box_16 = image::read(&out.join(format!("box_{}.exr", spp * 16)))?;
+    let strip = side_by_side(&[&reference, &tlfr, &box_equal, &box_16], 2);
+    image::write(
+        &strip,
+        &out.join("side_by_side.png"),
+        &WriteOptions::default(),
+    )?;
+    let diff = difference(&tlfr, &reference, 8.0);
+    image::write(
+        &side_by_side(&[&diff], 3),
+        &out.join("tlfr_error.png"),
+        &WriteOptions::default(),
+    )?;
+    Ok(())
+}
+
+/// Images left to right, each magnified `zoom` times (nearest neighbour).
+fn side_by_side(images: &[&Image], zoom: u32) -> Image {
+    let (w, h) = (images[0].width, images[0].height);
+    let mut out = Image::new(w * zoom * images.len() as u32, h * zoom);
+    for (i, img) in images.iter().enumerate() {
+        for y in 0..h * zoom {
+            for x in 0..w * zoom {
+                let value = img.pixels[((y / zoom) * w + x / zoom) as usize];
+                let ox = i as u32 * w * zoom + x;
+                out.pixels[(y * out.width + ox) as usize] = value;
+            }
+        }
+    }
+    out
+}
+
+/// `gain * |a - b|`, per channel.
+fn difference(a: &Image, b: &Image, gain: f32) -> Image {
+    let mut out = a.clone();
+    for (o, r) in out.pixels.iter_mut().zip(&b.pixels) {
+        for c in 0..3 {
+            o[c] = gain * (o[c] - r[c]).abs();
+        }
+    }
+    out
+}

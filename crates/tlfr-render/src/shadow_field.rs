@@ -1,0 +1,297 @@
+//! Rendering for soft-shadow reconstruction: camera samples without shadow rays plus the
+//! shadow light field of the area light (light-space rays storing the first surface's depth).
+//!
+//! Camera samples store what the 7D reconstruction shades with: channels `direct` (the
+//! unoccluded direct radiance, integrated over the light analytically, so no ray is traced
+//! for it), `indirect` (everything else: here the ambient term), `position` (world-space hit
+//! point) and `normal`; their radiance is `indirect + direct`, the image without shadows.
+//! The light-space rays leave low-discrepancy points of the light, cross the virtual plane of
+//! [`LightProjection::covering`] (fitted to the camera samples' hit points) and record the
+//! depth of their first hit, with its motion, as a [`ShadowBuffer`].
+
+use crate::camera::RenderCamera;
+use crate::error::RenderError;
+use crate::integrator::{depth_gradient, motion_vector, sample_point, BACKGROUND_DEPTH};
+use crate::light::RectLight;
+use crate::math::{Ray, Vec3};
+use crate::render::RenderOptions;
+use crate::scene::Scene;
+use rayon::prelude::*;
+use tlfr_core::sample::channel_names::{DIRECT, INDIRECT, NORMAL};
+use tlfr_core::sampling::{hash_words, pixel_coordinate, sample};
+use tlfr_core::shadow::{
+    AreaLight, LightProjection, ShadowBuffer, ShadowedBuffer, POSITION_CHANNEL,
+};
+use tlfr_core::{Channel, Sample, SampleBuffer};
+
+/// Depth of light-space rays that leave the scene: beyond every receiver.
+pub const MISS_DEPTH: f32 = BACKGROUND_DEPTH;
+
+/// Light points per camera sample used to integrate the unoccluded direct light (no rays).
+const DIRECT_POINTS: u32 = 16;
+
+/// Camera-sample channels: direct, indirect, position, normal, 3 components each.
+pub const SHADOWED_CHANNELS: [(&str, u32); 4] = [
+    (DIRECT, 3),
+    (INDIRECT, 3),
+    (POSITION_CHANNEL, 3),
+    (NORMAL, 3),
+];
+
+/// Resolution and rate of the shadow light field.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ShadowOptions {
+    /// Grid width on the virtual plane.
+    pub width: u32,
+    /// Grid height on the virtual plane.
+    pub height: u32,
+    /// Light-space rays per grid pixel.
+    pub spp: u32,
+}
+
+/// Rays a render traced: camera rays plus light-space (or shadow) rays.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct RayCount {
+    /// Camera rays.
+    pub camera: u64,
+    /// Light-space rays (7D) or shadow rays (brute force).
+    pub light: u64,
+}
+
+/// One camera sample's record and its [`SHADOWED_CHANNELS`] values.
+fn camera_sample(
+    scene: &Scene,
+    light: &RectLight,
+    camera: &RenderCamera,
+    x: u32,
+    y: u32,
+    index: u32,
+    seed: u32,
+) -> (Sample, [f32; 12]) {
+    let p = sample_point(x, y, index, seed);
+    let ray = camera.generate_ray(p.x, p.y, p.u, p.v, p.t);
+    let mut out = Sample {
+        x: p.x,
+        y: p.y,
+        u: p.u,
+        v: p.v,
+        t: p.t,
+        ..Default::default()
+    };
+    let mut extra = [0.0f32; 12];
+    let Some(hit) = scene.trace(&ray, 0.0) else {
+        let rate = camera.to_camera_dir(ray.dir).z;
+        out.w = camera
+            .to_camera(ray.origin + ray.dir * (BACKGROUND_DEPTH / rate))
+            .z;
+        out.radiance = scene.sky.background.to_array();
+        extra[3..6].copy_from_slice(&out.radiance);
+        // A far point along the ray keeps the position channel finite and meaningful.
+        extra[6..9].copy_from_slice(&(ray.origin + ray.dir * (BACKGROUND_DEPTH / rate)).to_array());
+        return (out, extra);
+    };
+    let surf = scene.surface(&ray, hit);
+    let cam_point = camera.to_camera(surf.point);
+    out.w = cam_point.z;
+    out.motion = motion_vector(scene, camera, hit.prim, hit.b1, hit.b2);
+    (out.dwdx, out.dwdy) = depth_gradient(camera, cam_point, camera.to_camera_dir(surf.normal));
+    let albedo = scene.albedo(&surf);
+    let indirect = albedo.mul_elem(scene.sky.ambient);
+    let direct = albedo.mul_elem(unoccluded_direct(light, surf.point, surf.normal, p.light));
+    out.radiance = (indirect + direct).to_array();
+    extra[0..3].copy_from_slice(&direct.to_array());
+    extra[3..6].copy_from_slice(&indirect.to_array());
+    extra[6..9].copy_from_slice(&surf.point.to_array());
+    extra[9..12].copy_from_slice(&surf.normal.to_array());
+    (out, extra)
+}
+
+/// The light's unoccluded contribution at `p` (normal `n`), averaged over a jittered 4x4
+/// grid of light points shifted by `jitter`: an analytic estimate, no ray is traced.
+fn unoccluded_direct(light: &RectLight, p: Vec3, n: Vec3, jitter: (f32, f32)) -> Vec3 {
+    let side = (DIRECT_POINTS as f32).sqrt() as u32;
+    let mut sum = Vec3::ZERO;
+    for j in 0..side {
+        for i in 0..side {
+            let a = (i as f32 + jitter.0) / side as f32;
+            let b = (j as f32 + jitter.1) / side as f32;
+            sum = sum + light.contribution(p, n, light.point(a, b));
+        }
+    }
+    sum / (side * side) as f32
+}
+
+fn area_light(light: &RectLight) -> AreaLight {
+    let f = |v: Vec3| v.to_array().map(|x| x as f64);
+    AreaLight {
+        corner: f(light.corner),
+        edge_u: f(light.edge_u),
+        edge_v: f(light.edge_v),
+        radiance: f(light.radiance),
+    }
+}
+
+/// One light-space sample: the ray from light point (u, v) through grid position (x, y).
+fn light_sample(
+    scene: &Scene,
+    projection: &LightProjection,
+    cell: (u32, u32),
+    index: u32,
+    seed: u32,
+) -> Sample {
+    let pattern = hash_words(&[cell.0, cell.1, seed, 0x5ade]);
+    let d = |dim| sample(index, dim, pattern);
+    let (x, y) = (
+        pixel_coordinate(cell.0, d(0)),
+        pixel_coordinate(cell.1, d(1)),
+    );
+    let (u, v) = (2.0 * d(2) - 1.0, 2.0 * d(3) - 1.0);
+    let t = d(4);
+    let origin = projection.light.point(u as f64, v as f64);
+    let target = projection.plane_point(x as f64, y as f64);
+    let to_vec = |p: [f64; 3]| Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32);
+    let ray = Ray {
+        origin: to_vec(origin),
+        dir: to_vec(target) - to_vec(origin),
+        time: t,
+    };
+    let mut out = Sample {
+        x,
+        y,
+        u,
+        v,
+        t,
+        w: MISS_DEPTH,
+        radiance: [MISS_DEPTH; 3],
+        ..Default::default()
+    };
+    let Some(hit) = scene.trace(&ray, 1e-4) else {
+        return out;
+    };
+    let at = |time| {
+        scene
+            .surface_point(hit.prim, hit.b1, hit.b2, time)
+            .map(|p| projection.homogeneous(p.to_array().map(|c| c as f64)))
+    };
+    let point = ray.origin + ray.dir * hit.s;
+    let z = projection.to_light(point.to_array().map(|c| c as f64)).z as f32;
+    if !(z > 0.0 && z.is_finite()) {
+        return out;
+    }
+    out.w = z;
+    out.radiance = [z; 3];
+    if let (Some(h0), Some(h1)) = (at(0.0), at(1.0)) {
+        let motion = [0, 1, 2].map(|i| (h1[i] - h0[i]) as f32);
+        if motion.iter().all(|m| m.is_finite()) {
+            out.motion = motion;
+        }
+    }
+    out
+}
+
+/// Renders the camera samples (no shadow rays) and the shadow light field of the scene's
+/// area light. `progress` receives the number of rays finished, in increments.
+pub fn render_shadowed(
+    scene: &Scene,
+    options: &RenderOptions,
+    shadow: &ShadowOptions,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<(ShadowedBuffer, RayCount), RenderError> {
+    let light = scene
+        .light
+        .ok_or_else(|| RenderError::Invalid("the scene has no area light to shadow".into()))?;
+    if options.spp == 0 || shadow.spp == 0 || shadow.width == 0 || shadow.height == 0 {
+        return Err(RenderError::Invalid(format!(
+            "cannot render {} camera samples per pixel and a {}x{} shadow light field at {} \
+             rays per pixel",
+            options.spp, shadow.width, shadow.height, shadow.spp
+        )));
+    }
+    let camera = RenderCamera::new(&scene.camera, options.width, options.height)?;
+    let rows: Vec<(Vec<Sample>, Vec<[f32; 12]>)> = (0..options.height)
+        .into_par_iter()
+        .map(|y| {
+            let row: (Vec<Sample>, Vec<[f32; 12]>) = (0..options.width)
+                .flat_map(|x| (0..options.spp).map(move |i| (x, i)))
+                .map(|(x, i)| camera_sample(scene, &light, &camera, x, y, i, options.seed))
+                .unzip();
+            progress(row.0.len() as u64);
+            row
+        })
+        .collect();
+    let mut buffer = SampleBuffer::new(options.width, options.height, camera.core_camera());
+    let mut extra = Vec::new();
+    for (samples, values) in rows {
+        buffer.samples.extend(samples);
+        extra.extend(values);
+    }
+    buffer.channels = split(&extra);
+    let projection = fit_projection(&light, &buffer, shadow)?;
+    let light_rows: Vec<Vec<Sample>> = (0..shadow.height)
+        .into_par_iter()
+        .map(|y| {
+            let row: Vec<Sample> = (0..shadow.width)
+                .flat_map(|x| (0..shadow.spp).map(move |i| (x, i)))
+                .map(|(x, i)| light_sample(scene, &projection, (x, y), i, options.seed))
+                .collect();
+            progress(row.len() as u64);
+            row
+        })
+        .collect();
+    let mut light_samples = SampleBuffer::new(shadow.width, shadow.height, projection.camera());
+    light_samples.samples = light_rows.into_iter().flatten().collect();
+    let rays = RayCount {
+        camera: buffer.len() as u64,
+        light: light_samples.len() as u64,
+    };
+    let shadowed = ShadowedBuffer {
+        camera: buffer,
+        shadow: ShadowBuffer {
+            projection,
+            samples: light_samples,
+        },
+    };
+    Ok((shadowed, rays))
+}
+
+/// The light projection covering the lit camera hit points.
+fn fit_projection(
+    light: &RectLight,
+    buffer: &SampleBuffer,
+    shadow: &ShadowOptions,
+) -> Result<LightProjection, RenderError> {
+    let direct = buffer.channel(DIRECT).map(|c| &c.data[..]).unwrap_or(&[]);
+    let position = buffer
+        .channel(POSITION_CHANNEL)
+        .map(|c| &c.data[..])
+        .unwrap_or(&[]);
+    let receivers: Vec<[f64; 3]> = direct
+        .chunks_exact(3)
+        .zip(position.chunks_exact(3))
+        .filter(|(d, _)| d.iter().any(|&v| v > 0.0))
+        .map(|(_, p)| [p[0] as f64, p[1] as f64, p[2] as f64])
+        .collect();
+    LightProjection::covering(&area_light(light), &receivers, shadow.width, shadow.height)
+        .ok_or_else(|| RenderError::Invalid("no camera sample is lit by the area light".into()))
+}
+
+/// Splits interleaved channel values into one [`Channel`] per entry of [`SHADOWED_CHANNELS`].
+fn split(extra: &[[f32; 12]]) -> Vec<Channel> {
+    let mut offset = 0;
+    SHADOWED_CHANNELS
+        .iter()
+        .map(|&(name, components)| {
+            let c = components as usize;
+            let data = extra
+                .iter()
+                .flat_map(|v| v[offset..offset + c].iter().copied())
+                .collect();
+            offset += c;
+            Channel {
+                name: name.to_string(),
+                components,
+                data,
+            }
+        })
+        .collect()
+}
