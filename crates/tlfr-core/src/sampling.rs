@@ -55,6 +55,38 @@ const fn direction_numbers() -> [[u32; 32]; SOBOL_DIMENSIONS] {
 
 static DIRECTIONS: [[u32; 32]; SOBOL_DIMENSIONS] = direction_numbers();
 
+/// The direction numbers bit-major, so that all dimensions of a bit are contiguous.
+static DIRECTIONS_BY_BIT: [[u32; SOBOL_DIMENSIONS]; 32] = {
+    let mut t = [[0u32; SOBOL_DIMENSIONS]; 32];
+    let mut bit = 0;
+    while bit < 32 {
+        let mut d = 0;
+        while d < SOBOL_DIMENSIONS {
+            t[bit][d] = DIRECTIONS[d][bit];
+            d += 1;
+        }
+        bit += 1;
+    }
+    t
+};
+
+/// All dimensions of the unscrambled Sobol point `index` at once, in one pass over its bits
+/// (entry `d` equals `sobol_bits(index, d)`); cheaper when a caller needs several dimensions.
+#[inline]
+pub fn sobol_bits_all(mut index: u32) -> [u32; SOBOL_DIMENSIONS] {
+    let mut result = [0u32; SOBOL_DIMENSIONS];
+    let mut bit = 0;
+    while index != 0 {
+        let mask = 0u32.wrapping_sub(index & 1);
+        for (r, d) in result.iter_mut().zip(&DIRECTIONS_BY_BIT[bit]) {
+            *r ^= d & mask;
+        }
+        index >>= 1;
+        bit += 1;
+    }
+    result
+}
+
 /// The unscrambled Sobol point `index` in dimension `dim`, as a 32-bit fixed-point fraction.
 #[inline]
 pub fn sobol_bits(mut index: u32, dim: usize) -> u32 {
@@ -186,6 +218,16 @@ mod tests {
         let a: Vec<f32> = (0..8).map(|i| sample(i, 0, 1)).collect();
         let b: Vec<f32> = (0..8).map(|i| sample(i, 0, 2)).collect();
         assert_ne!(a, b);
+    }
+
+    #[test]
+    fn all_dimensions_at_once_match_one_at_a_time() {
+        for index in [0, 1, 2, 77, 1 << 20, 0xdead_beef, u32::MAX] {
+            let all = sobol_bits_all(index);
+            for (dim, bits) in all.iter().enumerate() {
+                assert_eq!(*bits, sobol_bits(index, dim), "index {index} dim {dim}");
+            }
+        }
     }
 
     #[test]

@@ -6,7 +6,10 @@
 use crate::camera::RenderCamera;
 use crate::math::{Ray, Vec3};
 use crate::scene::Scene;
-use tlfr_core::sampling::{hash_words, pixel_coordinate, sample, square_to_disk};
+use tlfr_core::sampling::{
+    bits_to_unit, hash_u32, hash_words, owen_scramble, pixel_coordinate, sobol_bits_all,
+    square_to_disk,
+};
 use tlfr_core::Sample;
 
 /// Depth given to samples whose ray leaves the scene: far, but finite for every reader.
@@ -46,9 +49,13 @@ pub struct SamplePoint {
 }
 
 /// Sample `index` of pixel `(px, py)` for `global_seed`.
+///
+/// Dimension `d` equals `tlfr_core::sampling::sample(index, d, seed)`; the index shuffle it
+/// starts with is shared by all dimensions here.
 pub fn sample_point(px: u32, py: u32, index: u32, global_seed: u32) -> SamplePoint {
     let seed = pixel_seed(px, py, global_seed);
-    let d = |dim| sample(index, dim, seed);
+    let bits = sobol_bits_all(owen_scramble(index, hash_u32(seed)));
+    let d = |dim: usize| bits_to_unit(owen_scramble(bits[dim], hash_words(&[seed, dim as u32])));
     let (u, v) = square_to_disk(d(2), d(3));
     SamplePoint {
         x: pixel_coordinate(px, d(0)),
@@ -176,5 +183,25 @@ pub fn depth_gradient(camera: &RenderCamera, c: Vec3, n: Vec3) -> (f32, f32) {
         (gx, gy)
     } else {
         (0.0, 0.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sample_points_follow_the_shared_sampler() {
+        let seed = pixel_seed(3, 5, 9);
+        for i in 0..32 {
+            let p = sample_point(3, 5, i, 9);
+            assert_eq!(
+                p.x,
+                pixel_coordinate(3, tlfr_core::sampling::sample(i, 0, seed))
+            );
+            assert_eq!(p.t, tlfr_core::sampling::sample(i, 4, seed));
+            assert_eq!(p.light.1, tlfr_core::sampling::sample(i, 6, seed));
+            assert!(p.u * p.u + p.v * p.v <= 1.0 + 1e-6);
+        }
     }
 }

@@ -192,7 +192,9 @@ fn eval_procedural(desc: &TextureDesc, uv: [f32; 2]) -> Vec3 {
 }
 
 fn lattice(x: i32, y: i32, seed: u32) -> f32 {
-    let h = tlfr_core::sampling::hash_words(&[x as u32, y as u32, seed]);
+    // One hash per lattice point: noise is evaluated for every camera sample.
+    let key = (x as u32).wrapping_mul(0x8da6_b343) ^ (y as u32).wrapping_mul(0xd816_3841) ^ seed;
+    let h = tlfr_core::sampling::hash_u32(key);
     (h >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
 }
 
