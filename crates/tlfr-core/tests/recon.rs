@@ -87,7 +87,7 @@ fn candidate_lists_gather_exactly_what_the_hierarchy_gathers() {
             x: [x0 - radius - 2e-3, x0 + 2.0 + radius + 2e-3],
             y: [y0 - radius - 2e-3, y0 + 2.0 + radius + 2e-3],
         };
-        candidates.fill(rec.hierarchy(), &query);
+        candidates.fill(rec.hierarchy(), coc, &query);
         for j in 0..40u32 {
             let r = |d: usize| sample(j, d, hash_words(&[box_index, 12]));
             let q = Location {

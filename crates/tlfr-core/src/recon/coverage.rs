@@ -11,12 +11,41 @@ use super::gather::Hit;
 /// At most this many of a surface's samples nearest the query take part in triangle tests.
 pub const MAX_TRIANGLE_VERTICES: usize = 12;
 
-/// Whether samples lie in all four quadrants around the query.
+/// Bit of the quadrant `(dx >= 0) | (dy >= 0) << 1` of an offset from the query.
 #[inline]
-pub fn fills_quadrants(surface: &[Hit]) -> bool {
-    let mut mask = 0u8;
+fn quadrant(dx: f32, dy: f32) -> u8 {
+    1 << ((dx >= 0.0) as u8 | (((dy >= 0.0) as u8) << 1))
+}
+
+/// The quadrants around `(x, y)` that reach outside the `width` x `height` image within
+/// `radius`: no sample can lie there, so they count as filled.
+pub fn outside_quadrants(x: f32, y: f32, radius: f32, width: f32, height: f32) -> u8 {
+    let mut mask = 0;
+    if x < radius {
+        mask |= quadrant(-1.0, -1.0) | quadrant(-1.0, 1.0);
+    }
+    if x > width - radius {
+        mask |= quadrant(1.0, -1.0) | quadrant(1.0, 1.0);
+    }
+    if y < radius {
+        mask |= quadrant(-1.0, -1.0) | quadrant(1.0, -1.0);
+    }
+    if y > height - radius {
+        mask |= quadrant(-1.0, 1.0) | quadrant(1.0, 1.0);
+    }
+    mask
+}
+
+/// Whether samples lie in all four quadrants around the query, quadrants in `prefilled`
+/// (outside the image) counting as filled.
+#[inline]
+pub fn fills_quadrants(surface: &[Hit], prefilled: u8) -> bool {
+    let mut mask = prefilled;
+    if mask == 15 {
+        return true;
+    }
     for h in surface {
-        mask |= 1 << ((h.dx >= 0.0) as u8 | (((h.dy >= 0.0) as u8) << 1));
+        mask |= quadrant(h.dx, h.dy);
         if mask == 15 {
             return true;
         }
@@ -112,14 +141,21 @@ mod tests {
     #[test]
     fn quadrants() {
         let three = [hit(0.1, 0.1), hit(-0.1, 0.1), hit(-0.1, -0.1)];
-        assert!(!fills_quadrants(&three));
+        assert!(!fills_quadrants(&three, 0));
+        // The missing quadrant (dx >= 0, dy < 0) is outside the image's top edge.
+        let top = outside_quadrants(5.0, 0.2, 0.5, 10.0, 10.0);
+        assert!(fills_quadrants(&three, top));
+        assert!(!fills_quadrants(
+            &three,
+            outside_quadrants(0.2, 5.0, 0.5, 10.0, 10.0)
+        ));
         let four = [
             hit(0.1, 0.1),
             hit(-0.1, 0.1),
             hit(-0.1, -0.1),
             hit(0.2, -0.3),
         ];
-        assert!(fills_quadrants(&four));
+        assert!(fills_quadrants(&four, 0));
     }
 
     #[test]

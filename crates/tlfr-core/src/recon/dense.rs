@@ -7,9 +7,12 @@
 //! bucket then scans with a few vector operations per candidate.
 
 use super::gather::{Candidates, Location};
-use super::hierarchy::{Hierarchy, QueryBox};
-use super::location::{resolve, Params, Scratch};
-use crate::sampling::{hash_words, sample, square_to_disk};
+use super::hierarchy::QueryBox;
+use super::location::{resolve, Context, Scratch};
+use crate::sampling::{
+    bits_to_unit, hash_u32, hash_words, owen_scramble, sobol_bits, square_to_disk,
+};
+use std::sync::LazyLock;
 
 /// Pixels per side of a parallel work block.
 pub const BLOCK: u32 = 16;
@@ -46,18 +49,76 @@ pub struct Pattern {
     pub seed: u32,
 }
 
+/// Dimensions of a location: x, y, u, v, t.
+const DIMENSIONS: usize = 5;
+
+/// `sobol_bits` by bytes: the Sobol matrix is linear over GF(2), so the point of an index
+/// is the XOR of the points of its four bytes.
+static SOBOL_BYTES: LazyLock<Vec<[[u32; 256]; 4]>> = LazyLock::new(|| {
+    (0..DIMENSIONS)
+        .map(|dim| {
+            let mut table = [[0u32; 256]; 4];
+            for (position, entries) in table.iter_mut().enumerate() {
+                for (byte, entry) in entries.iter_mut().enumerate() {
+                    *entry = sobol_bits((byte as u32) << (8 * position), dim);
+                }
+            }
+            table
+        })
+        .collect()
+});
+
+#[inline]
+fn sobol_by_bytes(index: u32, dim: usize) -> u32 {
+    let table = &SOBOL_BYTES[dim];
+    let b = index.to_le_bytes();
+    table[0][b[0] as usize]
+        ^ table[1][b[1] as usize]
+        ^ table[2][b[2] as usize]
+        ^ table[3][b[3] as usize]
+}
+
+/// The scrambling seeds of one pixel's pattern: the same values `sampling::sample` derives
+/// on every call, computed once per pixel.
+#[derive(Clone, Copy, Debug)]
+pub struct PixelPattern {
+    px: u32,
+    py: u32,
+    shuffle: u32,
+    scramble: [u32; DIMENSIONS],
+}
+
 impl Pattern {
-    /// Location `index` of pixel `(px, py)`: Owen-scrambled Sobol over (x, y, u, v, t), the
-    /// lens coordinates mapped to the unit disk.
-    pub fn location(&self, px: u32, py: u32, index: u32) -> Location {
+    /// The scrambling of pixel `(px, py)`: seed `hash(px, py, options.seed)`.
+    pub fn pixel(&self, px: u32, py: u32) -> PixelPattern {
         let seed = hash_words(&[px, py, self.seed]);
-        let x = px as f32 + sample(index, 0, seed);
-        let y = py as f32 + sample(index, 1, seed);
+        PixelPattern {
+            px,
+            py,
+            shuffle: hash_u32(seed),
+            scramble: std::array::from_fn(|dim| hash_words(&[seed, dim as u32])),
+        }
+    }
+
+    /// Location `index` of a pixel: Owen-scrambled Sobol over (x, y, u, v, t) exactly as
+    /// `sampling::sample(index, dim, hash(px, py, seed))`, the lens coordinates mapped to the
+    /// unit disk.
+    #[inline]
+    pub fn location(&self, pixel: &PixelPattern, index: u32) -> Location {
+        let shuffled = owen_scramble(index, pixel.shuffle);
+        let coordinate = |dim: usize| {
+            bits_to_unit(owen_scramble(
+                sobol_by_bytes(shuffled, dim),
+                pixel.scramble[dim],
+            ))
+        };
+        let x = pixel.px as f32 + coordinate(0);
+        let y = pixel.py as f32 + coordinate(1);
         let (u, v, t) = match self.at {
             Some([u, v, t]) => (u, v, t),
             None => {
-                let (u, v) = square_to_disk(sample(index, 2, seed), sample(index, 3, seed));
-                (u, v, sample(index, 4, seed))
+                let (u, v) = square_to_disk(coordinate(2), coordinate(3));
+                (u, v, coordinate(4))
             }
         };
         Location { x, y, u, v, t }
@@ -81,8 +142,7 @@ pub struct DenseScratch {
 /// `out` (row-major over the clipped block).
 #[allow(clippy::too_many_arguments)]
 pub fn reconstruct_block(
-    hierarchy: &Hierarchy,
-    params: &Params,
+    ctx: &Context,
     pattern: &Pattern,
     grouping: &Grouping,
     image_size: (u32, u32),
@@ -99,14 +159,7 @@ pub fn reconstruct_block(
         for tx in (0..bw).step_by(t as usize) {
             let tw = t.min(bw - tx);
             let th = t.min(bh - ty);
-            reconstruct_tile(
-                hierarchy,
-                params,
-                pattern,
-                grouping,
-                (bx + tx, by + ty, tw, th),
-                scratch,
-            );
+            reconstruct_tile(ctx, pattern, grouping, (bx + tx, by + ty, tw, th), scratch);
             for j in 0..th {
                 for i in 0..tw {
                     let sum = scratch.sums[(j * tw + i) as usize];
@@ -120,13 +173,13 @@ pub fn reconstruct_block(
 /// Reconstructs every location of the tile `(x0, y0, width, height)`, summing each pixel's
 /// values into `scratch.sums` (row-major over the tile).
 fn reconstruct_tile(
-    hierarchy: &Hierarchy,
-    params: &Params,
+    ctx: &Context,
     pattern: &Pattern,
     grouping: &Grouping,
     (x0, y0, width, height): (u32, u32, u32, u32),
     scratch: &mut DenseScratch,
 ) {
+    let (hierarchy, params) = (ctx.hierarchy, ctx.params);
     let cells_per_lens_axis = if pattern.at.is_some() {
         1
     } else {
@@ -159,7 +212,8 @@ fn reconstruct_tile(
     for py in y0..y0 + height {
         for px in x0..x0 + width {
             let pixel = ((py - y0) * width + px - x0) as u16;
-            queries.extend((0..pattern.rps).map(|i| (pattern.location(px, py, i), pixel)));
+            let scrambling = pattern.pixel(px, py);
+            queries.extend((0..pattern.rps).map(|i| (pattern.location(&scrambling, i), pixel)));
         }
     }
     // Counting sort of the locations by cell, stable, so the order is fixed.
@@ -188,12 +242,16 @@ fn reconstruct_tile(
         if members.is_empty() {
             continue;
         }
-        candidates.fill(hierarchy, &bounding_query(queries, members, params.radius));
+        candidates.fill(
+            hierarchy,
+            params.coc,
+            &bounding_query(queries, members, params.radius),
+        );
         location.counters.candidates += (candidates.len() * members.len()) as u64;
         for &m in members {
             let (q, pixel) = queries[m as usize];
             candidates.gather(hierarchy, params.coc, &q, params.radius, &mut location.hits);
-            let value = resolve(hierarchy, params, &q, location);
+            let value = resolve(ctx, &q, location);
             let sum = &mut sums[pixel as usize];
             for k in 0..3 {
                 sum[k] += value[k];
@@ -228,4 +286,30 @@ fn bounding_query(queries: &[(Location, u16)], members: &[u32], radius: f32) -> 
     b.x = [b.x[0] - reach, b.x[1] + reach];
     b.y = [b.y[0] - reach, b.y[1] + reach];
     b
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sampling::sample;
+
+    #[test]
+    fn locations_are_the_shared_sobol_pattern() {
+        let pattern = Pattern {
+            rps: 64,
+            at: None,
+            seed: 9,
+        };
+        for (px, py) in [(0, 0), (17, 3), (1279, 719)] {
+            let pixel = pattern.pixel(px, py);
+            let seed = hash_words(&[px, py, 9]);
+            for i in 0..64 {
+                let q = pattern.location(&pixel, i);
+                assert_eq!(q.x, px as f32 + sample(i, 0, seed));
+                assert_eq!(q.y, py as f32 + sample(i, 1, seed));
+                let (u, v) = square_to_disk(sample(i, 2, seed), sample(i, 3, seed));
+                assert_eq!((q.u, q.v, q.t), (u, v, sample(i, 4, seed)));
+            }
+        }
+    }
 }

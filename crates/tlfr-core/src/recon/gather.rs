@@ -90,9 +90,30 @@ pub fn gather_point(
     });
 }
 
-/// A candidate list in structure-of-arrays form.
+/// A candidate list in structure-of-arrays form: samples at constant depth, whose
+/// trajectories are linear (`x = x0 + k u + mx (t - 0.5)`), apart from the others.
 #[derive(Default)]
 pub struct Candidates {
+    linear: LinearCandidates,
+    curved: CurvedCandidates,
+    /// Squared distances of the last scan.
+    d2: Vec<f32>,
+    /// Candidates with their mid-shutter depth, for sorting.
+    found: Vec<(f32, u32)>,
+}
+
+#[derive(Default)]
+struct LinearCandidates {
+    index: Vec<u32>,
+    x0: Vec<f32>,
+    y0: Vec<f32>,
+    k: Vec<f32>,
+    mx: Vec<f32>,
+    my: Vec<f32>,
+}
+
+#[derive(Default)]
+struct CurvedCandidates {
     index: Vec<u32>,
     hx: Vec<f32>,
     hy: Vec<f32>,
@@ -100,48 +121,68 @@ pub struct Candidates {
     vx: Vec<f32>,
     vy: Vec<f32>,
     vw: Vec<f32>,
-    /// Squared distances of the last scan.
-    d2: Vec<f32>,
 }
 
 impl Candidates {
-    /// Replaces the list with the hierarchy's candidates for `query`.
-    pub fn fill(&mut self, hierarchy: &Hierarchy, query: &QueryBox) {
-        self.index.clear();
-        self.hx.clear();
-        self.hy.clear();
-        self.hw.clear();
-        self.vx.clear();
-        self.vy.clear();
-        self.vw.clear();
+    /// Replaces the list with the hierarchy's candidates for `query`, sorted front to back
+    /// by mid-shutter depth so that scans yield hits nearly in the order the surface
+    /// separation wants.
+    pub fn fill(&mut self, hierarchy: &Hierarchy, coc: (f32, f32), query: &QueryBox) {
         let samples = hierarchy.samples();
-        hierarchy.for_each_candidate(query, |i| {
+        self.found.clear();
+        hierarchy.for_each_candidate(query, |i| self.found.push((samples[i as usize].hw, i)));
+        self.found
+            .sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let (l, c) = (&mut self.linear, &mut self.curved);
+        for v in [&mut l.x0, &mut l.y0, &mut l.k, &mut l.mx, &mut l.my] {
+            v.clear();
+        }
+        for v in [
+            &mut c.hx, &mut c.hy, &mut c.hw, &mut c.vx, &mut c.vy, &mut c.vw,
+        ] {
+            v.clear();
+        }
+        l.index.clear();
+        c.index.clear();
+        for &(_, i) in &self.found {
             let p = &samples[i as usize];
-            self.index.push(i);
-            self.hx.push(p.hx);
-            self.hy.push(p.hy);
-            self.hw.push(p.hw);
-            self.vx.push(p.motion[0]);
-            self.vy.push(p.motion[1]);
-            self.vw.push(p.motion[2]);
-        });
-        self.d2.resize(self.index.len(), 0.0);
+            if p.motion[2] == 0.0 && p.hw > MIN_DEPTH {
+                let inv = 1.0 / p.hw;
+                l.index.push(i);
+                l.x0.push(p.hx * inv);
+                l.y0.push(p.hy * inv);
+                l.k.push(coc.0 * inv + coc.1);
+                l.mx.push(p.motion[0] * inv);
+                l.my.push(p.motion[1] * inv);
+            } else {
+                c.index.push(i);
+                c.hx.push(p.hx);
+                c.hy.push(p.hy);
+                c.hw.push(p.hw);
+                c.vx.push(p.motion[0]);
+                c.vy.push(p.motion[1]);
+                c.vw.push(p.motion[2]);
+            }
+        }
+        self.d2
+            .resize(self.linear.index.len().max(self.curved.index.len()), 0.0);
     }
 
     /// Number of candidates.
     pub fn len(&self) -> usize {
-        self.index.len()
+        self.linear.index.len() + self.curved.index.len()
     }
 
     /// Whether the list is empty.
     pub fn is_empty(&self) -> bool {
-        self.index.is_empty()
+        self.len() == 0
     }
 
     /// Every candidate within `radius` of `q`, into `hits` (cleared first), in list order.
     ///
     /// Gives exactly the hits of [`gather_point`] whenever the list was filled for a box
-    /// containing `q`.
+    /// containing `q`: the scan only preselects, with a margin for its own rounding, and
+    /// every hit is decided by the same arithmetic as there.
     pub fn gather(
         &mut self,
         hierarchy: &Hierarchy,
@@ -152,13 +193,37 @@ impl Candidates {
     ) {
         hits.clear();
         let s = q.t - 0.5;
+        let coarse = (radius + 1e-3).powi(2);
+        let r2 = radius * radius;
+        let samples = hierarchy.samples();
+        let keep = |index: u32, hits: &mut Vec<Hit>| {
+            if let Some(hit) = Hit::new(index, &samples[index as usize], coc, q) {
+                if hit.d2 <= r2 {
+                    hits.push(hit);
+                }
+            }
+        };
+
+        let l = &self.linear;
+        let n = l.index.len();
+        let (x0, y0, k, mx, my) = (&l.x0[..n], &l.y0[..n], &l.k[..n], &l.mx[..n], &l.my[..n]);
+        for (i, d2) in self.d2[..n].iter_mut().enumerate() {
+            let dx = x0[i] + k[i] * q.u + mx[i] * s - q.x;
+            let dy = y0[i] + k[i] * q.v + my[i] * s - q.y;
+            *d2 = dx * dx + dy * dy;
+        }
+        for (i, &d2) in self.d2[..n].iter().enumerate() {
+            if d2 <= coarse {
+                keep(l.index[i], hits);
+            }
+        }
+
+        let c = &self.curved;
+        let n = c.index.len();
         let (lens_x, lens_y) = (coc.0 * q.u, coc.0 * q.v);
         let (off_x, off_y) = (coc.1 * q.u - q.x, coc.1 * q.v - q.y);
-        // Pass 1, vectorisable: squared distances, infinite where the sample is behind the
-        // camera at the query time.
-        let n = self.index.len();
-        let (hx, hy, hw) = (&self.hx[..n], &self.hy[..n], &self.hw[..n]);
-        let (vx, vy, vw) = (&self.vx[..n], &self.vy[..n], &self.vw[..n]);
+        let (hx, hy, hw) = (&c.hx[..n], &c.hy[..n], &c.hw[..n]);
+        let (vx, vy, vw) = (&c.vx[..n], &c.vy[..n], &c.vw[..n]);
         for (i, d2) in self.d2[..n].iter_mut().enumerate() {
             let w = hw[i] + s * vw[i];
             let inv = 1.0 / w;
@@ -167,19 +232,9 @@ impl Candidates {
             let d = dx * dx + dy * dy;
             *d2 = if w > MIN_DEPTH { d } else { f32::INFINITY };
         }
-        // Pass 2: the few that are close enough, with their slopes, decided by the same
-        // arithmetic as `gather_point` (pass 1 rounds differently, hence its margin).
-        let r2 = radius * radius;
-        let coarse = (radius + 1e-3).powi(2);
-        let samples = hierarchy.samples();
         for (i, &d2) in self.d2[..n].iter().enumerate() {
             if d2 <= coarse {
-                let index = self.index[i];
-                if let Some(hit) = Hit::new(index, &samples[index as usize], coc, q) {
-                    if hit.d2 <= r2 {
-                        hits.push(hit);
-                    }
-                }
+                keep(c.index[i], hits);
             }
         }
     }

@@ -1,10 +1,11 @@
 //! Reconstruction of one location (x, y, u, v, t): gather, separate apparent surfaces, find
 //! the front-most one that covers the location, filter it.
 
-use super::coverage::{covering_triangle, fills_quadrants};
+use super::coverage::{covering_triangle, fills_quadrants, outside_quadrants};
 use super::filter;
 use super::gather::{gather_point, Hit, Location};
 use super::hierarchy::Hierarchy;
+use super::sharp::SharpIndex;
 use super::surfaces::{merge_small, separate, Neighbourhood};
 
 /// How many times the gather radius may double when no surface covers the location.
@@ -22,6 +23,19 @@ pub struct Params {
     pub coc: (f32, f32),
     /// Neighbourhood of the surface-separation test.
     pub neighbourhood: Neighbourhood,
+    /// Image size in pixels.
+    pub size: (f32, f32),
+}
+
+/// What location reconstruction reads: the hierarchy, the sharp-sample index, the constants.
+#[derive(Clone, Copy)]
+pub struct Context<'a> {
+    /// Samples and their hierarchy.
+    pub hierarchy: &'a Hierarchy,
+    /// Sharp samples per pixel.
+    pub sharp: &'a SharpIndex,
+    /// Constants.
+    pub params: &'a Params,
 }
 
 /// Counters of what the reconstruction of locations did.
@@ -67,24 +81,22 @@ pub struct Scratch {
 
 /// Reconstructs location `q` from scratch: gathers at the base radius through the hierarchy,
 /// then resolves it.
-pub fn reconstruct_location(
-    hierarchy: &Hierarchy,
-    params: &Params,
-    q: &Location,
-    scratch: &mut Scratch,
-) -> [f32; 3] {
-    gather_point(hierarchy, params.coc, q, params.radius, &mut scratch.hits);
-    resolve(hierarchy, params, q, scratch)
+pub fn reconstruct_location(ctx: &Context, q: &Location, scratch: &mut Scratch) -> [f32; 3] {
+    let params = ctx.params;
+    gather_point(
+        ctx.hierarchy,
+        params.coc,
+        q,
+        params.radius,
+        &mut scratch.hits,
+    );
+    resolve(ctx, q, scratch)
 }
 
 /// Reconstructs location `q` given the samples already gathered at the base radius in
 /// `scratch.hits` (in any order).
-pub fn resolve(
-    hierarchy: &Hierarchy,
-    params: &Params,
-    q: &Location,
-    scratch: &mut Scratch,
-) -> [f32; 3] {
+pub fn resolve(ctx: &Context, q: &Location, scratch: &mut Scratch) -> [f32; 3] {
+    let (hierarchy, params) = (ctx.hierarchy, ctx.params);
     let samples = hierarchy.samples();
     scratch.counters.queries += 1;
     scratch.counters.hits += scratch.hits.len() as u64;
@@ -108,19 +120,26 @@ pub fn resolve(
         if round > 0 {
             merge_small(starts, MIN_SURFACE_SAMPLES);
         }
+        let outside = outside_quadrants(q.x, q.y, radius, params.size.0, params.size.1);
         for (i, &start) in starts.iter().enumerate() {
             let end = starts.get(i + 1).map_or(hits.len(), |&e| e as usize);
             let surface = &hits[start as usize..end];
-            let covered = fills_quadrants(surface)
+            let covered = fills_quadrants(surface, outside)
                 || covering_triangle(surface, 2.0 * radius, params.radius, nearest).is_some();
             if covered {
-                return filter::tent(surface, samples, radius);
+                return ctx
+                    .sharp
+                    .footprint(surface, q.x, q.y)
+                    .unwrap_or_else(|| filter::tent(surface, samples, radius));
             }
         }
         if round == MAX_DOUBLINGS {
             counters.uncovered += 1;
-            let last = *starts.last().unwrap_or(&0) as usize;
-            return filter::tent(&hits[last..], samples, radius);
+            let last = &hits[*starts.last().unwrap_or(&0) as usize..];
+            return ctx
+                .sharp
+                .footprint(last, q.x, q.y)
+                .unwrap_or_else(|| filter::tent(last, samples, radius));
         }
     }
     scratch.counters.empty += 1;

@@ -18,6 +18,7 @@ pub mod hierarchy;
 pub mod location;
 pub mod preprocess;
 pub mod shadow;
+pub mod sharp;
 pub mod surfaces;
 
 use crate::error::{Error, Result};
@@ -26,9 +27,10 @@ use crate::sample::SampleBuffer;
 use dense::{DenseScratch, Grouping, Pattern, BLOCK};
 use gather::Location;
 use hierarchy::Hierarchy;
-use location::{Counters, Params, Scratch};
+use location::{Context, Counters, Params, Scratch};
 use preprocess::Prepared;
 use rayon::prelude::*;
+use sharp::SharpIndex;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 use surfaces::Neighbourhood;
@@ -102,6 +104,7 @@ impl ReconstructStats {
 /// A sample buffer prepared for reconstruction: pre-processed samples in their hierarchy.
 pub struct Reconstructor {
     hierarchy: Hierarchy,
+    sharp: SharpIndex,
     params: Params,
     width: u32,
     height: u32,
@@ -139,14 +142,17 @@ impl Reconstructor {
             .filter_map(|s| Prepared::new(s, &coc))
             .collect();
         let dropped = (buffer.len() - prepared.len()) as u64;
+        let sharp = SharpIndex::new(&prepared, &coc, buffer.width, buffer.height);
         let hierarchy = Hierarchy::build(prepared, &coc);
         let nominal_spp = dispersion::nominal_spp(buffer);
         Ok(Reconstructor {
             hierarchy,
+            sharp,
             params: Params {
                 radius: dispersion::dispersion(nominal_spp),
                 coc: (coc.c0 as f32, coc.c1 as f32),
                 neighbourhood: Neighbourhood::default(),
+                size: (buffer.width as f32, buffer.height as f32),
             },
             width: buffer.width,
             height: buffer.height,
@@ -169,7 +175,15 @@ impl Reconstructor {
     /// Reconstructs the radiance at one location of the light field: gather, apparent
     /// surfaces, coverage, filter. `scratch` is reusable working memory (one per thread).
     pub fn reconstruct_location(&self, location: &Location, scratch: &mut Scratch) -> [f32; 3] {
-        location::reconstruct_location(&self.hierarchy, &self.params, location, scratch)
+        location::reconstruct_location(&self.context(), location, scratch)
+    }
+
+    fn context(&self) -> Context<'_> {
+        Context {
+            hierarchy: &self.hierarchy,
+            sharp: &self.sharp,
+            params: &self.params,
+        }
     }
 
     /// Reconstructs the image: the average of `options.rps` locations per pixel, in parallel
@@ -201,8 +215,7 @@ impl Reconstructor {
                 let before = scratch.location.counters;
                 let mut out = Vec::new();
                 dense::reconstruct_block(
-                    &self.hierarchy,
-                    &self.params,
+                    &self.context(),
                     &pattern,
                     &grouping,
                     (self.width, self.height),
@@ -239,7 +252,7 @@ impl Reconstructor {
             nominal_spp: self.nominal_spp,
             radius: self.params.radius,
             unbounded_samples: self.hierarchy.unbounded_count() as u64,
-            hierarchy_bytes: self.hierarchy.memory_bytes() as u64,
+            hierarchy_bytes: (self.hierarchy.memory_bytes() + self.sharp.memory_bytes()) as u64,
             ..Default::default()
         }
     }

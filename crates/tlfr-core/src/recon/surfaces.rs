@@ -39,15 +39,20 @@ impl Default for Neighbourhood {
 #[inline]
 pub fn crosses(a: &Hit, b: &Hit, n: &Neighbourhood) -> bool {
     let (sx, sy) = (b.dx - a.dx, b.dy - a.dy);
-    let length = (sx * sx + sy * sy).sqrt();
-    let (nx, ny) = if length > 1e-6 {
-        (sx / length, sy / length)
+    let length2 = sx * sx + sy * sy;
+    // With the separation's length L and direction s / L, the test
+    // L - (lens + time) / L < -tolerance reads L^2 + tolerance L < lens + time.
+    let (lens, time) = if length2 > 1e-12 {
+        (
+            (b.coc - a.coc).abs() * n.lens * (sx.abs() + sy.abs()),
+            (sx * (b.mx - a.mx) + sy * (b.my - a.my)).abs() * n.time,
+        )
     } else {
-        (1.0, 0.0)
+        // Coincident samples: any direction; take x.
+        return (b.coc - a.coc).abs() * n.lens + (b.mx - a.mx).abs() * n.time > n.tolerance;
     };
-    let lens_reach = (b.coc - a.coc).abs() * n.lens * (nx.abs() + ny.abs());
-    let time_reach = (nx * (b.mx - a.mx) + ny * (b.my - a.my)).abs() * n.time;
-    length - lens_reach - time_reach < -n.tolerance
+    let reach = lens + time;
+    reach > length2 && length2 + n.tolerance * length2.sqrt() < reach
 }
 
 /// Sorts `hits` front to back (depth at the query time, ties by sample index) and writes the
@@ -61,12 +66,54 @@ pub fn separate(hits: &mut [Hit], n: &Neighbourhood, starts: &mut Vec<u32>) {
     sort_front_to_back(hits);
     starts.push(0);
     let mut current = 0;
+    let mut slopes = SlopeRange::of(&hits[0]);
     for j in 1..hits.len() {
         let (surface, rest) = hits.split_at(j);
-        if surface[current..].iter().any(|a| crosses(a, &rest[0], n)) {
+        let b = &rest[0];
+        // Trajectories cross only if their slopes differ enough to move them past each other
+        // within the neighbourhood: when no member's slopes differ that much, none crosses.
+        let may_cross = slopes.reach(b, n) > n.tolerance;
+        if may_cross && surface[current..].iter().any(|a| crosses(a, b, n)) {
             starts.push(j as u32);
             current = j;
+            slopes = SlopeRange::of(b);
+        } else {
+            slopes.include(b);
         }
+    }
+}
+
+/// Ranges of the slopes of a surface's samples.
+struct SlopeRange {
+    coc: [f32; 2],
+    mx: [f32; 2],
+    my: [f32; 2],
+}
+
+impl SlopeRange {
+    fn of(h: &Hit) -> SlopeRange {
+        SlopeRange {
+            coc: [h.coc; 2],
+            mx: [h.mx; 2],
+            my: [h.my; 2],
+        }
+    }
+
+    fn include(&mut self, h: &Hit) {
+        let grow = |r: &mut [f32; 2], v: f32| *r = [r[0].min(v), r[1].max(v)];
+        grow(&mut self.coc, h.coc);
+        grow(&mut self.mx, h.mx);
+        grow(&mut self.my, h.my);
+    }
+
+    /// An upper bound of how far `h` can move relative to any member over the
+    /// neighbourhood, from the slope differences alone.
+    fn reach(&self, h: &Hit, n: &Neighbourhood) -> f32 {
+        let spread = |r: &[f32; 2], v: f32| (v - r[0]).abs().max((v - r[1]).abs());
+        let lens = spread(&self.coc, h.coc) * n.lens * std::f32::consts::SQRT_2;
+        let mx = spread(&self.mx, h.mx);
+        let my = spread(&self.my, h.my);
+        lens + (mx * mx + my * my).sqrt() * n.time
     }
 }
 

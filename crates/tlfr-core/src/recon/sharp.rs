@@ -1,0 +1,179 @@
+//! Sharp samples: samples that hardly move with the lens or over the shutter are point
+//! samples of their pixel.
+//!
+//! Where the covering surface is sharp (in focus and static), the light field does not vary
+//! with (u, v, t) and every location of a pixel sees the same surface, so the pixel's best
+//! estimate is the one box filtering gives: the mean of the pixel's own samples of that
+//! surface. Spatial reconstruction filters only blur there (the tent of radius R widens the
+//! pixel footprint by R), so sharp surfaces are filtered with the pixel footprint instead,
+//! and the result converges to what box filtering converges to.
+
+use super::gather::Hit;
+use super::preprocess::{LinearTrajectory, Prepared};
+use crate::camera::CocCoefficients;
+
+/// A trajectory is sharp when it moves less than this many pixels over all lens positions
+/// and times.
+pub const SHARP_REACH: f32 = 0.3;
+
+/// Depth tolerance, relative, of the depth window selecting a surface's samples.
+const DEPTH_TOLERANCE: f32 = 0.02;
+
+/// Whether a gathered sample is sharp: defocus and motion slopes at the query time move it
+/// less than [`SHARP_REACH`] over the whole lens and shutter.
+#[inline]
+pub fn is_sharp(h: &Hit) -> bool {
+    h.coc.abs() + 0.5 * (h.mx.abs() + h.my.abs()) <= SHARP_REACH
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Entry {
+    w: f32,
+    rgb: [f32; 3],
+}
+
+/// The sharp samples of every pixel, for footprint filtering.
+pub struct SharpIndex {
+    width: u32,
+    height: u32,
+    /// `offsets[p]..offsets[p + 1]` are pixel `p`'s entries.
+    offsets: Vec<u32>,
+    entries: Vec<Entry>,
+}
+
+impl SharpIndex {
+    /// Indexes the sharp samples among `samples` by the pixel they land in.
+    pub fn new(samples: &[Prepared], coc: &CocCoefficients, width: u32, height: u32) -> SharpIndex {
+        let pixels = width as usize * height as usize;
+        let pixel_of = |p: &Prepared| -> Option<usize> {
+            if p.motion[2] != 0.0 {
+                return None;
+            }
+            let lin = LinearTrajectory::new(p, coc)?;
+            let reach = lin.k.abs() + 0.5 * (lin.mx.abs() + lin.my.abs());
+            let inside = lin.x0 >= 0.0 && lin.y0 >= 0.0;
+            let (px, py) = (lin.x0 as u32, lin.y0 as u32);
+            (reach <= SHARP_REACH && inside && px < width && py < height)
+                .then(|| py as usize * width as usize + px as usize)
+        };
+        let mut offsets = vec![0u32; pixels + 1];
+        for p in samples {
+            if let Some(i) = pixel_of(p) {
+                offsets[i + 1] += 1;
+            }
+        }
+        for i in 0..pixels {
+            offsets[i + 1] += offsets[i];
+        }
+        let mut cursor = offsets[..pixels].to_vec();
+        let mut entries = vec![
+            Entry {
+                w: 0.0,
+                rgb: [0.0; 3]
+            };
+            offsets[pixels] as usize
+        ];
+        for p in samples {
+            if let Some(i) = pixel_of(p) {
+                entries[cursor[i] as usize] = Entry {
+                    w: p.hw,
+                    rgb: p.rgb,
+                };
+                cursor[i] += 1;
+            }
+        }
+        SharpIndex {
+            width,
+            height,
+            offsets,
+            entries,
+        }
+    }
+
+    /// Bytes held.
+    pub fn memory_bytes(&self) -> usize {
+        self.offsets.len() * 4 + self.entries.len() * std::mem::size_of::<Entry>()
+    }
+
+    /// The footprint-filtered colour of a sharp surface at pixel `(x, y)`: the mean of the
+    /// pixel's sharp samples within the surface's depth range, or `None` when the surface is
+    /// not sharp or the pixel has no such sample.
+    pub fn footprint(&self, surface: &[Hit], x: f32, y: f32) -> Option<[f32; 3]> {
+        if !surface.iter().all(is_sharp) || x < 0.0 || y < 0.0 {
+            return None;
+        }
+        let (px, py) = (x as u32, y as u32);
+        if px >= self.width || py >= self.height {
+            return None;
+        }
+        let (lo, hi) = surface.iter().fold((f32::INFINITY, 0.0f32), |(lo, hi), h| {
+            (lo.min(h.w), hi.max(h.w))
+        });
+        let margin = DEPTH_TOLERANCE * hi + (hi - lo);
+        let (lo, hi) = (lo - margin, hi + margin);
+        let pixel = py as usize * self.width as usize + px as usize;
+        let entries = &self.entries[self.offsets[pixel] as usize..self.offsets[pixel + 1] as usize];
+        let mut sum = [0.0f32; 3];
+        let mut count = 0u32;
+        for e in entries.iter().filter(|e| e.w >= lo && e.w <= hi) {
+            for (total, value) in sum.iter_mut().zip(e.rgb) {
+                *total += value;
+            }
+            count += 1;
+        }
+        (count > 0).then(|| sum.map(|s| s / count as f32))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sample::Sample;
+
+    fn hit(w: f32, coc: f32) -> Hit {
+        Hit {
+            index: 0,
+            dx: 0.0,
+            dy: 0.0,
+            d2: 0.0,
+            w,
+            coc,
+            mx: 0.0,
+            my: 0.0,
+        }
+    }
+
+    #[test]
+    fn sharp_surfaces_take_the_mean_of_their_pixel_samples() {
+        // In focus at depth 4.
+        let coc = CocCoefficients { c0: -8.0, c1: 2.0 };
+        let prepared = |x: f32, y: f32, w: f32, value: f32| {
+            let s = Sample {
+                x,
+                y,
+                w,
+                t: 0.5,
+                radiance: [value; 3],
+                ..Default::default()
+            };
+            Prepared::new(&s, &coc).unwrap()
+        };
+        let samples = [
+            prepared(1.2, 0.5, 4.0, 1.0),
+            prepared(1.7, 0.9, 4.0, 0.5),
+            // Another pixel.
+            prepared(2.5, 0.5, 4.0, 7.0),
+            // Same pixel, a different (nearer, sharp-enough) surface.
+            prepared(1.5, 0.5, 3.9, 9.0),
+            // Same pixel, defocused: never indexed.
+            prepared(1.5, 0.2, 8.0, 5.0),
+        ];
+        let index = SharpIndex::new(&samples, &coc, 4, 2);
+        let value = index.footprint(&[hit(4.0, 0.0)], 1.9, 0.1).unwrap();
+        assert_eq!(value, [0.75; 3]);
+        // A blurred surface is not filtered by footprint.
+        assert_eq!(index.footprint(&[hit(8.0, 1.0)], 1.9, 0.1), None);
+        // No sample of the surface in that pixel.
+        assert_eq!(index.footprint(&[hit(4.0, 0.0)], 0.5, 0.5), None);
+    }
+}
