@@ -62,12 +62,13 @@ def load(scene) -> "object":
 def cornell_box(
     width: int = 160,
     height: int = 160,
-    aperture_radius: float = 0.12,
-    focus_distance: float = 3.4,
+    aperture_radius: float = 0.25,
+    focus_distance: float = 3.0,
     max_depth: int = 6,
 ) -> dict:
-    """Mitsuba's Cornell box (``mi.cornell_box()``) with a thin-lens sensor focused near the
-    front box, a box pixel filter and the given film size and path depth."""
+    """Mitsuba's Cornell box (``mi.cornell_box()``) with a thin-lens sensor (by default focused
+    on the front edge of the short box, with a wide aperture that blurs the back wall), a box
+    pixel filter and the given film size and path depth."""
     import mitsuba as mi
 
     set_variant()

@@ -57,7 +57,7 @@ pub fn matrix<'py>(
     components: usize,
 ) -> PyResult<Bound<'py, PyArray2<f32>>> {
     let rows = values.len() / components.max(1);
-    Ok(PyArray1::from_vec(py, values).reshape([rows, components])?)
+    PyArray1::from_vec(py, values).reshape([rows, components])
 }
 
 /// An image as a `(height, width, 3)` float32 numpy array.

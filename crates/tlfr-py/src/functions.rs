@@ -209,6 +209,7 @@ fn render_options(
 /// tracer; `extra_channels` adds albedo, normal, direct and indirect channels.
 #[pyfunction]
 #[pyo3(signature = (scene, spp, width=320, height=180, seed=0, extra_channels=false, threads=None))]
+#[allow(clippy::too_many_arguments)]
 fn render(
     py: Python<'_>,
     scene: &str,
