@@ -8,8 +8,8 @@
 //! `(K_x (X/Z - o_x), K_y (Y/Z - o_y))`. Choosing `K_x h_u = K_y h_v = a` makes a point at
 //! depth Z seen from light point (u, v) land at its centre projection plus `coc(Z) (u, v)`
 //! with `coc(Z) = -a / Z + a / D`: the camera model of the 5D samples, so the light-space
-//! samples form an ordinary [`SampleBuffer`] whose "radiance" is the depth Z of the first
-//! surface along the ray, reconstructed by the same machinery.
+//! samples form an ordinary [`SampleBuffer`] whose "radiance" holds the depth Z of the first
+//! surface along the ray (and Z^2), reconstructed by the same machinery.
 
 use crate::camera::{Camera, CocCoefficients};
 use crate::error::{Error, Result};
@@ -58,6 +58,15 @@ pub struct LightPoint {
     pub y: f64,
     /// Depth along the light's normal (positive in front of the light).
     pub z: f64,
+}
+
+/// Fraction of receivers, on each side of each axis, that the grid may leave out.
+pub const COVERAGE_SLACK: f64 = 0.005;
+
+/// The `fraction` quantile of `values` (nearest rank; reorders them).
+fn percentile(values: &mut [f64], fraction: f64) -> f64 {
+    let rank = ((values.len() - 1) as f64 * fraction).round() as usize;
+    *values.select_nth_unstable_by(rank, f64::total_cmp).1
 }
 
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
@@ -110,6 +119,34 @@ impl AreaLight {
         [0, 1, 2].map(|i| self.corner[i] + a * self.edge_u[i] + b * self.edge_v[i])
     }
 
+    /// The geometry term `cos(surface) cos(light) / d^2` between the point `p` with unit
+    /// normal `n` and the light point `q` (0 when either side faces away).
+    pub fn geometry(&self, p: [f64; 3], n: [f64; 3], q: [f64; 3]) -> f64 {
+        let d = sub(q, p);
+        let dist2 = dot(d, d);
+        let [_, _, normal] = self.axes();
+        let cos_surface = dot(n, d);
+        let cos_light = -dot(normal, d);
+        if cos_surface <= 0.0 || cos_light <= 0.0 || dist2 <= 0.0 {
+            return 0.0;
+        }
+        cos_surface * cos_light / (dist2 * dist2)
+    }
+
+    /// The mean of [`AreaLight::geometry`] over the light, on a midpoint grid of
+    /// `side` x `side` points.
+    pub fn mean_geometry(&self, p: [f64; 3], n: [f64; 3], side: u32) -> f64 {
+        let mut sum = 0.0;
+        for j in 0..side {
+            for i in 0..side {
+                let u = 2.0 * (i as f64 + 0.5) / side as f64 - 1.0;
+                let v = 2.0 * (j as f64 + 0.5) / side as f64 - 1.0;
+                sum += self.geometry(p, n, self.point(u, v));
+            }
+        }
+        sum / (side * side) as f64
+    }
+
     /// Checks that the light is a finite, non-degenerate rectangle.
     pub fn validate(&self) -> Result<()> {
         let values = self
@@ -133,8 +170,8 @@ impl AreaLight {
 
 impl LightProjection {
     /// A projection whose grid of `width` x `height` pixels covers, from every point of the
-    /// light, the world points `receivers` (at least one in front of the light), with the
-    /// virtual plane at their mean depth. `None` when no receiver is in front of the light.
+    /// light, the world points `receivers` in front of the light (all but the outermost
+    /// [`COVERAGE_SLACK`] on each side), with the virtual plane at their median depth. `None` when no receiver is in front of the light.
     pub fn covering(
         light: &AreaLight,
         receivers: &[[f64; 3]],
@@ -155,17 +192,24 @@ impl LightProjection {
         if local.is_empty() {
             return None;
         }
-        let plane_depth = local.iter().map(|l| l[2]).sum::<f64>() / local.len() as f64;
-        // Bounds of X/Z and Y/Z, widened by the lens offset h (1/D - 1/Z) of each point.
-        let mut lo = [f64::INFINITY; 2];
-        let mut hi = [f64::NEG_INFINITY; 2];
-        for l in &local {
-            let spread = (1.0 / plane_depth - 1.0 / l[2]).abs();
-            for (axis, half) in [(0, hu), (1, hv)] {
-                let centre_tan = l[axis] / l[2];
-                lo[axis] = lo[axis].min(centre_tan - half * spread);
-                hi[axis] = hi[axis].max(centre_tan + half * spread);
-            }
+        let mut depths: Vec<f64> = local.iter().map(|l| l[2]).collect();
+        let plane_depth = percentile(&mut depths, 0.5);
+        // Extents of X/Z and Y/Z, widened by the lens offset h (1/D - 1/Z) of each point.
+        // Receivers nearly in the light's plane project arbitrarily far, so the grid covers
+        // all but the outermost COVERAGE_SLACK of receivers on each side (those count as lit).
+        let mut lo = [0.0; 2];
+        let mut hi = [0.0; 2];
+        for (axis, half) in [(0, hu), (1, hv)] {
+            let (mut low, mut high): (Vec<f64>, Vec<f64>) = local
+                .iter()
+                .map(|l| {
+                    let spread = half * (1.0 / plane_depth - 1.0 / l[2]).abs();
+                    let centre_tan = l[axis] / l[2];
+                    (centre_tan - spread, centre_tan + spread)
+                })
+                .unzip();
+            lo[axis] = percentile(&mut low, COVERAGE_SLACK);
+            hi[axis] = percentile(&mut high, 1.0 - COVERAGE_SLACK);
         }
         let extent = [0, 1].map(|a| (hi[a] - lo[a]).max(1e-9) * 1.02);
         let margin = [0, 1].map(|a| 0.01 * (hi[a] - lo[a]).max(1e-9));
@@ -264,8 +308,9 @@ pub struct ShadowBuffer {
     /// Light frame and grid.
     pub projection: LightProjection,
     /// Light-space samples: x, y on the grid, (u, v) on the light in [-1, 1]^2, time, depth
-    /// w = Z of the first surface along the ray (also stored as its radiance), motion and
-    /// depth gradients in light space; the camera's CoC is [`LightProjection::coc`].
+    /// w = Z of the first surface along the ray, its depth moments `(Z, Z^2, 0)` as radiance
+    /// (rays that miss: a far depth), motion in light space; the camera's CoC is
+    /// [`LightProjection::coc`].
     pub samples: SampleBuffer,
 }
 

@@ -69,6 +69,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let tlfr = reconstruct_shadowed(&shadowed, &recon_options, &|_, _| ())?;
     let recon_s = start.elapsed().as_secs_f64();
+    if std::env::var("CHECK_VISIBILITY").is_ok() {
+        check_visibility(&scene, &shadowed);
+    }
     save(&tlfr, "tlfr")?;
     let pixels = (width * height) as f64;
     let budget = (rays.camera + rays.light) as f64 / pixels;
@@ -138,4 +141,61 @@ fn difference(a: &Image, b: &Image, gain: f32) -> Image {
         }
     }
     out
+}
+
+fn check_visibility(scene: &tlfr_render::Scene, shadowed: &tlfr_core::shadow::ShadowedBuffer) {
+    use tlfr_core::recon::shadow::ShadowReconstructor;
+    let rec = ShadowReconstructor::new(shadowed).unwrap();
+    let pos = shadowed.camera.channel("position").unwrap();
+    let dir = shadowed.camera.channel("direct").unwrap();
+    let light = scene.light.unwrap();
+    let mut scratch = Default::default();
+    let (mut n, mut false_lit, mut false_dark, mut dark) = (0, 0, 0, 0);
+    for i in (0..shadowed.camera.len()).step_by(7) {
+        if dir.get(i).iter().all(|&d| d <= 0.0) {
+            continue;
+        }
+        let p = pos.get(i);
+        let p = [p[0], p[1], p[2]];
+        let a = tlfr_core::sampling::sample(i as u32, 0, 99);
+        let b = tlfr_core::sampling::sample(i as u32, 1, 99);
+        let q = light.point(a, b);
+        let x = tlfr_render::math::Vec3::new(p[0], p[1], p[2]);
+        let d = q - x;
+        let ray = tlfr_render::math::Ray {
+            origin: x + d * 1e-3,
+            dir: d,
+            time: 0.5,
+        };
+        let nrm = shadowed.camera.channel("normal").unwrap().get(i);
+        let nrm = tlfr_render::math::Vec3::new(nrm[0], nrm[1], nrm[2]);
+        if light.contribution(x, nrm, q).x <= 0.0 {
+            continue;
+        }
+        let truth = !scene.occluded(&ray, 0.0, 1.0 - 1e-3);
+        let mine = rec.visibility(p, 2.0 * a - 1.0, 2.0 * b - 1.0, 0.5, &mut scratch) > 0.5;
+        if mine != truth && n % 10 == 0 {
+            let proj = &shadowed.shadow.projection;
+            let lp = proj.to_light([p[0] as f64, p[1] as f64, p[2] as f64]);
+            let back = tlfr_render::math::Ray {
+                origin: q,
+                dir: x - q,
+                time: 0.5,
+            };
+            let hit = scene.trace(&back, 1e-4).map(|h| {
+                let w = q + (x - q) * h.s;
+                proj.to_light([w.x as f64, w.y as f64, w.z as f64]).z
+            });
+            let coc = proj.coc();
+            let slope = coc.c0 / lp.z + coc.c1;
+            let (lu, lv) = (2.0 * a as f64 - 1.0, 2.0 * b as f64 - 1.0);
+            let depths = rec.depth_moments(p, lu as f32, lv as f32, 0.5, &mut scratch);
+            println!("{depths:?} truth {truth} receiver z {:.3} first hit z {:?} at grid ({:.1}, {:.1}) uv ({lu:.2},{lv:.2}) slope {slope:.1}", lp.z, hit, lp.x + slope * lu, lp.y + slope * lv);
+        }
+        n += 1;
+        dark += (!truth) as u32;
+        false_lit += (mine && !truth) as u32;
+        false_dark += (!mine && truth) as u32;
+    }
+    println!("visibility: {n} tests, {dark} truly shadowed, {false_lit} wrongly lit, {false_dark} wrongly shadowed");
 }

@@ -7,7 +7,8 @@
 //! point) and `normal`; their radiance is `indirect + direct`, the image without shadows.
 //! The light-space rays leave low-discrepancy points of the light, cross the virtual plane of
 //! [`LightProjection::covering`] (fitted to the camera samples' hit points) and record the
-//! depth of their first hit, with its motion, as a [`ShadowBuffer`].
+//! depth of their first hit, with its motion, as a [`ShadowBuffer`]; their radiance holds the
+//! depth moments `(z, z^2, 0)` that the reconstruction filters.
 
 use crate::camera::RenderCamera;
 use crate::error::RenderError;
@@ -26,6 +27,15 @@ use tlfr_core::{Channel, Sample, SampleBuffer};
 
 /// Depth of light-space rays that leave the scene: beyond every receiver.
 pub const MISS_DEPTH: f32 = BACKGROUND_DEPTH;
+
+/// Depth, as a multiple of the virtual plane's, that misses contribute to depth moments:
+/// beyond the receivers, without letting a miss dominate a filtered mixture.
+const MISS_MOMENT_SCALE: f32 = 8.0;
+
+/// The "radiance" of a light-space sample: its depth moments `(z, z^2, 0)`.
+fn depth_moments(z: f32) -> [f32; 3] {
+    [z, z * z, 0.0]
+}
 
 /// Light points per camera sample used to integrate the unoccluded direct light (no rays).
 const DIRECT_POINTS: u32 = 16;
@@ -162,7 +172,7 @@ fn light_sample(
         v,
         t,
         w: MISS_DEPTH,
-        radiance: [MISS_DEPTH; 3],
+        radiance: depth_moments(MISS_MOMENT_SCALE * projection.plane_depth as f32),
         ..Default::default()
     };
     let Some(hit) = scene.trace(&ray, 1e-4) else {
@@ -179,7 +189,7 @@ fn light_sample(
         return out;
     }
     out.w = z;
-    out.radiance = [z; 3];
+    out.radiance = depth_moments(z);
     if let (Some(h0), Some(h1)) = (at(0.0), at(1.0)) {
         let motion = [0, 1, 2].map(|i| (h1[i] - h0[i]) as f32);
         if motion.iter().all(|m| m.is_finite()) {

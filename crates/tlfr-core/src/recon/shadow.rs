@@ -1,20 +1,24 @@
 //! Soft shadows (7D): reconstruction of area-light visibility from the shadow light field.
 //!
 //! For each location (x, y, u, v, t) the 5D machinery reconstructs, from the camera samples,
-//! the unoccluded direct radiance, the rest (`indirect`) and the world-space hit point (each
-//! a [`Reconstructor`] over the same samples, so gather, surfaces and coverage agree). A
+//! the unoccluded direct radiance (integrated over the light), the rest (`indirect`), the
+//! world-space hit point and its normal (each a [`Reconstructor`] over the same samples, so
+//! gather, surfaces and coverage agree). A
 //! point (u', v') of the light is drawn per location; the hit point's light-space position
 //! and depth Z give the light-space location `(x_l + coc_l(Z) u', y_l + coc_l(Z) v', u', v', t)`,
 //! where the same machinery reconstructs the depth of the front-most surface the light sees
-//! (depth, not radiance). The location is lit when that depth is not in front of Z; its
-//! value is `indirect + visible * direct`.
+//! (depth, not radiance: its first two moments). The lit fraction is the part of that
+//! surface not in front of Z (see [`ShadowReconstructor::visibility`]); the location's value
+//! is `indirect + lit * weight * direct`, where `weight` is the light point's geometry term
+//! relative to its mean over the light (so light points below the surface's horizon count
+//! for nothing and the estimate stays unbiased where the light is partly below it).
 
 use super::gather::Location;
 use super::location::Scratch;
 use super::{ReconstructOptions, Reconstructor};
 use crate::error::{Error, Result};
 use crate::image::Image;
-use crate::sample::channel_names::{DIRECT, INDIRECT};
+use crate::sample::channel_names::{DIRECT, INDIRECT, NORMAL};
 use crate::sample::SampleBuffer;
 use crate::sampling::{hash_words, pixel_coordinate, sample, square_to_disk};
 use crate::shadow::{LightProjection, ShadowedBuffer, POSITION_CHANNEL};
@@ -25,11 +29,15 @@ use std::sync::atomic::{AtomicU64, Ordering};
 /// the light than the receiver (reconstructed receiver depths average a small neighbourhood).
 pub const DEPTH_TOLERANCE: f32 = 0.02;
 
+/// Side of the grid of light points over which the geometry term is averaged.
+const WEIGHT_GRID: u32 = 4;
+
 /// A camera sample buffer and its shadow light field, prepared for reconstruction.
 pub struct ShadowReconstructor {
     direct: Reconstructor,
     indirect: Reconstructor,
     position: Reconstructor,
+    normal: Reconstructor,
     light: Reconstructor,
     projection: LightProjection,
     light_size: (f32, f32),
@@ -69,7 +77,7 @@ fn with_radiance(buffer: &SampleBuffer, name: &str) -> Result<SampleBuffer> {
 }
 
 impl ShadowReconstructor {
-    /// Prepares the camera samples (channels `direct`, `indirect`, `position`) and the
+    /// Prepares the camera samples (channels `direct`, `indirect`, `position`, `normal`) and the
     /// light-space samples, in parallel on the current rayon pool.
     pub fn new(shadowed: &ShadowedBuffer) -> Result<ShadowReconstructor> {
         shadowed.shadow.validate()?;
@@ -79,6 +87,7 @@ impl ShadowReconstructor {
             direct: Reconstructor::new(&with_radiance(camera, DIRECT)?)?,
             indirect: Reconstructor::new(&with_radiance(camera, INDIRECT)?)?,
             position: Reconstructor::new(&with_radiance(camera, POSITION_CHANNEL)?)?,
+            normal: Reconstructor::new(&with_radiance(camera, NORMAL)?)?,
             light: Reconstructor::new(light)?,
             projection: shadowed.shadow.projection,
             light_size: (light.width as f32, light.height as f32),
@@ -87,11 +96,21 @@ impl ShadowReconstructor {
         })
     }
 
-    /// Whether the world point `p` sees light point `(lu, lv)` in [-1, 1]^2 at time `t`.
-    pub fn visible(&self, p: [f32; 3], lu: f32, lv: f32, t: f32, scratch: &mut Scratch) -> bool {
+    /// The light-space depth Z of the world point `p` and the first two moments `(E[z],
+    /// E[z^2])` of the depths z of the front-most surface on the ray from light point
+    /// `(lu, lv)` in [-1, 1]^2 towards it at time `t`; `None` when `p` is not in front of the
+    /// light or its ray leaves the grid.
+    pub fn depth_moments(
+        &self,
+        p: [f32; 3],
+        lu: f32,
+        lv: f32,
+        t: f32,
+        scratch: &mut Scratch,
+    ) -> Option<(f32, [f32; 2])> {
         let lp = self.projection.to_light(p.map(|c| c as f64));
-        if !(lp.z > 0.0) {
-            return false;
+        if lp.z.is_nan() || lp.z <= 0.0 {
+            return None;
         }
         let coc = self.projection.coc();
         let slope = coc.c0 / lp.z + coc.c1;
@@ -104,11 +123,46 @@ impl ShadowReconstructor {
         };
         let inside = (0.0..self.light_size.0).contains(&query.x)
             && (0.0..self.light_size.1).contains(&query.y);
-        if !inside {
-            return true;
+        inside.then(|| {
+            let m = self.light.reconstruct_location(&query, scratch);
+            (lp.z as f32, [m[0], m[1]])
+        })
+    }
+
+    /// The fraction of light from light point `(lu, lv)` in [-1, 1]^2 that reaches the world
+    /// point `p` at time `t`, in [0, 1]. Points whose ray leaves the grid count as lit, points
+    /// behind the light as unlit.
+    ///
+    /// The reconstruction filters the front-most surface's samples, which near a silhouette
+    /// mixes occluder and receiver samples; with the receiver's own depth Z known, the two
+    /// depth moments split the mixture into a receiver part at Z and an occluder part at
+    /// `z_o = (E[z^2] - Z^2) / (E[z] - Z) - Z`, whose weight is the occluded fraction.
+    pub fn visibility(&self, p: [f32; 3], lu: f32, lv: f32, t: f32, scratch: &mut Scratch) -> f32 {
+        let lp = self.projection.to_light(p.map(|c| c as f64));
+        if lp.z.is_nan() || lp.z <= 0.0 {
+            return 0.0;
         }
-        let occluder = self.light.reconstruct_location(&query, scratch)[0];
-        occluder >= lp.z as f32 * (1.0 - DEPTH_TOLERANCE)
+        match self.depth_moments(p, lu, lv, t, scratch) {
+            Some((receiver, moments)) => lit_fraction(receiver, moments),
+            None => 1.0,
+        }
+    }
+
+    /// The light point's share of the direct light at `p` (normal `n`) relative to the
+    /// light's mean, so that `weight * direct` estimates the light from that point alone.
+    fn light_weight(&self, p: [f32; 3], n: [f32; 3], (lu, lv): (f32, f32)) -> f32 {
+        let light = &self.projection.light;
+        let p = p.map(|c| c as f64);
+        let length = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() as f64;
+        if length.is_nan() || length <= 0.0 {
+            return 1.0;
+        }
+        let n = n.map(|c| c as f64 / length);
+        let mean = light.mean_geometry(p, n, WEIGHT_GRID);
+        if mean.is_nan() || mean <= 0.0 {
+            return 0.0;
+        }
+        (light.geometry(p, n, light.point(lu as f64, lv as f64)) / mean) as f32
     }
 
     /// Reconstructs one 7D location: camera location `q` and light point `(lu, lv)`.
@@ -124,18 +178,19 @@ impl ShadowReconstructor {
             return indirect;
         }
         let position = self.position.reconstruct_location(q, &mut scratch.camera);
-        let lit = self.visible(
+        let normal = self.normal.reconstruct_location(q, &mut scratch.camera);
+        let weight = self.light_weight(position, normal, light_point);
+        if weight <= 0.0 {
+            return indirect;
+        }
+        let lit = self.visibility(
             position,
             light_point.0,
             light_point.1,
             q.t,
             &mut scratch.light,
         );
-        if lit {
-            [0, 1, 2].map(|c| indirect[c] + direct[c])
-        } else {
-            indirect
-        }
+        [0, 1, 2].map(|c| indirect[c] + lit * weight * direct[c])
     }
 
     /// Reconstructs the image: `options.rps` 7D locations per pixel (low-discrepancy over
@@ -197,6 +252,23 @@ impl ShadowReconstructor {
         }
         sum.map(|s| (s / options.rps as f64) as f32)
     }
+}
+
+/// The unoccluded fraction of a receiver at depth `receiver` given the depth moments of the
+/// surface in front of it (see [`ShadowReconstructor::visibility`]).
+pub fn lit_fraction(receiver: f32, [mean, square]: [f32; 2]) -> f32 {
+    let tolerance = DEPTH_TOLERANCE * receiver;
+    let gap = receiver - mean;
+    if gap <= tolerance {
+        return 1.0;
+    }
+    let occluder = (receiver * receiver - square) / gap - receiver;
+    let depth_gap = receiver - occluder;
+    if depth_gap.is_nan() || depth_gap <= tolerance {
+        // Moments of one surface spread around the receiver's depth: no occluder.
+        return 1.0;
+    }
+    (1.0 - gap / depth_gap).clamp(0.0, 1.0)
 }
 
 /// Reconstructs a camera sample buffer with soft shadows from its shadow light field.
