@@ -10,6 +10,7 @@ pub mod format;
 pub mod image;
 pub mod metrics;
 pub mod recon;
+pub mod refocus;
 pub mod sample;
 pub mod sampling;
 pub mod shadow;

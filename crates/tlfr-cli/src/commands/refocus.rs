@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use tlfr_core::camera::focus_pull;
 use tlfr_core::image::{self, WriteOptions};
 use tlfr_core::recon::{ReconstructOptions, Reconstructor};
+use tlfr_core::refocus::{self, focus_buffer_at, refocus_buffer};
 use tlfr_core::{format, Camera, Refocus, SampleBuffer};
 
 /// Focus and aperture options of `tlfr reconstruct` (method `tlfr`).
@@ -50,18 +51,16 @@ impl FocusArgs {
         None
     }
 
-    /// `buffer`'s camera with the requested focus; an absolute distance without a thin lens
-    /// is taken relative to the coefficients' own focus distance.
-    pub fn camera_for(&self, buffer: &SampleBuffer) -> anyhow::Result<Camera> {
-        let camera = &buffer.camera;
-        let (width, height) = (buffer.width, buffer.height);
+    /// `buffer` with the requested focus, its samples moved accordingly; an absolute
+    /// distance without a thin lens is taken relative to the coefficients' own focus distance.
+    pub fn apply(&self, buffer: SampleBuffer) -> anyhow::Result<SampleBuffer> {
         let refocused = match self.refocus() {
-            None => Ok(camera.clone()),
+            None => return Ok(buffer),
             Some(Refocus::ThinLens {
                 focus_distance: Some(distance),
                 aperture,
-            }) => camera.focused_at(width, height, distance, aperture),
-            Some(refocus) => camera.refocused(width, height, refocus),
+            }) => focus_buffer_at(&buffer, distance, aperture),
+            Some(refocus) => refocus_buffer(&buffer, refocus),
         };
         refocused.context("cannot refocus")
     }
@@ -114,12 +113,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .with_context(|| format!("cannot create {}", args.output.display()))?;
     let threads = args.threads.map(|n| n as usize);
     with_threads(threads, || -> anyhow::Result<()> {
-        let mut buffer = format::load(&args.input)?;
-        let original = buffer.camera.clone();
+        let buffer = format::load(&args.input)?;
         // Check every frame's focus before the first long reconstruction.
         let cameras = distances
             .iter()
-            .map(|&d| original.focused_at(buffer.width, buffer.height, d, args.aperture))
+            .map(|&d| {
+                buffer
+                    .camera
+                    .focused_at(buffer.width, buffer.height, d, args.aperture)
+            })
             .collect::<tlfr_core::Result<Vec<Camera>>>()
             .context("cannot refocus")?;
         let bar = progress_bar(args.frames as u64, args.quiet);
@@ -132,8 +134,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             exposure: args.exposure,
         };
         for (index, camera) in cameras.into_iter().enumerate() {
-            buffer.camera = camera;
-            let (frame, _) = Reconstructor::new(&buffer)?.reconstruct(&options, &|_, _| ())?;
+            let frame_buffer = refocus::with_camera(&buffer, camera);
+            let (frame, _) =
+                Reconstructor::new(&frame_buffer)?.reconstruct(&options, &|_, _| ())?;
             let stem = args.output.join(format!("frame_{index:04}"));
             image::write(
                 &frame,

@@ -1,0 +1,134 @@
+//! Refocusing a sample buffer after the fact: new focus distance and aperture, same samples.
+//!
+//! A sample's pinhole position `xy - coc(w) (u, v)` depends only on its surface point, so the
+//! sample seen through the same lens point under a new lens lands at
+//! `xy - coc(w) (u, v) + coc'(w) (u, v)`. Replacing [`SampleBuffer::camera`] alone is not
+//! enough: reconstruction pre-processes samples with the buffer's own coefficients, so the
+//! samples must be moved to where the new lens puts them, as [`refocus_buffer`] does.
+
+use crate::camera::{Camera, Refocus};
+use crate::error::Result;
+use crate::sample::{validate_sample, SampleBuffer};
+
+/// `buffer` as seen through `camera`'s lens: every sample moved to where the new circle of
+/// confusion puts it, samples that leave the image dropped (with their channel values).
+pub fn with_camera(buffer: &SampleBuffer, camera: Camera) -> SampleBuffer {
+    let (old, new) = (buffer.camera.coc, camera.coc);
+    let mut keep = Vec::with_capacity(buffer.len());
+    let mut out = SampleBuffer::new(buffer.width, buffer.height, camera);
+    out.samples.reserve(buffer.len());
+    for (index, sample) in buffer.samples.iter().enumerate() {
+        let mut moved = *sample;
+        if sample.w > 0.0 {
+            let shift = (new.coc(sample.w) - old.coc(sample.w)) as f64;
+            moved.x = (sample.x as f64 + shift * sample.u as f64) as f32;
+            moved.y = (sample.y as f64 + shift * sample.v as f64) as f32;
+        }
+        if validate_sample(&moved, buffer.width, buffer.height).is_none() {
+            out.samples.push(moved);
+            keep.push(index);
+        }
+    }
+    out.channels = buffer
+        .channels
+        .iter()
+        .map(|channel| {
+            let mut kept = channel.clone();
+            kept.data = keep
+                .iter()
+                .flat_map(|&i| channel.get(i).iter().copied())
+                .collect();
+            kept
+        })
+        .collect();
+    out
+}
+
+/// `buffer` refocused as `focus` asks (see [`Camera::refocused`]).
+pub fn refocus_buffer(buffer: &SampleBuffer, focus: Refocus) -> Result<SampleBuffer> {
+    let camera = buffer
+        .camera
+        .refocused(buffer.width, buffer.height, focus)?;
+    Ok(with_camera(buffer, camera))
+}
+
+/// `buffer` focused at `distance`, with lens radius `aperture` when given (see
+/// [`Camera::focused_at`]).
+pub fn focus_buffer_at(
+    buffer: &SampleBuffer,
+    distance: f64,
+    aperture: Option<f64>,
+) -> Result<SampleBuffer> {
+    let camera = buffer
+        .camera
+        .focused_at(buffer.width, buffer.height, distance, aperture)?;
+    Ok(with_camera(buffer, camera))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::ThinLens;
+    use crate::sample::{Channel, Sample};
+
+    fn buffer() -> SampleBuffer {
+        let lens = ThinLens {
+            fov_y: 0.7,
+            focus_distance: 5.0,
+            lens_radius: 0.1,
+        };
+        let camera = Camera {
+            coc: lens.coc(64, 64),
+            thin_lens: Some(lens),
+            ..Camera::default()
+        };
+        let mut b = SampleBuffer::new(64, 64, camera);
+        let at = |x, u, w| Sample {
+            x,
+            y: 32.0,
+            u,
+            v: 0.0,
+            t: 0.5,
+            w,
+            ..Default::default()
+        };
+        b.samples = vec![at(32.0, 0.5, 2.0), at(63.5, 1.0, 1.0), at(10.0, -0.5, 5.0)];
+        b.channels = vec![Channel {
+            name: "id".into(),
+            components: 1,
+            data: vec![0.0, 1.0, 2.0],
+        }];
+        b
+    }
+
+    #[test]
+    fn samples_keep_their_pinhole_position() {
+        let b = buffer();
+        let out = focus_buffer_at(&b, 2.0, None).unwrap();
+        let (old, new) = (b.camera.coc, out.camera.coc);
+        // The first sample is now in focus: it sits at its pinhole position.
+        let s = out.samples[0];
+        let pinhole = b.samples[0].x - old.coc(2.0) * 0.5;
+        assert!((s.x - pinhole).abs() < 1e-4 && new.coc(2.0).abs() < 1e-6);
+        // The sample in focus before moves by the new CoC.
+        let moved = out.samples.last().unwrap();
+        assert!((moved.x - (10.0 - 0.5 * new.coc(5.0))).abs() < 1e-4);
+    }
+
+    #[test]
+    fn samples_leaving_the_image_are_dropped_with_their_channels() {
+        let b = buffer();
+        let out = focus_buffer_at(&b, 1.5, None).unwrap();
+        assert_eq!(out.len(), 2);
+        assert_eq!(out.channels[0].data, vec![0.0, 2.0]);
+        let same = refocus_buffer(
+            &b,
+            Refocus::Scale {
+                focus_scale: 1.0,
+                aperture_scale: 1.0,
+            },
+        )
+        .unwrap();
+        assert_eq!(same, b);
+    }
+}
