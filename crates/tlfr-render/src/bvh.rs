@@ -56,7 +56,9 @@ struct RayBoxTest {
 
 impl RayBoxTest {
     fn new(ray: &Ray) -> Self {
-        let inv = Vec3::new(1.0 / ray.dir.x, 1.0 / ray.dir.y, 1.0 / ray.dir.z);
+        // A zero component becomes a tiny one, so slab distances are never 0 * inf = NaN.
+        let inverse = |d: f32| 1.0 / if d == 0.0 { 1e-30f32.copysign(d) } else { d };
+        let inv = Vec3::new(inverse(ray.dir.x), inverse(ray.dir.y), inverse(ray.dir.z));
         RayBoxTest {
             origin: ray.origin,
             inv_dir: inv,
@@ -74,8 +76,8 @@ impl RayBoxTest {
         let hi = n.max0 + (n.max1 - n.max0) * t;
         let a = (lo - self.origin).mul_elem(self.inv_dir);
         let b = (hi - self.origin).mul_elem(self.inv_dir);
-        let near = a.x.min(b.x).max(a.y.min(b.y)).max(a.z.min(b.z)).max(0.0);
-        let far = a.x.max(b.x).min(a.y.max(b.y)).min(a.z.max(b.z)).min(s_max);
+        let near = max(max(min(a.x, b.x), min(a.y, b.y)), max(min(a.z, b.z), 0.0));
+        let far = min(min(max(a.x, b.x), max(a.y, b.y)), min(max(a.z, b.z), s_max));
         (near <= far).then_some(near)
     }
 }
@@ -280,6 +282,26 @@ impl Bvh {
                 }
             }
         }
+    }
+}
+
+/// Minimum without NaN handling (a single instruction); slab distances are never NaN.
+#[inline(always)]
+fn min(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+/// Maximum without NaN handling; see [`min`].
+#[inline(always)]
+fn max(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
     }
 }
 

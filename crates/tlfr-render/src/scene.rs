@@ -347,7 +347,7 @@ impl Scene {
             let s = &self.spheres[i - self.triangles.len()];
             let p = ray.origin + ray.dir * hit.s;
             (
-                (p),
+                p,
                 (p - s.centre_at(ray.time)).normalize(),
                 [hit.b1, hit.b2],
                 s.material,
