@@ -34,4 +34,4 @@ python-env:
 
 ## The Python package's tests (bindings, metrics, Mitsuba adapter, evaluation report), after the Rust tests.
 python-test: python-env
-	cd python && ../$(VENV)/bin/python -m pytest -q tests
+	cd python && $(abspath $(VENV))/bin/python -m pytest -q tests
