@@ -160,6 +160,30 @@ def test_results_do_not_depend_on_threads_and_run_concurrently():
         np.testing.assert_array_equal(r, one)
 
 
+def test_reconstruction_releases_the_interpreter():
+    """Python code keeps running in the main thread while another thread reconstructs."""
+    import time
+
+    buf = tlfr.render("chairs", 4, 96, 54, seed=4)
+    span = {}
+
+    def work():
+        span["start"] = time.perf_counter()
+        tlfr.reconstruct(buf, rps=64)
+        span["end"] = time.perf_counter()
+
+    worker = threading.Thread(target=work)
+    ticks = []
+    worker.start()
+    while worker.is_alive():
+        ticks.append(time.perf_counter())
+    worker.join()
+    start, end = span["start"], span["end"]
+    middle = [t for t in ticks if start + 0.1 * (end - start) < t < end - 0.1 * (end - start)]
+    # Holding the lock for the whole call would leave the main thread no tick in the middle.
+    assert len(middle) > 100
+
+
 def test_render_and_reference():
     assert "butterflies" in tlfr.preset_names()
     buf = tlfr.render("shadows", 2, 32, 18, extra_channels=True)

@@ -15,6 +15,7 @@ Submodules: :mod:`tlfr.metrics` (PSNR, relMSE, SSIM, NVIDIA FLIP), :mod:`tlfr.mi
 against OIDN and brute force, ``python -m tlfr.evaluate``).
 """
 
+from . import metrics
 from ._tlfr import (
     SampleBuffer,
     load,
@@ -27,6 +28,7 @@ from ._tlfr import (
 __all__ = [
     "SampleBuffer",
     "load",
+    "metrics",
     "preset_names",
     "reconstruct",
     "render",
