@@ -252,10 +252,16 @@ impl Bvh {
                 let a = test.enter(&self.nodes[first], s_max);
                 let b = test.enter(&self.nodes[second], s_max);
                 match (a, b) {
-                    (Some(_), Some(_)) => {
-                        stack[top] = second as u32;
+                    (Some(sa), Some(sb)) => {
+                        // Descend into the child the ray enters first.
+                        let (near, far) = if sb < sa {
+                            (second, first)
+                        } else {
+                            (first, second)
+                        };
+                        stack[top] = far as u32;
                         top += 1;
-                        current = first;
+                        current = near;
                         continue;
                     }
                     (Some(_), None) => {

@@ -69,6 +69,33 @@ mod tests {
     }
 
     #[test]
+    fn scene_files_load_obj_meshes_relative_to_themselves() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(
+            dir.path().join("tri.obj"),
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+        )
+        .unwrap();
+        let text = r#"{
+            "camera": {"position": [0, 0, 5], "look_at": [0, 0, 0], "fov_y_deg": 40,
+                       "focus_distance": 5},
+            "materials": [{"name": "m", "albedo": {"type": "constant", "color": [1, 1, 1]}}],
+            "objects": [{"shape": {"type": "obj", "path": "tri.obj", "scale": 2},
+                         "material": "m"}]
+        }"#;
+        let path = dir.path().join("scene.json");
+        std::fs::write(&path, text).unwrap();
+        let scene = load_scene(path.to_str().unwrap()).unwrap();
+        assert_eq!(scene.triangle_count(), 1);
+        std::fs::write(&path, text.replace("tri.obj", "missing.obj")).unwrap();
+        let err = load_scene(path.to_str().unwrap()).unwrap_err().to_string();
+        assert!(
+            err.contains("object 0") && err.contains("missing.obj"),
+            "{err}"
+        );
+    }
+
+    #[test]
     fn unknown_names_list_the_presets() {
         let err = load_scene("no-such-scene").unwrap_err().to_string();
         assert!(err.contains("butterflies"), "{err}");

@@ -245,6 +245,23 @@ mod tests {
     }
 
     #[test]
+    fn image_textures_decode_srgb_and_tile() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut img = image::RgbImage::new(2, 1);
+        img.put_pixel(0, 0, image::Rgb([255, 0, 0]));
+        img.put_pixel(1, 0, image::Rgb([0, 0, 188]));
+        img.save(dir.path().join("t.png")).unwrap();
+        let desc = TextureDesc::Image {
+            path: "t.png".into(),
+            scale: 1.0,
+        };
+        let tex = Texture::load(&desc, dir.path()).unwrap();
+        assert_eq!(tex.eval([0.25, 0.5]), Vec3::new(1.0, 0.0, 0.0));
+        let blue = tex.eval([1.75, 0.5]).z;
+        assert!((blue - 0.5).abs() < 0.01, "{blue}");
+    }
+
+    #[test]
     fn bad_octaves_and_missing_images_are_errors() {
         let noise = TextureDesc::Noise {
             a: Vec3::ZERO,
