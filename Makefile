@@ -30,7 +30,8 @@ unit:
 python-env:
 	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install -q $(PYTHON_TEST_DEPS)
-	$(VENV)/bin/python -m pip install -q --no-build-isolation --force-reinstall --no-deps ./python
+	PATH="$(abspath $(VENV))/bin:$$PATH" $(VENV)/bin/python -m pip install -q --no-build-isolation \
+		--force-reinstall --no-deps ./python
 
 ## The Python package's tests (bindings, metrics, Mitsuba adapter, evaluation report), after the Rust tests.
 python-test: python-env
