@@ -39,6 +39,9 @@ impl RectLight {
     pub fn contribution(&self, p: Vec3, n: Vec3, q: Vec3) -> Vec3 {
         let d = q - p;
         let dist2 = d.dot(d);
+        if dist2 < 1e-12 {
+            return Vec3::ZERO;
+        }
         let dir = d / dist2.sqrt();
         let cos_surface = n.dot(dir);
         let cos_light = -self.normal().dot(dir);

@@ -44,41 +44,68 @@ impl Default for RenderOptions {
 /// Most samples an in-memory buffer may hold (64 bytes each): 2^28, 16 GiB.
 pub const MAX_BUFFER_SAMPLES: u64 = 1 << 28;
 
+/// Largest image side accepted.
+pub const MAX_SIDE: u32 = 1 << 16;
+
+/// Largest number of samples per pixel accepted.
+pub const MAX_SPP: u32 = 1 << 20;
+
+/// Samples rendered per batch when streaming to a file (memory bound of the writer path).
+const STREAM_BATCH_SAMPLES: u64 = 1 << 22;
+
 fn prepare(scene: &Scene, options: &RenderOptions) -> Result<RenderCamera, RenderError> {
-    if options.spp == 0 || options.width == 0 || options.height == 0 {
+    let sides = 1..=MAX_SIDE;
+    if !sides.contains(&options.width)
+        || !sides.contains(&options.height)
+        || !(1..=MAX_SPP).contains(&options.spp)
+    {
         return Err(RenderError::Invalid(format!(
-            "cannot render {}x{} pixels at {} samples per pixel",
+            "cannot render {}x{} pixels at {} samples per pixel (sides 1..={MAX_SIDE}, \
+             1..={MAX_SPP} samples per pixel)",
             options.width, options.height, options.spp
         )));
     }
     RenderCamera::new(&scene.camera, options.width, options.height)
 }
 
-/// One row's samples and, when asked, their extra-channel values.
-fn render_row(
+/// The samples of pixels `first..end` (row-major pixel indices), in order, and, when asked,
+/// their extra-channel values.
+fn render_pixels(
     scene: &Scene,
     camera: &RenderCamera,
     options: &RenderOptions,
-    y: u32,
+    first: u64,
+    end: u64,
 ) -> (Vec<Sample>, Vec<f32>) {
-    let n = (options.width * options.spp) as usize;
+    let n = ((end - first) * options.spp as u64) as usize;
+    let extra_len = if options.extra_channels {
+        n * EXTRA_VALUES
+    } else {
+        0
+    };
     let mut samples = Vec::with_capacity(n);
-    let mut extra = vec![
-        0.0;
-        if options.extra_channels {
-            n * EXTRA_VALUES
-        } else {
-            0
-        }
-    ];
+    let mut extra = vec![0.0; extra_len];
     let mut chunks = extra.chunks_exact_mut(EXTRA_VALUES);
-    for x in 0..options.width {
+    for pixel in first..end {
+        let x = (pixel % options.width as u64) as u32;
+        let y = (pixel / options.width as u64) as u32;
         for i in 0..options.spp {
             let p = sample_point(x, y, i, options.seed);
             samples.push(shade(scene, camera, &p, chunks.next()));
         }
     }
     (samples, extra)
+}
+
+/// One row's samples and extra-channel values.
+fn render_row(
+    scene: &Scene,
+    camera: &RenderCamera,
+    options: &RenderOptions,
+    y: u32,
+) -> (Vec<Sample>, Vec<f32>) {
+    let first = y as u64 * options.width as u64;
+    render_pixels(scene, camera, options, first, first + options.width as u64)
 }
 
 /// Renders a sample buffer: `spp` samples in every pixel, with the camera constants.
@@ -138,8 +165,8 @@ fn split_channels(extra: &[f32]) -> Vec<Channel> {
         .collect()
 }
 
-/// Renders straight into a `.tlfr` file, a band of rows at a time, so buffers larger than
-/// memory can be written.
+/// Renders straight into a `.tlfr` file, a batch of pixels at a time, so buffers larger
+/// than memory can be written.
 pub fn render_to_native(
     scene: &Scene,
     options: &RenderOptions,
@@ -159,14 +186,18 @@ pub fn render_to_native(
         &camera.core_camera(),
         channels,
     )?;
-    let band = rayon::current_num_threads().max(1) as u32 * 2;
-    for start in (0..options.height).step_by(band as usize) {
-        let end = (start + band).min(options.height);
-        let rows: Vec<(Vec<Sample>, Vec<f32>)> = (start..end)
+    let pixels = options.width as u64 * options.height as u64;
+    let batch = (STREAM_BATCH_SAMPLES / options.spp as u64).max(1);
+    // Several pixels per task keep the per-task overhead small.
+    let per_task = (batch / (8 * rayon::current_num_threads() as u64)).max(1);
+    for start in (0..pixels).step_by(batch as usize) {
+        let end = (start + batch).min(pixels);
+        let firsts: Vec<u64> = (start..end).step_by(per_task as usize).collect();
+        let tasks: Vec<(Vec<Sample>, Vec<f32>)> = firsts
             .into_par_iter()
-            .map(|y| render_row(scene, &camera, options, y))
+            .map(|first| render_pixels(scene, &camera, options, first, (first + per_task).min(end)))
             .collect();
-        for (samples, extra) in rows {
+        for (samples, extra) in tasks {
             let mut values = extra.chunks_exact(EXTRA_VALUES);
             for s in &samples {
                 writer.push(s, values.next().unwrap_or(&[]))?;
