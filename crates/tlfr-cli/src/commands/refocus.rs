@@ -4,11 +4,14 @@
 use crate::progress::{should_draw, with_threads};
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use tlfr_core::camera::focus_pull;
+use tlfr_core::format::{native, FormatKind};
 use tlfr_core::image::{self, WriteOptions};
+use tlfr_core::recon::shadow::reconstruct_shadowed;
 use tlfr_core::recon::{ReconstructOptions, Reconstructor};
 use tlfr_core::refocus::{self, focus_buffer_at, refocus_buffer};
+use tlfr_core::shadow::ShadowedBuffer;
 use tlfr_core::{format, Camera, Refocus, SampleBuffer};
 
 /// Focus and aperture options of `tlfr reconstruct` (method `tlfr`).
@@ -66,6 +69,40 @@ impl FocusArgs {
     }
 }
 
+/// What `tlfr reconstruct` reconstructs: a sample buffer, or one with its shadow light field.
+pub enum Input {
+    /// Camera samples only.
+    Plain(SampleBuffer),
+    /// Camera samples and the shadow light field of their area light (7D reconstruction).
+    Shadowed(ShadowedBuffer),
+}
+
+impl Input {
+    /// Loads `path`, with its shadow light field unless `no_shadows`, refocused as `focus`
+    /// asks (the camera samples only: the light's "lens" does not change).
+    pub fn load(path: &Path, focus: &FocusArgs, no_shadows: bool) -> anyhow::Result<Input> {
+        let is_native = matches!(FormatKind::from_path(path)?, FormatKind::Native);
+        let (camera, shadow) = if is_native && !no_shadows {
+            native::read_with_shadow(path)?
+        } else {
+            (format::load(path)?, None)
+        };
+        let camera = focus.apply(camera)?;
+        Ok(match shadow {
+            Some(shadow) => Input::Shadowed(ShadowedBuffer { camera, shadow }),
+            None => Input::Plain(camera),
+        })
+    }
+
+    /// The camera samples.
+    pub fn camera(&self) -> &SampleBuffer {
+        match self {
+            Input::Plain(buffer) => buffer,
+            Input::Shadowed(shadowed) => &shadowed.camera,
+        }
+    }
+}
+
 /// Arguments of `tlfr refocus`.
 #[derive(clap::Args)]
 pub struct Args {
@@ -103,7 +140,8 @@ pub struct Args {
     pub quiet: bool,
 }
 
-/// Reconstructs every frame of the focus pull independently from the same samples and seed.
+/// Reconstructs every frame of the focus pull independently from the same samples and seed
+/// (with soft shadows when the input holds a shadow light field).
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let distances = focus_pull(args.from, args.to, args.frames)?;
     if args.output.is_file() {
@@ -113,7 +151,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .with_context(|| format!("cannot create {}", args.output.display()))?;
     let threads = args.threads.map(|n| n as usize);
     with_threads(threads, || -> anyhow::Result<()> {
-        let buffer = format::load(&args.input)?;
+        let input = Input::load(&args.input, &FocusArgs::default(), false)?;
+        let buffer = input.camera();
         // Check every frame's focus before the first long reconstruction.
         let cameras = distances
             .iter()
@@ -134,9 +173,21 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             exposure: args.exposure,
         };
         for (index, camera) in cameras.into_iter().enumerate() {
-            let frame_buffer = refocus::with_camera(&buffer, camera);
-            let (frame, _) =
-                Reconstructor::new(&frame_buffer)?.reconstruct(&options, &|_, _| ())?;
+            let camera = refocus::with_camera(buffer, camera);
+            let frame = match &input {
+                Input::Plain(_) => {
+                    Reconstructor::new(&camera)?
+                        .reconstruct(&options, &|_, _| ())?
+                        .0
+                }
+                Input::Shadowed(shadowed) => {
+                    let frame = ShadowedBuffer {
+                        camera,
+                        shadow: shadowed.shadow.clone(),
+                    };
+                    reconstruct_shadowed(&frame, &options, &|_, _| ())?
+                }
+            };
             let stem = args.output.join(format!("frame_{index:04}"));
             image::write(
                 &frame,

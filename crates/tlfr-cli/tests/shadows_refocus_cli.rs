@@ -1,0 +1,92 @@
+//! End-to-end tests of `tlfr refocus`, `tlfr render --shadow-spp` and the shadow section in
+//! `tlfr info`.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn tlfr(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tlfr"))
+        .args(args)
+        .output()
+        .expect("the tlfr binary runs")
+}
+
+fn assert_success(output: &Output) {
+    assert!(
+        output.status.success(),
+        "tlfr failed: {:?}\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+fn path(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn refocus_writes_one_exr_and_png_per_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let buffer = dir.path().join("f.tlfr");
+    let render = [
+        "render", "foliage", "--spp", "2", "--width", "24", "--height", "16",
+    ];
+    assert_success(&tlfr(&[&render[..], &["-q", "-o", path(&buffer)]].concat()));
+    let frames = dir.path().join("frames");
+    let args = [
+        "refocus",
+        path(&buffer),
+        "--from",
+        "2.5",
+        "--to",
+        "8",
+        "--frames",
+        "3",
+    ];
+    let rest = ["--rps", "2", "-q", "-o", path(&frames)];
+    assert_success(&tlfr(&[&args[..], &rest[..]].concat()));
+    for i in 0..3 {
+        for ext in ["exr", "png"] {
+            assert!(frames.join(format!("frame_{i:04}.{ext}")).is_file());
+        }
+    }
+    let bad = tlfr(&[
+        "refocus",
+        path(&buffer),
+        "--from",
+        "0",
+        "--to",
+        "8",
+        "-o",
+        path(&frames),
+    ]);
+    assert_eq!(bad.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("focus distance"));
+}
+
+#[test]
+fn shadowed_render_stores_a_shadow_section_that_info_shows() {
+    let dir = tempfile::tempdir().unwrap();
+    let buffer = dir.path().join("s.tlfr");
+    let render = [
+        "render", "shadows", "--spp", "2", "--width", "24", "--height", "16",
+    ];
+    let shadow = [
+        "--shadow-spp",
+        "2",
+        "--shadow-grid",
+        "20x10",
+        "-q",
+        "-o",
+        path(&buffer),
+    ];
+    assert_success(&tlfr(&[&render[..], &shadow[..]].concat()));
+    let info = tlfr(&["info", path(&buffer)]);
+    assert_success(&info);
+    let text = String::from_utf8_lossy(&info.stdout);
+    assert!(text.contains("camera, shadow"), "{text}");
+    assert!(text.contains("20 x 10 grid"), "{text}");
+    let bin = dir.path().join("s.bin");
+    let refused = tlfr(&[&render[..], &["--shadow-spp", "2", "-o", path(&bin)]].concat());
+    assert!(!refused.status.success());
+}
