@@ -122,10 +122,10 @@ def test_reconstruct_options_are_checked(columns):
         tlfr.reconstruct(buf, threads=0)
     with pytest.raises(ValueError, match="thin-lens"):
         tlfr.reconstruct(buf, aperture=0.2)
-    with pytest.raises(ValueError, match="cannot refocus"):
-        tlfr.reconstruct(buf, method="box", focus_distance=2.0)
+    with pytest.raises(ValueError, match="thin-lens"):
+        tlfr.reconstruct(buf, focus_distance=2.0, aperture=0.2)
     pinhole = tlfr.SampleBuffer.from_arrays(8, 4, **columns)
-    with pytest.raises(ValueError, match="C0 = 0"):
+    with pytest.raises(ValueError, match="neither thin-lens parameters nor a finite focus"):
         tlfr.reconstruct(pinhole, focus_distance=2.0)
 
 
@@ -141,6 +141,30 @@ def test_refocus_to_the_same_lens_changes_nothing_and_a_new_focus_does():
     assert np.abs(refocused - plain).mean() > 1e-3
     pinhole = tlfr.reconstruct(buf, rps=8, aperture=0.0)
     assert np.abs(pinhole - plain).mean() > 1e-3
+    # Refocusing moves the samples, so box integration of the moved samples refocuses too.
+    box = tlfr.reconstruct(buf, method="box")
+    assert np.abs(tlfr.reconstruct(buf, method="box", aperture=0.0) - box).mean() > 1e-3
+
+
+def test_refocusing_matches_a_render_at_the_new_focus(tmp_path):
+    """Chairs refocused to twice its focus distance against the preset rendered that way."""
+    import json
+    from pathlib import Path
+
+    preset = Path(__file__).resolve().parents[2] / "crates/tlfr-render/scenes/chairs.json"
+    if not preset.is_file():
+        pytest.skip("needs the repository's scene files")
+    scene = json.loads(preset.read_text())
+    focus = scene["camera"]["focus_distance"] * 2
+    scene["camera"]["focus_distance"] = focus
+    path = tmp_path / "chairs_far.json"
+    path.write_text(json.dumps(scene))
+    buf = tlfr.render("chairs", 4, 80, 45, seed=2)
+    reference = tlfr.render_reference(str(path), 256, 80, 45, seed=9)
+    refocused = tlfr.reconstruct(buf, rps=32, focus_distance=focus)
+    as_rendered = tlfr.reconstruct(buf, rps=32)
+    # Measured: 26.5 dB refocused against 24.2 dB as rendered.
+    assert tlfr.metrics.psnr(refocused, reference) > tlfr.metrics.psnr(as_rendered, reference) + 1.5
 
 
 def test_results_do_not_depend_on_threads_and_run_concurrently():

@@ -11,7 +11,8 @@ use std::borrow::Cow;
 use std::path::PathBuf;
 use tlfr_core::image::Image;
 use tlfr_core::recon::{ReconstructOptions, ReconstructStats};
-use tlfr_core::{CocCoefficients, SampleBuffer};
+use tlfr_core::refocus::focus_buffer_at;
+use tlfr_core::SampleBuffer;
 use tlfr_render::RenderOptions;
 
 /// Adds the functions to the extension module.
@@ -51,53 +52,27 @@ fn on_pool<T: Send>(threads: Option<usize>, work: impl FnOnce() -> T + Send) -> 
     }
 }
 
-/// The circle-of-confusion coefficients after refocusing to `focus_distance` and/or changing
-/// the lens radius to `aperture`.
+/// `buffer` as seen through a lens focused at `focus_distance` and/or with lens radius
+/// `aperture`: the samples move to where the new lens puts them (`tlfr_core::refocus`).
 ///
-/// `coc(w) = a (1/F - 1/w)` with `a = -C0` and `F = -C0/C1`: a new focus distance sets `F`, a
-/// new lens radius scales `a` by `new/old` (which needs the thin-lens parameters).
+/// A new focus distance alone works from the coefficients when the thin lens is unknown; a new
+/// aperture needs the buffer's thin-lens parameters.
 pub fn refocused(
     buffer: &SampleBuffer,
     focus_distance: Option<f64>,
     aperture: Option<f64>,
-) -> PyResult<CocCoefficients> {
-    let coc = buffer.camera.coc;
-    let mut a = -coc.c0;
-    let mut focus = coc.focus_distance();
-    if let Some(radius) = aperture {
-        if !(radius.is_finite() && radius >= 0.0) {
-            return Err(PyValueError::new_err(format!(
-                "aperture {radius}: the lens radius must be finite and >= 0"
-            )));
-        }
-        let old =
-            match buffer.camera.thin_lens {
-                Some(lens) if lens.lens_radius > 0.0 => lens.lens_radius,
-                _ => return Err(PyValueError::new_err(
-                    "aperture: the buffer carries no thin-lens parameters with a positive lens \
-                     radius, so a new radius cannot be related to its circle of confusion",
-                )),
-            };
-        a *= radius / old;
-    }
-    if let Some(f) = focus_distance {
-        if !(f.is_finite() && f > 0.0) {
-            return Err(PyValueError::new_err(format!(
-                "focus_distance {f}: must be finite and positive"
-            )));
-        }
-        if coc.c0 == 0.0 {
+) -> PyResult<SampleBuffer> {
+    let distance = match (focus_distance, buffer.camera.thin_lens) {
+        (Some(distance), _) => distance,
+        (None, Some(lens)) => lens.focus_distance,
+        (None, None) => {
             return Err(PyValueError::new_err(
-                "focus_distance: the buffer's circle of confusion has C0 = 0 (a pinhole or \
-                 points at infinity only), so the lens size is unknown and it cannot be refocused",
-            ));
+                "aperture: the buffer carries no thin-lens parameters, so a new lens radius \
+                 cannot be related to its circle of confusion",
+            ))
         }
-        focus = Some(f);
-    }
-    Ok(match focus {
-        Some(f) => CocCoefficients { c0: -a, c1: a / f },
-        None => CocCoefficients { c0: -a, c1: coc.c1 },
-    })
+    };
+    focus_buffer_at(buffer, distance, aperture).map_err(core_error)
 }
 
 fn stats_dict<'py>(py: Python<'py>, stats: &ReconstructStats) -> PyResult<Bound<'py, PyDict>> {
@@ -135,16 +110,8 @@ fn reconstruct<'py>(
     stats: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
     let source = &buffer.inner;
-    let refocus = focus_distance.is_some() || aperture.is_some();
-    let target: Cow<'_, SampleBuffer> = if refocus {
-        let coc = refocused(source, focus_distance, aperture)?;
-        let mut copy = source.clone();
-        copy.camera.coc = coc;
-        if let Some(lens) = copy.camera.thin_lens.as_mut() {
-            lens.focus_distance = coc.focus_distance().unwrap_or(lens.focus_distance);
-            lens.lens_radius = aperture.unwrap_or(lens.lens_radius);
-        }
-        Cow::Owned(copy)
+    let target: Cow<'_, SampleBuffer> = if focus_distance.is_some() || aperture.is_some() {
+        Cow::Owned(py.detach(|| refocused(source, focus_distance, aperture))?)
     } else {
         Cow::Borrowed(source)
     };
@@ -164,11 +131,6 @@ fn reconstruct<'py>(
             .map_err(core_error)?
         }
         "box" => {
-            if refocus {
-                return Err(PyValueError::new_err(
-                    "method \"box\" cannot refocus: it averages the samples as rendered",
-                ));
-            }
             let image =
                 py.detach(|| on_pool(threads, || tlfr_core::box_filter::box_integrate(target)))?;
             (image, ReconstructStats::default())
