@@ -60,6 +60,23 @@ pub struct LightPoint {
     pub z: f64,
 }
 
+/// The polygon `corners` clipped to the half-space `n . x >= 0` (Sutherland-Hodgman).
+fn clip_above(corners: &[[f64; 3]], n: [f64; 3]) -> Vec<[f64; 3]> {
+    let mut out = Vec::with_capacity(corners.len() + 1);
+    for (i, a) in corners.iter().enumerate() {
+        let b = corners[(i + 1) % corners.len()];
+        let (da, db) = (dot(n, *a), dot(n, b));
+        if da >= 0.0 {
+            out.push(*a);
+        }
+        if (da >= 0.0) != (db >= 0.0) {
+            let s = da / (da - db);
+            out.push([0, 1, 2].map(|k| a[k] + s * (b[k] - a[k])));
+        }
+    }
+    out
+}
+
 /// Fraction of receivers, on each side of each axis, that the grid may leave out.
 pub const COVERAGE_SLACK: f64 = 0.005;
 
@@ -133,18 +150,33 @@ impl AreaLight {
         cos_surface * cos_light / (dist2 * dist2)
     }
 
-    /// The mean of [`AreaLight::geometry`] over the light, on a midpoint grid of
-    /// `side` x `side` points.
-    pub fn mean_geometry(&self, p: [f64; 3], n: [f64; 3], side: u32) -> f64 {
+    /// The mean of [`AreaLight::geometry`] over the light, exactly: the light's cosine-weighted
+    /// solid angle seen from `p` with unit normal `n` (Lambert's polygon formula, the light
+    /// clipped to the hemisphere above `p`) divided by its area. Zero behind the light.
+    pub fn mean_geometry(&self, p: [f64; 3], n: [f64; 3]) -> f64 {
+        let [_, _, normal] = self.axes();
+        if dot(sub(p, self.centre()), normal) <= 0.0 {
+            return 0.0;
+        }
+        let corners = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+            .map(|(u, v)| sub(self.point(u, v), p));
+        let polygon = clip_above(&corners, n);
+        if polygon.len() < 3 {
+            return 0.0;
+        }
         let mut sum = 0.0;
-        for j in 0..side {
-            for i in 0..side {
-                let u = 2.0 * (i as f64 + 0.5) / side as f64 - 1.0;
-                let v = 2.0 * (j as f64 + 0.5) / side as f64 - 1.0;
-                sum += self.geometry(p, n, self.point(u, v));
+        for (i, a) in polygon.iter().enumerate() {
+            let b = polygon[(i + 1) % polygon.len()];
+            let (ua, ub) = (scale(*a, 1.0 / length(*a)), scale(b, 1.0 / length(b)));
+            let edge_normal = cross(ua, ub);
+            let sine = length(edge_normal);
+            if sine > 0.0 {
+                let angle = dot(ua, ub).clamp(-1.0, 1.0).acos();
+                sum += angle * dot(n, edge_normal) / sine;
             }
         }
-        sum / (side * side) as f64
+        let (hu, hv) = self.half_edges();
+        (0.5 * sum).abs() / (4.0 * hu * hv)
     }
 
     /// Checks that the light is a finite, non-degenerate rectangle.
@@ -399,6 +431,30 @@ mod tests {
             }
         }
         assert!(LightProjection::covering(&light(), &[[0.0, 9.0, 0.0]], 8, 8).is_none());
+    }
+
+    #[test]
+    fn mean_geometry_matches_a_fine_quadrature_even_across_the_horizon() {
+        let l = light();
+        let (p, tilted) = ([0.3, 0.0, 0.2], [0.6f64.sin(), 0.6f64.cos(), 0.0]);
+        for n in [[0.0, 1.0, 0.0], tilted, [1.0, 0.0, 0.0]] {
+            let side = 400;
+            let mut sum = 0.0;
+            for j in 0..side {
+                for i in 0..side {
+                    let u = 2.0 * (i as f64 + 0.5) / side as f64 - 1.0;
+                    let v = 2.0 * (j as f64 + 0.5) / side as f64 - 1.0;
+                    sum += l.geometry(p, n, l.point(u, v));
+                }
+            }
+            let numeric = sum / (side * side) as f64;
+            let exact = l.mean_geometry(p, n);
+            assert!(
+                (exact - numeric).abs() < 1e-3 * numeric,
+                "{exact} vs {numeric}"
+            );
+        }
+        assert_eq!(l.mean_geometry([0.0, 9.0, 0.0], [0.0, -1.0, 0.0]), 0.0);
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! shadow light field of the area light (light-space rays storing the first surface's depth).
 //!
 //! Camera samples store what the 7D reconstruction shades with: channels `direct` (the
-//! unoccluded direct radiance, integrated over the light analytically, so no ray is traced
+//! unoccluded direct radiance, integrated over the light in closed form, so no ray is traced
 //! for it), `indirect` (everything else: here the ambient term), `position` (world-space hit
 //! point) and `normal`; their radiance is `indirect + direct`, the image without shadows.
 //! The light-space rays leave low-discrepancy points of the light, cross the virtual plane of
@@ -36,9 +36,6 @@ const MISS_MOMENT_SCALE: f32 = 8.0;
 fn depth_moments(z: f32) -> [f32; 3] {
     [z, z * z, 0.0]
 }
-
-/// Light points per camera sample used to integrate the unoccluded direct light (no rays).
-const DIRECT_POINTS: u32 = 16;
 
 /// Camera-sample channels: direct, indirect, position, normal, 3 components each.
 pub const SHADOWED_CHANNELS: [(&str, u32); 4] = [
@@ -107,7 +104,12 @@ fn camera_sample(
     (out.dwdx, out.dwdy) = depth_gradient(camera, cam_point, camera.to_camera_dir(surf.normal));
     let albedo = scene.albedo(&surf);
     let indirect = albedo.mul_elem(scene.sky.ambient);
-    let direct = albedo.mul_elem(unoccluded_direct(light, surf.point, surf.normal, p.light));
+    let direct = albedo.mul_elem(unoccluded_direct(
+        &area_light(light),
+        light.radiance,
+        surf.point,
+        surf.normal,
+    ));
     out.radiance = (indirect + direct).to_array();
     extra[0..3].copy_from_slice(&direct.to_array());
     extra[3..6].copy_from_slice(&indirect.to_array());
@@ -116,19 +118,13 @@ fn camera_sample(
     (out, extra)
 }
 
-/// The light's unoccluded contribution at `p` (normal `n`), averaged over a jittered 4x4
-/// grid of light points shifted by `jitter`: an analytic estimate, no ray is traced.
-fn unoccluded_direct(light: &RectLight, p: Vec3, n: Vec3, jitter: (f32, f32)) -> Vec3 {
-    let side = (DIRECT_POINTS as f32).sqrt() as u32;
-    let mut sum = Vec3::ZERO;
-    for j in 0..side {
-        for i in 0..side {
-            let a = (i as f32 + jitter.0) / side as f32;
-            let b = (j as f32 + jitter.1) / side as f32;
-            sum = sum + light.contribution(p, n, light.point(a, b));
-        }
-    }
-    sum / (side * side) as f32
+/// The light's unoccluded contribution at `p` (normal `n`): radiance times the exact
+/// cosine-weighted solid angle of the light over pi (no ray is traced, no noise).
+fn unoccluded_direct(light: &AreaLight, radiance: Vec3, p: Vec3, n: Vec3) -> Vec3 {
+    let f = |v: Vec3| v.to_array().map(|x| x as f64);
+    let (hu, hv) = light.half_edges();
+    let solid = light.mean_geometry(f(p), f(n)) * 4.0 * hu * hv;
+    radiance * (solid / std::f64::consts::PI) as f32
 }
 
 fn area_light(light: &RectLight) -> AreaLight {

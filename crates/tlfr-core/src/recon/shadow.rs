@@ -29,9 +29,6 @@ use std::sync::atomic::{AtomicU64, Ordering};
 /// the light than the receiver (reconstructed receiver depths average a small neighbourhood).
 pub const DEPTH_TOLERANCE: f32 = 0.02;
 
-/// Side of the grid of light points over which the geometry term is averaged.
-const WEIGHT_GRID: u32 = 4;
-
 /// A camera sample buffer and its shadow light field, prepared for reconstruction.
 pub struct ShadowReconstructor {
     direct: Reconstructor,
@@ -158,7 +155,7 @@ impl ShadowReconstructor {
             return 1.0;
         }
         let n = n.map(|c| c as f64 / length);
-        let mean = light.mean_geometry(p, n, WEIGHT_GRID);
+        let mean = light.mean_geometry(p, n);
         if mean.is_nan() || mean <= 0.0 {
             return 0.0;
         }
