@@ -7,11 +7,12 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
 use tlfr_core::camera::focus_pull;
 use tlfr_core::format::{native, FormatKind};
+use tlfr_core::image::Image;
 use tlfr_core::image::{self, WriteOptions};
 use tlfr_core::recon::shadow::reconstruct_shadowed;
 use tlfr_core::recon::{ReconstructOptions, Reconstructor};
 use tlfr_core::refocus::{self, focus_buffer_at, refocus_buffer};
-use tlfr_core::shadow::ShadowedBuffer;
+use tlfr_core::shadow::{ShadowBuffer, ShadowedBuffer};
 use tlfr_core::{format, Camera, Refocus, SampleBuffer};
 
 /// Focus and aperture options of `tlfr reconstruct` (method `tlfr`).
@@ -69,12 +70,13 @@ impl FocusArgs {
     }
 }
 
-/// What `tlfr reconstruct` reconstructs: a sample buffer, or one with its shadow light field.
-pub enum Input {
-    /// Camera samples only.
-    Plain(SampleBuffer),
-    /// Camera samples and the shadow light field of their area light (7D reconstruction).
-    Shadowed(ShadowedBuffer),
+/// What `tlfr reconstruct` reconstructs: camera samples, with the shadow light field of
+/// their area light when the file has one (7D reconstruction).
+pub struct Input {
+    /// Camera samples.
+    pub camera: SampleBuffer,
+    /// The shadow light field, if any and not disabled.
+    pub shadow: Option<ShadowBuffer>,
 }
 
 impl Input {
@@ -87,19 +89,34 @@ impl Input {
         } else {
             (format::load(path)?, None)
         };
-        let camera = focus.apply(camera)?;
-        Ok(match shadow {
-            Some(shadow) => Input::Shadowed(ShadowedBuffer { camera, shadow }),
-            None => Input::Plain(camera),
+        Ok(Input {
+            camera: focus.apply(camera)?,
+            shadow,
         })
     }
 
-    /// The camera samples.
-    pub fn camera(&self) -> &SampleBuffer {
-        match self {
-            Input::Plain(buffer) => buffer,
-            Input::Shadowed(shadowed) => &shadowed.camera,
-        }
+    /// Reconstructs `camera` (this input's samples, possibly refocused) with soft shadows
+    /// when this input has a shadow light field.
+    pub fn reconstruct(
+        &self,
+        camera: SampleBuffer,
+        options: &ReconstructOptions,
+        progress: &(dyn Fn(u64, u64) + Sync),
+    ) -> anyhow::Result<Image> {
+        Ok(match &self.shadow {
+            None => {
+                Reconstructor::new(&camera)?
+                    .reconstruct(options, progress)?
+                    .0
+            }
+            Some(shadow) => {
+                let shadowed = ShadowedBuffer {
+                    camera,
+                    shadow: shadow.clone(),
+                };
+                reconstruct_shadowed(&shadowed, options, progress)?
+            }
+        })
     }
 }
 
@@ -152,7 +169,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let threads = args.threads.map(|n| n as usize);
     with_threads(threads, || -> anyhow::Result<()> {
         let input = Input::load(&args.input, &FocusArgs::default(), false)?;
-        let buffer = input.camera();
+        let buffer = &input.camera;
         // Check every frame's focus before the first long reconstruction.
         let cameras = distances
             .iter()
@@ -173,21 +190,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             exposure: args.exposure,
         };
         for (index, camera) in cameras.into_iter().enumerate() {
-            let camera = refocus::with_camera(buffer, camera);
-            let frame = match &input {
-                Input::Plain(_) => {
-                    Reconstructor::new(&camera)?
-                        .reconstruct(&options, &|_, _| ())?
-                        .0
-                }
-                Input::Shadowed(shadowed) => {
-                    let frame = ShadowedBuffer {
-                        camera,
-                        shadow: shadowed.shadow.clone(),
-                    };
-                    reconstruct_shadowed(&frame, &options, &|_, _| ())?
-                }
-            };
+            let frame =
+                input.reconstruct(refocus::with_camera(buffer, camera), &options, &|_, _| ())?;
             let stem = args.output.join(format!("frame_{index:04}"));
             image::write(
                 &frame,
