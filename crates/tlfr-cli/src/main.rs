@@ -32,6 +32,10 @@ enum Command {
     Render(commands::render::Args),
     /// Reconstruct a focus pull after the fact: one frame per focus distance, same samples.
     Refocus(commands::refocus::Args),
+    /// Render a scene at 4 spp, reconstruct it and compare with box filtering and a reference.
+    Demo(commands::demo::Args),
+    /// Time the reconstruction of a rendered buffer stage by stage, with peak memory.
+    Bench(commands::bench::Args),
 }
 
 impl Command {
@@ -43,6 +47,8 @@ impl Command {
             Command::Compare(args) => commands::compare::run(args),
             Command::Render(args) => commands::render::run(args),
             Command::Refocus(args) => commands::refocus::run(args),
+            Command::Demo(args) => commands::demo::run(args),
+            Command::Bench(args) => commands::bench::run(args),
         }
     }
 }

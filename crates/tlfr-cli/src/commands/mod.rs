@@ -1,7 +1,9 @@
 //! The subcommands, one module each, and the helpers they share.
 
+pub mod bench;
 pub mod compare;
 pub mod convert;
+pub mod demo;
 pub mod info;
 pub mod reconstruct;
 pub mod refocus;

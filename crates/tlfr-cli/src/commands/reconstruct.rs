@@ -1,11 +1,13 @@
 //! `tlfr reconstruct IN -o OUT`: turn a sample buffer into an image.
 
 use super::refuse_to_overwrite;
-use crate::progress::{spinner, with_threads, Timer};
+use crate::progress::{should_draw, spinner, with_threads, Timer};
 use anyhow::bail;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use tlfr_core::image::{self, Image, WriteOptions};
+use tlfr_core::recon::{self, ReconstructOptions, ReconstructStats};
 use tlfr_core::{box_filter, format, SampleBuffer};
 
 /// Arguments of `tlfr reconstruct`.
@@ -18,7 +20,7 @@ pub struct Args {
     pub output: PathBuf,
     /// Reconstruction method: `box` averages the samples of each pixel, `tlfr` reconstructs
     /// the temporal light field.
-    #[arg(long, value_enum, default_value_t = Method::Box)]
+    #[arg(long, value_enum, default_value_t = Method::Tlfr)]
     pub method: Method,
     /// Reconstructed locations per pixel (method `tlfr`).
     #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u32).range(1..))]
@@ -144,8 +146,65 @@ fn ensure_method_options(args: &Args) -> anyhow::Result<()> {
 fn reconstruct(buffer: &SampleBuffer, args: &Args) -> anyhow::Result<Image> {
     match args.method {
         Method::Box => Ok(box_filter::box_integrate(buffer)),
-        Method::Tlfr => bail!("--method tlfr is not available in this build"),
+        Method::Tlfr => {
+            let options = ReconstructOptions {
+                rps: args.rps,
+                at: args.at.map(|at| [at.u, at.v, at.t]),
+                seed: 0,
+            };
+            Ok(tlfr_with_progress(buffer, &options, args.quiet)?.0)
+        }
     }
+}
+
+/// Temporal light field reconstruction with a progress bar (unless quiet or not on a
+/// terminal), then a summary on stderr unless quiet: time per stage, queries per second and
+/// the samples dropped behind the camera.
+pub fn tlfr_with_progress(
+    buffer: &SampleBuffer,
+    options: &ReconstructOptions,
+    quiet: bool,
+) -> anyhow::Result<(Image, ReconstructStats)> {
+    let bar = ProgressBar::with_draw_target(
+        None,
+        if should_draw(quiet) {
+            ProgressDrawTarget::stderr()
+        } else {
+            ProgressDrawTarget::hidden()
+        },
+    );
+    if let Ok(style) =
+        ProgressStyle::with_template("reconstructing {bar:40} {pos}/{len} tiles [{elapsed}<{eta}]")
+    {
+        bar.set_style(style);
+    }
+    let progress = |done: u64, total: u64| {
+        bar.set_length(total);
+        bar.set_position(done);
+    };
+    let result = recon::reconstruct(buffer, options, &progress);
+    bar.finish_and_clear();
+    let (image, stats) = result?;
+    if !quiet {
+        eprintln!("{}", summary(&stats));
+    }
+    Ok((image, stats))
+}
+
+/// One line about a reconstruction: stages, throughput, dropped samples.
+pub fn summary(stats: &ReconstructStats) -> String {
+    let rate = stats.queries as f64 / stats.reconstruct_seconds.max(1e-9);
+    format!(
+        "tlfr: {} queries in {:.3} s ({:.2} M queries/s), hierarchy {:.3} s; \
+         {} spp assumed, radius {} px; {} samples dropped behind the camera",
+        stats.queries,
+        stats.reconstruct_seconds,
+        rate * 1e-6,
+        stats.hierarchy_seconds,
+        stats.nominal_spp,
+        stats.radius,
+        stats.dropped_behind_camera,
+    )
 }
 
 /// Fails early, before a long load, when the output's extension names no image format.
