@@ -1,0 +1,110 @@
+//! Quality of the temporal light field reconstruction on the built-in scenes, against
+//! high-spp references, at a resolution CI can afford. docs/QUALITY.md has the full-size
+//! table and the criteria that are not met.
+
+use tlfr_core::box_filter::box_integrate;
+use tlfr_core::image::Image;
+use tlfr_core::metrics::{mse, psnr_from_mse, tile_mse};
+use tlfr_core::recon::{reconstruct, ReconstructOptions};
+use tlfr_render::{load_scene, render_image, render_samples, RenderOptions, Scene};
+
+const WIDTH: u32 = 160;
+const HEIGHT: u32 = 96;
+const REFERENCE_SPP: u32 = 512;
+
+fn options(spp: u32, seed: u32) -> RenderOptions {
+    RenderOptions {
+        width: WIDTH,
+        height: HEIGHT,
+        spp,
+        seed,
+        extra_channels: false,
+    }
+}
+
+struct Measured {
+    tlfr: Image,
+    tlfr_mse: f64,
+    box_image: Image,
+    box_mse: f64,
+}
+
+fn measure(scene: &Scene, reference: &Image, spp: u32) -> Measured {
+    let buffer = render_samples(scene, &options(spp, 1), &|_| {}).unwrap();
+    let (tlfr, _) = reconstruct(&buffer, &ReconstructOptions::default(), &|_, _| {}).unwrap();
+    let box_image = box_integrate(&buffer);
+    Measured {
+        tlfr_mse: mse(&tlfr, reference).unwrap(),
+        box_mse: mse(&box_image, reference).unwrap(),
+        tlfr,
+        box_image,
+    }
+}
+
+/// Checks, for one scene: reconstruction beats box filtering of the same samples at 1, 4 and
+/// 16 spp; its error falls at least 2x from 4 to 16 spp; at 16 spp no interior 32x32 tile is
+/// more than 1.1x worse than box filtering (tiles with negligible error aside; tiles on the
+/// image border lack the samples from beyond the frame that blur would bring in, see
+/// docs/QUALITY.md). Returns the 1-spp PSNR.
+fn check_scene(name: &str) -> f64 {
+    let scene = load_scene(name).unwrap();
+    let reference = render_image(&scene, &options(REFERENCE_SPP, 1000), &|_| {}).unwrap();
+    let runs: Vec<(u32, Measured)> = [1, 4, 16]
+        .map(|spp| (spp, measure(&scene, &reference, spp)))
+        .into();
+    for (spp, m) in &runs {
+        eprintln!(
+            "{name} {spp} spp: tlfr {:.3e} ({:.2} dB), box {:.3e}",
+            m.tlfr_mse,
+            psnr_from_mse(m.tlfr_mse),
+            m.box_mse
+        );
+        assert!(
+            m.tlfr_mse < m.box_mse,
+            "{name} {spp} spp: not better than box"
+        );
+    }
+    assert!(
+        runs[1].1.tlfr_mse >= 2.0 * runs[2].1.tlfr_mse,
+        "{name}: error does not fall 2x from 4 to 16 spp"
+    );
+    let at16 = &runs[2].1;
+    let tlfr_tiles = tile_mse(&at16.tlfr, &reference, 32).unwrap();
+    let box_tiles = tile_mse(&at16.box_image, &reference, 32).unwrap();
+    let interior = |t: &&tlfr_core::metrics::TileError| {
+        t.x0 > 0 && t.y0 > 0 && t.x0 + t.width < WIDTH && t.y0 + t.height < HEIGHT
+    };
+    for (t, b) in tlfr_tiles
+        .iter()
+        .filter(interior)
+        .zip(box_tiles.iter().filter(interior))
+    {
+        // Tiles whose error is below the reference's own noise are not comparable.
+        let floor = 1e-6;
+        assert!(
+            t.mse <= 1.1 * b.mse.max(floor),
+            "{name}: tile at ({}, {}): {:.3e} vs box {:.3e}",
+            t.x0,
+            t.y0,
+            t.mse,
+            b.mse
+        );
+    }
+    psnr_from_mse(runs[0].1.tlfr_mse)
+}
+
+#[test]
+fn butterflies() {
+    let one_spp_db = check_scene("butterflies");
+    assert!(one_spp_db >= 30.0, "1 spp: {one_spp_db:.2} dB");
+}
+
+#[test]
+fn chairs() {
+    check_scene("chairs");
+}
+
+#[test]
+fn foliage() {
+    check_scene("foliage");
+}
