@@ -16,8 +16,13 @@ use crate::error::{Error, Result};
 use crate::sample::SampleBuffer;
 use serde::{Deserialize, Serialize};
 
-/// Name of the camera-sample channel holding the world-space hit point (3 components).
+/// Name of the camera-sample channel holding the world-space hit point at mid-shutter
+/// (3 components).
 pub const POSITION_CHANNEL: &str = "position";
+
+/// Name of the camera-sample channel holding the hit point's world-space motion over the
+/// shutter, position at t = 1 minus position at t = 0 (3 components).
+pub const VELOCITY_CHANNEL: &str = "velocity";
 
 /// Name of the `.tlfr` section holding the light-space samples.
 pub const SHADOW_SECTION: &str = "shadow";
@@ -367,7 +372,8 @@ impl ShadowBuffer {
 /// A camera sample buffer with the shadow light field of its area light.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ShadowedBuffer {
-    /// Camera samples, with the `direct`, `indirect` and `position` channels.
+    /// Camera samples, with the `direct`, `indirect`, `position`, `velocity` and `normal`
+    /// channels.
     pub camera: SampleBuffer,
     /// Light-space samples.
     pub shadow: ShadowBuffer,

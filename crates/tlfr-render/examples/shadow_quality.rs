@@ -45,11 +45,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Ok(())
     };
     let start = Instant::now();
-    let reference = render_image(&scene, &options(reference_spp, 77), &|_| ())?;
-    eprintln!(
-        "reference {reference_spp} spp: {:.1} s",
-        start.elapsed().as_secs_f64()
-    );
+    // The reference is deterministic: a previous run's is reused.
+    let cached = out.join(format!("reference_{reference_spp}.exr"));
+    let reference = if cached.is_file() {
+        image::read(&cached)?
+    } else {
+        let reference = render_image(&scene, &options(reference_spp, 77), &|_| ())?;
+        eprintln!(
+            "reference {reference_spp} spp: {:.1} s",
+            start.elapsed().as_secs_f64()
+        );
+        image::write(&reference, &cached, &WriteOptions::default())?;
+        reference
+    };
     save(&reference, "reference")?;
     // 7D: camera rays + light-space rays, as many light-space rays as camera rays.
     let start = Instant::now();

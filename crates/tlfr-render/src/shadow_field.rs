@@ -4,7 +4,7 @@
 //! Camera samples store what the 7D reconstruction shades with: channels `direct` (the
 //! unoccluded direct radiance, integrated over the light in closed form, so no ray is traced
 //! for it), `indirect` (everything else: here the ambient term), `position` (world-space hit
-//! point) and `normal`; their radiance is `indirect + direct`, the image without shadows.
+//! point at mid-shutter), `velocity` (its motion over the shutter) and `normal`; their radiance is `indirect + direct`, the image without shadows.
 //! The light-space rays leave low-discrepancy points of the light, cross the virtual plane of
 //! [`LightProjection::covering`] (fitted to the camera samples' hit points) and record the
 //! depth of their first hit, with its motion, as a [`ShadowBuffer`]; their radiance holds the
@@ -21,7 +21,7 @@ use rayon::prelude::*;
 use tlfr_core::sample::channel_names::{DIRECT, INDIRECT, NORMAL};
 use tlfr_core::sampling::{hash_words, pixel_coordinate, sample};
 use tlfr_core::shadow::{
-    AreaLight, LightProjection, ShadowBuffer, ShadowedBuffer, POSITION_CHANNEL,
+    AreaLight, LightProjection, ShadowBuffer, ShadowedBuffer, POSITION_CHANNEL, VELOCITY_CHANNEL,
 };
 use tlfr_core::{Channel, Sample, SampleBuffer};
 
@@ -37,13 +37,17 @@ fn depth_moments(z: f32) -> [f32; 3] {
     [z, z * z, 0.0]
 }
 
-/// Camera-sample channels: direct, indirect, position, normal, 3 components each.
-pub const SHADOWED_CHANNELS: [(&str, u32); 4] = [
+/// Camera-sample channels: direct, indirect, position, normal, velocity, 3 components each.
+pub const SHADOWED_CHANNELS: [(&str, u32); 5] = [
     (DIRECT, 3),
     (INDIRECT, 3),
     (POSITION_CHANNEL, 3),
     (NORMAL, 3),
+    (VELOCITY_CHANNEL, 3),
 ];
+
+/// Values of the [`SHADOWED_CHANNELS`] of one sample.
+const CHANNEL_VALUES: usize = 15;
 
 /// Resolution and rate of the shadow light field.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -74,7 +78,7 @@ fn camera_sample(
     y: u32,
     index: u32,
     seed: u32,
-) -> (Sample, [f32; 12]) {
+) -> (Sample, [f32; CHANNEL_VALUES]) {
     let p = sample_point(x, y, index, seed);
     let ray = camera.generate_ray(p.x, p.y, p.u, p.v, p.t);
     let mut out = Sample {
@@ -85,7 +89,7 @@ fn camera_sample(
         t: p.t,
         ..Default::default()
     };
-    let mut extra = [0.0f32; 12];
+    let mut extra = [0.0f32; CHANNEL_VALUES];
     let Some(hit) = scene.trace(&ray, 0.0) else {
         let rate = camera.to_camera_dir(ray.dir).z;
         out.w = camera
@@ -113,8 +117,14 @@ fn camera_sample(
     out.radiance = (indirect + direct).to_array();
     extra[0..3].copy_from_slice(&direct.to_array());
     extra[3..6].copy_from_slice(&indirect.to_array());
-    extra[6..9].copy_from_slice(&surf.point.to_array());
+    let at = |time| scene.surface_point(hit.prim, hit.b1, hit.b2, time);
+    let (mid, velocity) = match (at(0.0), at(0.5), at(1.0)) {
+        (Some(p0), Some(mid), Some(p1)) => (mid, p1 - p0),
+        _ => (surf.point, Vec3::ZERO),
+    };
+    extra[6..9].copy_from_slice(&mid.to_array());
     extra[9..12].copy_from_slice(&surf.normal.to_array());
+    extra[12..15].copy_from_slice(&velocity.to_array());
     (out, extra)
 }
 
@@ -214,10 +224,10 @@ pub fn render_shadowed(
         )));
     }
     let camera = RenderCamera::new(&scene.camera, options.width, options.height)?;
-    let rows: Vec<(Vec<Sample>, Vec<[f32; 12]>)> = (0..options.height)
+    let rows: Vec<(Vec<Sample>, Vec<[f32; CHANNEL_VALUES]>)> = (0..options.height)
         .into_par_iter()
         .map(|y| {
-            let row: (Vec<Sample>, Vec<[f32; 12]>) = (0..options.width)
+            let row: (Vec<Sample>, Vec<[f32; CHANNEL_VALUES]>) = (0..options.width)
                 .flat_map(|x| (0..options.spp).map(move |i| (x, i)))
                 .map(|(x, i)| camera_sample(scene, &light, &camera, x, y, i, options.seed))
                 .unzip();
@@ -282,7 +292,7 @@ fn fit_projection(
 }
 
 /// Splits interleaved channel values into one [`Channel`] per entry of [`SHADOWED_CHANNELS`].
-fn split(extra: &[[f32; 12]]) -> Vec<Channel> {
+fn split(extra: &[[f32; CHANNEL_VALUES]]) -> Vec<Channel> {
     let mut offset = 0;
     SHADOWED_CHANNELS
         .iter()

@@ -2,8 +2,10 @@
 //!
 //! For each location (x, y, u, v, t) the 5D machinery reconstructs, from the camera samples,
 //! the unoccluded direct radiance (integrated over the light), the rest (`indirect`), the
-//! world-space hit point and its normal (each a [`Reconstructor`] over the same samples, so
-//! gather, surfaces and coverage agree). A
+//! world-space hit point at the location's time (mid-shutter position plus motion) and its
+//! normal (each a [`Reconstructor`] over the same samples, so gather, surfaces and coverage
+//! agree; geometry is weighted by the direct light, so that where the filter mixes a lit
+//! surface with the sky or a surface facing away, the point is the lit surface's). A
 //! point (u', v') of the light is drawn per location; the hit point's light-space position
 //! and depth Z give the light-space location `(x_l + coc_l(Z) u', y_l + coc_l(Z) v', u', v', t)`,
 //! where the same machinery reconstructs the depth of the front-most surface the light sees
@@ -21,7 +23,7 @@ use crate::image::Image;
 use crate::sample::channel_names::{DIRECT, INDIRECT, NORMAL};
 use crate::sample::SampleBuffer;
 use crate::sampling::{hash_words, pixel_coordinate, sample, square_to_disk};
-use crate::shadow::{LightProjection, ShadowedBuffer, POSITION_CHANNEL};
+use crate::shadow::{LightProjection, ShadowedBuffer, POSITION_CHANNEL, VELOCITY_CHANNEL};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -35,6 +37,7 @@ pub struct ShadowReconstructor {
     indirect: Reconstructor,
     position: Reconstructor,
     normal: Reconstructor,
+    velocity: Option<Reconstructor>,
     light: Reconstructor,
     projection: LightProjection,
     light_size: (f32, f32),
@@ -49,42 +52,76 @@ pub struct ShadowScratch {
     light: Scratch,
 }
 
-/// `buffer` with the radiance of every sample replaced by its values of channel `name`.
-fn with_radiance(buffer: &SampleBuffer, name: &str) -> Result<SampleBuffer> {
-    let channel = buffer
+/// The 3-component channel `name` of `buffer`.
+fn channel<'a>(buffer: &'a SampleBuffer, name: &str) -> Result<&'a [f32]> {
+    buffer
         .channel(name)
         .filter(|c| c.components == 3 && c.data.len() == 3 * buffer.len())
+        .map(|c| &c.data[..])
         .ok_or_else(|| {
             Error::Invalid(format!(
                 "soft shadows need a 3-component `{name}` channel in the camera samples"
             ))
-        })?;
+        })
+}
+
+/// `buffer` with the radiance of every sample replaced by its values of channel `name`,
+/// times `weights[i]` when given.
+fn with_radiance(buffer: &SampleBuffer, values: &[f32], weights: Option<&[f32]>) -> SampleBuffer {
     let mut out = SampleBuffer::new(buffer.width, buffer.height, buffer.camera.clone());
     out.samples = buffer
         .samples
         .iter()
-        .zip(channel.data.chunks_exact(3))
-        .map(|(s, rgb)| {
+        .zip(values.chunks_exact(3))
+        .enumerate()
+        .map(|(i, (s, rgb))| {
+            let k = weights.map_or(1.0, |w| w[i]);
             let mut s = *s;
-            s.radiance = [rgb[0], rgb[1], rgb[2]];
+            s.radiance = [rgb[0] * k, rgb[1] * k, rgb[2] * k];
             s
         })
         .collect();
-    Ok(out)
+    out
+}
+
+/// The weight of a sample's geometry: its unoccluded direct light, summed over channels.
+fn luminance(rgb: [f32; 3]) -> f32 {
+    rgb[0] + rgb[1] + rgb[2]
 }
 
 impl ShadowReconstructor {
-    /// Prepares the camera samples (channels `direct`, `indirect`, `position`, `normal`) and the
+    /// Prepares the camera samples (channels `direct`, `indirect`, `position`, `normal` and,
+    /// when present, `velocity`) and the
     /// light-space samples, in parallel on the current rayon pool.
     pub fn new(shadowed: &ShadowedBuffer) -> Result<ShadowReconstructor> {
         shadowed.shadow.validate()?;
         let camera = &shadowed.camera;
         let light = &shadowed.shadow.samples;
+        let direct = channel(camera, DIRECT)?;
+        // Geometry is weighted by the direct light, so that samples the light does not reach
+        // (the sky, surfaces facing away) drop out of the filtered positions and normals.
+        let weights: Vec<f32> = direct
+            .chunks_exact(3)
+            .map(|d| luminance([d[0], d[1], d[2]]).max(0.0))
+            .collect();
+        let weighted = |name| -> Result<Reconstructor> {
+            Reconstructor::new(&with_radiance(
+                camera,
+                channel(camera, name)?,
+                Some(&weights),
+            ))
+        };
+        let moving = channel(camera, VELOCITY_CHANNEL).is_ok_and(|v| v.iter().any(|&x| x != 0.0));
         Ok(ShadowReconstructor {
-            direct: Reconstructor::new(&with_radiance(camera, DIRECT)?)?,
-            indirect: Reconstructor::new(&with_radiance(camera, INDIRECT)?)?,
-            position: Reconstructor::new(&with_radiance(camera, POSITION_CHANNEL)?)?,
-            normal: Reconstructor::new(&with_radiance(camera, NORMAL)?)?,
+            direct: Reconstructor::new(&with_radiance(camera, direct, None))?,
+            indirect: Reconstructor::new(&with_radiance(camera, channel(camera, INDIRECT)?, None))?,
+            position: weighted(POSITION_CHANNEL)?,
+            normal: weighted(NORMAL)?,
+            velocity: if moving {
+                Some(weighted(VELOCITY_CHANNEL)?)
+            } else {
+                None
+            },
             light: Reconstructor::new(light)?,
             projection: shadowed.shadow.projection,
             light_size: (light.width as f32, light.height as f32),
@@ -174,7 +211,17 @@ impl ShadowReconstructor {
         if direct.iter().all(|&d| d <= 0.0) {
             return indirect;
         }
-        let position = self.position.reconstruct_location(q, &mut scratch.camera);
+        let total = luminance(direct);
+        let mut position = self
+            .position
+            .reconstruct_location(q, &mut scratch.camera)
+            .map(|c| c / total);
+        if let Some(velocity) = &self.velocity {
+            let v = velocity.reconstruct_location(q, &mut scratch.camera);
+            for c in 0..3 {
+                position[c] += (q.t - 0.5) * v[c] / total;
+            }
+        }
         let normal = self.normal.reconstruct_location(q, &mut scratch.camera);
         let weight = self.light_weight(position, normal, light_point);
         if weight <= 0.0 {
