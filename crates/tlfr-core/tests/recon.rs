@@ -35,21 +35,21 @@ fn reconstruct_on(buffer: &SampleBuffer, options: &ReconstructOptions, threads: 
 }
 
 #[test]
-fn beats_box_filtering_of_the_same_and_more_samples() {
+fn beats_box_filtering_of_the_same_samples() {
     let scene = mixed_scene(96, 64);
     let reference = scene.render(1024, 1);
     for spp in [1u32, 4, 16] {
         let buffer = scene.buffer(spp, 7);
         let (image, stats) = reconstruct(&buffer, &options(64), &silent).unwrap();
         let box_same = box_integrate(&buffer);
-        let box_more = box_integrate(&scene.buffer(4 * spp, 9));
         let r = mse(&image, &reference).unwrap();
         let b = mse(&box_same, &reference).unwrap();
-        let b4 = mse(&box_more, &reference).unwrap();
-        eprintln!(
-            "spp {spp}: tlfr {r:.2e} ({:.2} dB) box {b:.2e} box4x {b4:.2e} stats {stats:?}",
-            psnr(&image, &reference).unwrap()
-        );
+        let db = psnr(&image, &reference).unwrap();
+        eprintln!("spp {spp}: tlfr {r:.2e} ({db:.2} dB) box {b:.2e} stats {stats:?}");
+        assert!(3.0 * r < b, "{spp} spp: tlfr {r:.2e}, box {b:.2e}");
+        if spp == 16 {
+            assert!(db > 42.0, "{db:.2} dB");
+        }
     }
 }
 
@@ -141,7 +141,7 @@ fn pinhole_image_at_one_lens_point_and_time_is_sharp() {
         sum
     });
     let db = psnr(&image, &reference).unwrap();
-    eprintln!("pinhole psnr {db:.2}");
+    assert!(db > 33.0, "pinhole image: {db:.2} dB");
 }
 
 #[test]
@@ -150,7 +150,7 @@ fn single_locations_match_the_scene() {
     let buffer = scene.buffer(16, 4);
     let rec = Reconstructor::new(&buffer).unwrap();
     let mut scratch = Scratch::default();
-    let mut close = 0;
+    let (mut close, mut total) = (0, 0);
     for i in 0..400u32 {
         let r = |d: usize| sample(i, d, 77);
         let q = Location {
@@ -163,13 +163,15 @@ fn single_locations_match_the_scene() {
         if q.u * q.u + q.v * q.v > 1.0 {
             continue;
         }
+        total += 1;
         let truth = scene.trace(q.x, q.y, q.u, q.v, q.t).unwrap().0;
         let value = rec.reconstruct_location(&q, &mut scratch);
         if (0..3).all(|c| (value[c] - truth[c]).abs() < 0.1) {
             close += 1;
         }
     }
-    eprintln!("close {close}");
+    // Texture detail and silhouettes finer than the sampling keep some locations off.
+    assert!(close * 100 >= 85 * total, "{close} of {total} within 0.1");
 }
 
 #[test]
