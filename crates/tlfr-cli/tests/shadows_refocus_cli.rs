@@ -90,3 +90,39 @@ fn shadowed_render_stores_a_shadow_section_that_info_shows() {
     let refused = tlfr(&[&render[..], &["--shadow-spp", "2", "-o", path(&bin)]].concat());
     assert!(!refused.status.success());
 }
+
+#[test]
+fn reconstruct_uses_the_shadow_field_and_takes_focus_options() {
+    let dir = tempfile::tempdir().unwrap();
+    let buffer = dir.path().join("s.tlfr");
+    let render = [
+        "render", "shadows", "--spp", "2", "--width", "24", "--height", "16",
+    ];
+    let shadow = ["--shadow-spp", "2", "-q", "-o", path(&buffer)];
+    assert_success(&tlfr(&[&render[..], &shadow[..]].concat()));
+    let out = dir.path().join("o.png");
+    let base = [
+        "reconstruct",
+        path(&buffer),
+        "--rps",
+        "2",
+        "-q",
+        "-o",
+        path(&out),
+    ];
+    assert_success(&tlfr(&base));
+    // Box integration of samples without shadow rays is refused unless asked for.
+    let boxed = tlfr(&[&base[..], &["--method", "box"]].concat());
+    assert_eq!(boxed.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&boxed.stderr).contains("--no-shadows"));
+    assert_success(&tlfr(
+        &[&base[..], &["--method", "box", "--no-shadows"]].concat(),
+    ));
+    let focus = ["--focus-distance", "3", "--aperture", "0.05"];
+    assert_success(&tlfr(&[&base[..], &focus[..]].concat()));
+    assert_success(&tlfr(
+        &[&base[..], &["--focus-scale", "0.5", "--no-shadows"]].concat(),
+    ));
+    let bad = tlfr(&[&base[..], &["--aperture-scale", "nan"]].concat());
+    assert_eq!(bad.status.code(), Some(1));
+}

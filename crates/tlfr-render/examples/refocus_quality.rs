@@ -53,14 +53,41 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Ok(scene)
     };
     let original = render_samples(&focused(7.8)?, &options(spp, 1), &|_| ())?;
-    println!("focus, PSNR refocused (dB), PSNR rendered at focus (dB), difference (dB)");
-    for focus in focus_pull(NEAREST, FARTHEST, 5)? {
+    println!(
+        "focus, PSNR refocused (dB), PSNR rendered at focus (dB), difference (dB), same inside \
+         a border of M pixels (M, dB, dB, dB)"
+    );
+    let foci = match std::env::var("FOCI") {
+        Ok(list) => list
+            .split(',')
+            .map(str::parse)
+            .collect::<Result<Vec<f64>, _>>()?,
+        Err(_) => focus_pull(NEAREST, FARTHEST, 5)?,
+    };
+    for focus in foci {
         let scene = focused(focus)?;
         let reference = render_image(&scene, &options(reference_spp, 9), &|_| ())?;
         let direct = recon(&render_samples(&scene, &options(spp, 1), &|_| ())?)?;
-        let refocused = recon(&focus_buffer_at(&original, focus, None)?)?;
+        let moved = focus_buffer_at(&original, focus, None)?;
+        // Rays the original never traced reach the new image within this many pixels of
+        // its border: the largest change of circle of confusion over the scene's depths.
+        let margin = [NEAREST * 0.7, FARTHEST]
+            .iter()
+            .map(|&w| (moved.camera.coc.coc(w as f32) - original.camera.coc.coc(w as f32)).abs())
+            .fold(0.0f32, f32::max)
+            .ceil() as u32;
+        let refocused = recon(&moved)?;
         let (a, b) = (psnr(&refocused, &reference)?, psnr(&direct, &reference)?);
-        println!("{focus:.3}, {a:.2}, {b:.2}, {:+.2}", a - b);
+        let inner = |img: &Image| crop(img, margin);
+        let (ia, ib) = (
+            psnr(&inner(&refocused), &inner(&reference))?,
+            psnr(&inner(&direct), &inner(&reference))?,
+        );
+        println!(
+            "{focus:.3}, {a:.2}, {b:.2}, {:+.2}, {margin}, {ia:.2}, {ib:.2}, {:+.2}",
+            a - b,
+            ia - ib
+        );
         let name = format!("focus_{focus:.2}");
         image::write(
             &refocused,
@@ -111,4 +138,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("focus pull: {frames} frames, per-frame mean abs change {changes:.5?}");
     println!("second difference / mean change: max {worst:.3}, rms {rms:.3}");
     Ok(())
+}
+
+/// `img` without a border of `margin` pixels.
+fn crop(img: &Image, margin: u32) -> Image {
+    let (w, h) = (img.width - 2 * margin, img.height - 2 * margin);
+    let mut out = Image::new(w, h);
+    for y in 0..h {
+        for x in 0..w {
+            out.pixels[(y * w + x) as usize] =
+                img.pixels[((y + margin) * img.width + x + margin) as usize];
+        }
+    }
+    out
 }

@@ -1,5 +1,6 @@
 //! `tlfr reconstruct IN -o OUT`: turn a sample buffer into an image.
 
+use super::refocus::{FocusArgs, Input};
 use super::refuse_to_overwrite;
 use crate::progress::{should_draw, spinner, with_threads, Timer};
 use anyhow::bail;
@@ -8,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use tlfr_core::image::{self, Image, WriteOptions};
 use tlfr_core::recon::{self, ReconstructOptions, ReconstructStats};
-use tlfr_core::{box_filter, format, SampleBuffer};
+use tlfr_core::{box_filter, SampleBuffer};
 
 /// Arguments of `tlfr reconstruct`.
 #[derive(clap::Args)]
@@ -39,6 +40,13 @@ pub struct Args {
     /// Print neither progress nor timing.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Refocusing after the fact (method `tlfr`).
+    #[command(flatten)]
+    pub focus: FocusArgs,
+    /// Ignore the shadow light field of a .tlfr file: reconstruct the camera samples' own
+    /// radiance instead of soft shadows.
+    #[arg(long)]
+    pub no_shadows: bool,
 }
 
 /// How a sample buffer becomes an image.
@@ -116,13 +124,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     // Loading is parallel too, so it runs on the requested pool as well.
     let image = with_threads(threads, || -> anyhow::Result<Image> {
         let progress = spinner(&format!("reading {}", args.input.display()), args.quiet);
-        let buffer = format::load(&args.input)?;
+        let input = Input::load(&args.input, &args.focus, args.no_shadows)?;
         progress.finish_and_clear();
         let timer = Timer::start(
             &format!("{} reconstruction", args.method.name()),
             args.quiet,
         );
-        let image = reconstruct(&buffer, args)?;
+        let image = match &input.shadow {
+            Some(_) => reconstruct_shadowed(input, args)?,
+            None => reconstruct(&input.camera, args)?,
+        };
         timer.report();
         Ok(image)
     })??;
@@ -140,7 +151,43 @@ fn ensure_method_options(args: &Args) -> anyhow::Result<()> {
             "--at needs --method tlfr: a box filter can only integrate over the lens and shutter"
         );
     }
+    if args.method == Method::Box && args.focus.is_set() {
+        bail!("refocusing needs --method tlfr: a box filter cannot move samples");
+    }
     Ok(())
+}
+
+/// Soft shadows from the camera samples and the shadow light field.
+fn reconstruct_shadowed(input: Input, args: &Args) -> anyhow::Result<Image> {
+    if args.method == Method::Box {
+        bail!(
+            "{}: the samples were rendered for soft-shadow reconstruction and traced no shadow \
+             rays, so box integration would show no shadows; use --method tlfr, or \
+             --no-shadows to integrate them anyway",
+            args.input.display()
+        );
+    }
+    let options = ReconstructOptions {
+        rps: args.rps,
+        at: args.at.map(|at| [at.u, at.v, at.t]),
+        seed: 0,
+    };
+    let bar = ProgressBar::with_draw_target(
+        None,
+        if should_draw(args.quiet) {
+            ProgressDrawTarget::stderr()
+        } else {
+            ProgressDrawTarget::hidden()
+        },
+    );
+    let progress = |done: u64, total: u64| {
+        bar.set_length(total);
+        bar.set_position(done);
+    };
+    let camera = input.camera.clone();
+    let image = input.reconstruct(camera, &options, &progress);
+    bar.finish_and_clear();
+    image
 }
 
 fn reconstruct(buffer: &SampleBuffer, args: &Args) -> anyhow::Result<Image> {
