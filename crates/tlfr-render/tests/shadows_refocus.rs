@@ -182,3 +182,25 @@ fn soft_shadows_with_motion_and_defocus_beat_brute_force_at_equal_rays() {
     let (tlfr, boxed) = equal_budget_errors("excavator", 96, 54, 4);
     assert!(tlfr < boxed, "7D MSE {tlfr:.3e}, box {boxed:.3e}");
 }
+
+#[test]
+fn soft_shadows_are_independent_of_the_thread_count_and_need_their_channels() {
+    let (buffer, _) = shadowed("excavator", 24, 16, 2);
+    let options_7d = ReconstructOptions {
+        rps: 4,
+        at: None,
+        seed: 3,
+    };
+    let on = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| reconstruct_shadowed(&buffer, &options_7d, &|_, _| ()).unwrap())
+    };
+    assert_eq!(on(1), on(2));
+    let mut missing = buffer.clone();
+    missing.camera.channels.retain(|c| c.name != "position");
+    let error = reconstruct_shadowed(&missing, &options_7d, &|_, _| ()).unwrap_err();
+    assert!(error.to_string().contains("position"), "{error}");
+}
