@@ -234,7 +234,10 @@ mod tests {
     fn pixel_coordinates_stay_inside_their_pixel() {
         for pixel in [0, 1, 300, 4095, 65_535] {
             let x = pixel_coordinate(pixel, 0.999_999_94);
-            assert!(x < (pixel + 1) as f32 && x >= pixel as f32, "pixel {pixel}: {x}");
+            assert!(
+                x < (pixel + 1) as f32 && x >= pixel as f32,
+                "pixel {pixel}: {x}"
+            );
             assert_eq!(pixel_coordinate(pixel, 0.0), pixel as f32);
         }
     }
