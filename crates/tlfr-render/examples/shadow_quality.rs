@@ -2,6 +2,10 @@
 //! plus shadow rays) against the 7D reconstruction (camera plus light-space rays), measured
 //! against a high-rate reference. `cargo run --release -p tlfr-render --example shadow_quality
 //! -- SCENE WIDTH HEIGHT SPP REFERENCE_SPP RPS OUT_DIR`.
+//!
+//! `LIGHT_SPP` sets the light-space rays per grid cell (default: SPP, the equal budget);
+//! `CHECK_VISIBILITY` also compares reconstructed visibility with traced shadow rays. A
+//! previous run's `OUT_DIR/reference_REFERENCE_SPP.exr` is reused.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -151,6 +155,8 @@ fn difference(a: &Image, b: &Image, gain: f32) -> Image {
     out
 }
 
+/// With `CHECK_VISIBILITY` set: compares reconstructed visibility (lit fraction > 0.5) with
+/// traced shadow rays, for every 7th lit camera sample and a light point facing it.
 fn check_visibility(scene: &tlfr_render::Scene, shadowed: &tlfr_core::shadow::ShadowedBuffer) {
     use tlfr_core::recon::shadow::ShadowReconstructor;
     let rec = ShadowReconstructor::new(shadowed).unwrap();
@@ -182,24 +188,6 @@ fn check_visibility(scene: &tlfr_render::Scene, shadowed: &tlfr_core::shadow::Sh
         }
         let truth = !scene.occluded(&ray, 0.0, 1.0 - 1e-3);
         let mine = rec.visibility(p, 2.0 * a - 1.0, 2.0 * b - 1.0, 0.5, &mut scratch) > 0.5;
-        if mine != truth && n % 10 == 0 {
-            let proj = &shadowed.shadow.projection;
-            let lp = proj.to_light([p[0] as f64, p[1] as f64, p[2] as f64]);
-            let back = tlfr_render::math::Ray {
-                origin: q,
-                dir: x - q,
-                time: 0.5,
-            };
-            let hit = scene.trace(&back, 1e-4).map(|h| {
-                let w = q + (x - q) * h.s;
-                proj.to_light([w.x as f64, w.y as f64, w.z as f64]).z
-            });
-            let coc = proj.coc();
-            let slope = coc.c0 / lp.z + coc.c1;
-            let (lu, lv) = (2.0 * a as f64 - 1.0, 2.0 * b as f64 - 1.0);
-            let depths = rec.depth_moments(p, lu as f32, lv as f32, 0.5, &mut scratch);
-            println!("{depths:?} truth {truth} receiver z {:.3} first hit z {:?} at grid ({:.1}, {:.1}) uv ({lu:.2},{lv:.2}) slope {slope:.1}", lp.z, hit, lp.x + slope * lu, lp.y + slope * lv);
-        }
         n += 1;
         dark += (!truth) as u32;
         false_lit += (mine && !truth) as u32;
