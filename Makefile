@@ -34,5 +34,7 @@ python-env:
 		--force-reinstall --no-deps ./python
 
 ## The Python package's tests (bindings, metrics, Mitsuba adapter, evaluation report), after the Rust tests.
+## They run from python/tests, where neither pytest nor the interpreters the tests start find
+## the source tree's `tlfr/` (which has no compiled extension) before the installed package.
 python-test: python-env
-	cd python && $(abspath $(VENV))/bin/python -m pytest -q tests
+	cd python/tests && $(abspath $(VENV))/bin/pytest -q .
