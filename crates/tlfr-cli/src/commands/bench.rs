@@ -1,12 +1,10 @@
 //! `tlfr bench`: renders an input buffer, then times the reconstruction stage by stage and
 //! reports throughput and peak memory against the size of the sample buffer.
 
-use super::print_stdout;
+use super::{print_stdout, render_input};
 use crate::progress::{spinner, with_threads};
-use std::time::Instant;
 use tlfr_core::recon::{ReconstructOptions, Reconstructor};
 use tlfr_core::Sample;
-use tlfr_render::{load_scene, render_samples, RenderOptions};
 
 /// Arguments of `tlfr bench`.
 #[derive(clap::Args)]
@@ -41,22 +39,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 }
 
 fn measure(args: &Args) -> anyhow::Result<String> {
-    let scene = load_scene(&args.scene)?;
-    let options = RenderOptions {
-        width: args.width,
-        height: args.height,
-        spp: args.spp,
-        seed: 1,
-        extra_channels: false,
-    };
-    let step = spinner(
-        &format!("rendering {} at {} spp", args.scene, args.spp),
-        args.quiet,
-    );
-    let start = Instant::now();
-    let buffer = render_samples(&scene, &options, &|_| {})?;
-    let render_seconds = start.elapsed().as_secs_f64();
-    step.finish_and_clear();
+    let (_, _, buffer, render_seconds) =
+        render_input(&args.scene, args.width, args.height, args.spp, args.quiet)?;
     let after_render = peak_memory_bytes();
 
     let step = spinner("building the hierarchy", args.quiet);

@@ -1,8 +1,8 @@
 //! `tlfr demo [--out DIR]`: renders a scene at 4 samples per pixel, reconstructs it and
 //! compares box filtering and reconstruction with a high-spp reference.
 
-use super::print_stdout;
 use super::reconstruct::tlfr_with_progress;
+use super::{print_stdout, render_input};
 use crate::progress::spinner;
 use anyhow::Context;
 use std::path::{Path, PathBuf};
@@ -11,7 +11,7 @@ use tlfr_core::box_filter::box_integrate;
 use tlfr_core::image::{self, Image, WriteOptions};
 use tlfr_core::metrics::psnr;
 use tlfr_core::recon::ReconstructOptions;
-use tlfr_render::{load_scene, render_image, render_samples, RenderOptions};
+use tlfr_render::{render_image, RenderOptions};
 
 /// Arguments of `tlfr demo`.
 #[derive(clap::Args)]
@@ -43,23 +43,8 @@ pub struct Args {
 pub fn run(args: &Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let scene = load_scene(&args.scene)?;
-    let options = RenderOptions {
-        width: args.width,
-        height: args.height,
-        spp: args.spp,
-        seed: 1,
-        extra_channels: false,
-    };
-
-    let step = spinner(
-        &format!("rendering {} at {} spp", args.scene, args.spp),
-        args.quiet,
-    );
-    let start = Instant::now();
-    let buffer = render_samples(&scene, &options, &|_| {})?;
-    let render_seconds = start.elapsed().as_secs_f64();
-    step.finish_and_clear();
+    let (scene, options, buffer, render_seconds) =
+        render_input(&args.scene, args.width, args.height, args.spp, args.quiet)?;
 
     let start = Instant::now();
     let boxed = box_integrate(&buffer);

@@ -12,6 +12,11 @@ pub mod render;
 use anyhow::{bail, Context};
 use std::io::Write;
 use std::path::Path;
+use std::time::Instant;
+use tlfr_core::SampleBuffer;
+use tlfr_render::{load_scene, render_samples, RenderOptions, Scene};
+
+use crate::progress::spinner;
 
 /// Fails when writing `output` would overwrite `input` (same path, link or hard link).
 pub fn refuse_to_overwrite(input: &Path, output: &Path) -> anyhow::Result<()> {
@@ -63,6 +68,31 @@ pub fn is_broken_pipe(error: &anyhow::Error) -> bool {
             .downcast_ref::<std::io::Error>()
             .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
     })
+}
+
+/// Renders `scene` with the built-in ray tracer at `spp` as the input of a measurement (seed 1),
+/// behind a spinner; returns the scene, the options used, the samples and the seconds taken.
+pub fn render_input(
+    scene_name: &str,
+    width: u32,
+    height: u32,
+    spp: u32,
+    quiet: bool,
+) -> anyhow::Result<(Scene, RenderOptions, SampleBuffer, f64)> {
+    let scene = load_scene(scene_name)?;
+    let options = RenderOptions {
+        width,
+        height,
+        spp,
+        seed: 1,
+        extra_channels: false,
+    };
+    let step = spinner(&format!("rendering {scene_name} at {spp} spp"), quiet);
+    let start = Instant::now();
+    let buffer = render_samples(&scene, &options, &|_| {})?;
+    let seconds = start.elapsed().as_secs_f64();
+    step.finish_and_clear();
+    Ok((scene, options, buffer, seconds))
 }
 
 #[cfg(test)]
