@@ -139,20 +139,22 @@ pub fn render_samples(
         extra.extend(values);
     }
     if options.extra_channels {
-        buffer.channels = split_channels(&extra);
+        buffer.channels = split_channels(&EXTRA_CHANNELS, &extra);
     }
     Ok(buffer)
 }
 
-/// Splits interleaved extra values into one [`Channel`] per entry of [`EXTRA_CHANNELS`].
-fn split_channels(extra: &[f32]) -> Vec<Channel> {
+/// Splits interleaved per-sample values into one [`Channel`] per entry of `layout`
+/// (name, components); each sample's record holds the entries' components in that order.
+pub(crate) fn split_channels(layout: &[(&str, u32)], interleaved: &[f32]) -> Vec<Channel> {
+    let record: usize = layout.iter().map(|&(_, c)| c as usize).sum();
     let mut offset = 0;
-    EXTRA_CHANNELS
+    layout
         .iter()
         .map(|&(name, components)| {
             let c = components as usize;
-            let data = extra
-                .chunks_exact(EXTRA_VALUES)
+            let data = interleaved
+                .chunks_exact(record)
                 .flat_map(|v| v[offset..offset + c].iter().copied())
                 .collect();
             offset += c;

@@ -15,7 +15,7 @@ use crate::error::RenderError;
 use crate::integrator::{depth_gradient, motion_vector, sample_point, BACKGROUND_DEPTH};
 use crate::light::RectLight;
 use crate::math::{Ray, Vec3};
-use crate::render::RenderOptions;
+use crate::render::{split_channels, RenderOptions};
 use crate::scene::Scene;
 use rayon::prelude::*;
 use tlfr_core::sample::channel_names::{DIRECT, INDIRECT, NORMAL};
@@ -23,7 +23,7 @@ use tlfr_core::sampling::{hash_words, pixel_coordinate, sample};
 use tlfr_core::shadow::{
     AreaLight, LightProjection, ShadowBuffer, ShadowedBuffer, POSITION_CHANNEL, VELOCITY_CHANNEL,
 };
-use tlfr_core::{Channel, Sample, SampleBuffer};
+use tlfr_core::{Sample, SampleBuffer};
 
 /// Depth of light-space rays that leave the scene: beyond every receiver.
 pub const MISS_DEPTH: f32 = BACKGROUND_DEPTH;
@@ -241,7 +241,7 @@ pub fn render_shadowed(
         buffer.samples.extend(samples);
         extra.extend(values);
     }
-    buffer.channels = split(&extra);
+    buffer.channels = split_channels(&SHADOWED_CHANNELS, extra.as_flattened());
     let projection = fit_projection(&light, &buffer, shadow)?;
     let light_rows: Vec<Vec<Sample>> = (0..shadow.height)
         .into_par_iter()
@@ -289,25 +289,4 @@ fn fit_projection(
         .collect();
     LightProjection::covering(&area_light(light), &receivers, shadow.width, shadow.height)
         .ok_or_else(|| RenderError::Invalid("no camera sample is lit by the area light".into()))
-}
-
-/// Splits interleaved channel values into one [`Channel`] per entry of [`SHADOWED_CHANNELS`].
-fn split(extra: &[[f32; CHANNEL_VALUES]]) -> Vec<Channel> {
-    let mut offset = 0;
-    SHADOWED_CHANNELS
-        .iter()
-        .map(|&(name, components)| {
-            let c = components as usize;
-            let data = extra
-                .iter()
-                .flat_map(|v| v[offset..offset + c].iter().copied())
-                .collect();
-            offset += c;
-            Channel {
-                name: name.to_string(),
-                components,
-                data,
-            }
-        })
-        .collect()
 }
