@@ -48,6 +48,20 @@ pub struct SamplePoint {
     pub light: (f32, f32),
 }
 
+impl SamplePoint {
+    /// A sample record at this point, with everything the hit determines still zero.
+    pub fn record(&self) -> Sample {
+        Sample {
+            x: self.x,
+            y: self.y,
+            u: self.u,
+            v: self.v,
+            t: self.t,
+            ..Default::default()
+        }
+    }
+}
+
 /// Sample `index` of pixel `(px, py)` for `global_seed`.
 ///
 /// Dimension `d` equals `tlfr_core::sampling::sample(index, d, seed)`; the index shuffle it
@@ -76,14 +90,7 @@ pub fn shade(
     extra: Option<&mut [f32]>,
 ) -> Sample {
     let ray = camera.generate_ray(p.x, p.y, p.u, p.v, p.t);
-    let mut out = Sample {
-        x: p.x,
-        y: p.y,
-        u: p.u,
-        v: p.v,
-        t: p.t,
-        ..Default::default()
-    };
+    let mut out = p.record();
     let Some(hit) = scene.trace(&ray, 0.0) else {
         let far = camera
             .to_camera(ray.origin + ray.dir * (BACKGROUND_DEPTH / ray_depth_rate(camera, &ray)));

@@ -81,14 +81,7 @@ fn camera_sample(
 ) -> (Sample, [f32; CHANNEL_VALUES]) {
     let p = sample_point(x, y, index, seed);
     let ray = camera.generate_ray(p.x, p.y, p.u, p.v, p.t);
-    let mut out = Sample {
-        x: p.x,
-        y: p.y,
-        u: p.u,
-        v: p.v,
-        t: p.t,
-        ..Default::default()
-    };
+    let mut out = p.record();
     let mut extra = [0.0f32; CHANNEL_VALUES];
     let Some(hit) = scene.trace(&ray, 0.0) else {
         let rate = camera.to_camera_dir(ray.dir).z;
