@@ -345,8 +345,8 @@ fn prefix(header: &[u8]) -> [u8; PREFIX_BYTES] {
     prefix
 }
 
-/// Writes `buffer` to `path` as a `.tlfr` file, with all its channels and camera fields.
-pub fn write(buffer: &SampleBuffer, path: &Path) -> Result<()> {
+/// Refuses a buffer whose optional channels do not hold one entry per sample.
+fn check_channel_lengths(buffer: &SampleBuffer) -> Result<()> {
     for channel in &buffer.channels {
         if channel.data.len() != channel.components as usize * buffer.len() {
             return Err(Error::Invalid(format!(
@@ -358,6 +358,12 @@ pub fn write(buffer: &SampleBuffer, path: &Path) -> Result<()> {
             )));
         }
     }
+    Ok(())
+}
+
+/// Writes `buffer` to `path` as a `.tlfr` file, with all its channels and camera fields.
+pub fn write(buffer: &SampleBuffer, path: &Path) -> Result<()> {
+    check_channel_lengths(buffer)?;
     let channels: Vec<(&str, u32)> = buffer
         .channels
         .iter()
@@ -670,17 +676,7 @@ fn encode_buffer(buffer: &SampleBuffer, path: &Path) -> Result<Vec<u8>> {
         .map(|c| (c.name.as_str(), c.components))
         .collect();
     check_layout(buffer.width, buffer.height, &channels).map_err(|m| Error::format(path, m))?;
-    for channel in &buffer.channels {
-        if channel.data.len() != channel.components as usize * buffer.len() {
-            return Err(Error::Invalid(format!(
-                "channel `{}` holds {} values for {} samples of {} components",
-                channel.name,
-                channel.data.len(),
-                buffer.len(),
-                channel.components
-            )));
-        }
-    }
+    check_channel_lengths(buffer)?;
     let mut out = Vec::with_capacity(buffer.len() * (CORE_BYTES + 4 * channels.len()));
     let mut extra = Vec::new();
     for (index, sample) in buffer.samples.iter().enumerate() {
