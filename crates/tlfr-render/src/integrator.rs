@@ -4,6 +4,7 @@
 //! 2, 3 lens (mapped to the unit disk), 4 time, 5, 6 point on the area light.
 
 use crate::camera::RenderCamera;
+use crate::light::RectLight;
 use crate::math::{Ray, Vec3};
 use crate::scene::Scene;
 use tlfr_core::sampling::{
@@ -83,6 +84,8 @@ pub fn sample_point(px: u32, py: u32, index: u32, global_seed: u32) -> SamplePoi
 
 /// Traces and shades the camera sample at `p`; fills `extra` (if given, [`EXTRA_VALUES`]
 /// long) with albedo, world normal, unoccluded direct and non-area-light radiance.
+///
+/// With one light sample, the first shadow ray goes to the camera sample's own light point.
 pub fn shade(
     scene: &Scene,
     camera: &RenderCamera,
@@ -110,18 +113,12 @@ pub fn shade(
 
     let albedo = scene.albedo(&surf);
     let ambient = albedo.mul_elem(scene.sky.ambient);
-    let (direct, visible) = match &scene.light {
-        Some(light) => {
-            let q = light.point(p.light.0, p.light.1);
-            let unoccluded = albedo.mul_elem(light.contribution(surf.point, surf.normal, q));
-            let visible =
-                unoccluded != Vec3::ZERO && !shadowed(scene, &surf.point, surf.normal, q, p.t);
-            (unoccluded, visible)
-        }
-        None => (Vec3::ZERO, false),
+    let (direct, lit) = match &scene.light {
+        Some(light) => direct_light(scene, light, &surf.point, surf.normal, p),
+        None => (Vec3::ZERO, Vec3::ZERO),
     };
-    let radiance = if visible { ambient + direct } else { ambient };
-    out.radiance = radiance.to_array();
+    let (direct, lit) = (albedo.mul_elem(direct), albedo.mul_elem(lit));
+    out.radiance = (ambient + lit).to_array();
     if let Some(e) = extra {
         e[0..3].copy_from_slice(&albedo.to_array());
         e[3..6].copy_from_slice(&surf.normal.to_array());
@@ -129,6 +126,38 @@ pub fn shade(
         e[9..12].copy_from_slice(&ambient.to_array());
     }
     out
+}
+
+/// Direct light at surface point `x` (normal `n`) per unit albedo, estimated with the light's
+/// `samples` shadow rays: `(unoccluded, lit)`, both means over the light points.
+///
+/// The light points are a stratified pattern of `samples` points (Hammersley), shifted
+/// modulo 1 by the camera sample's light point, so they stay stratified within each camera
+/// sample and across the pixel's samples.
+fn direct_light(
+    scene: &Scene,
+    light: &RectLight,
+    x: &Vec3,
+    n: Vec3,
+    p: &SamplePoint,
+) -> (Vec3, Vec3) {
+    let count = light.samples.max(1);
+    let mut unoccluded = Vec3::ZERO;
+    let mut lit = Vec3::ZERO;
+    for k in 0..count {
+        let a = (k as f32 / count as f32 + p.light.0).fract();
+        let b = (bits_to_unit(k.reverse_bits()) + p.light.1).fract();
+        let contribution = light.contribution(*x, n, light.point(a, b));
+        if contribution == Vec3::ZERO {
+            continue;
+        }
+        unoccluded = unoccluded + contribution;
+        if !shadowed(scene, x, n, light.point(a, b), p.t) {
+            lit = lit + contribution;
+        }
+    }
+    let scale = 1.0 / count as f32;
+    (unoccluded * scale, lit * scale)
 }
 
 /// Camera depth gained per unit of ray parameter.
@@ -210,5 +239,57 @@ mod tests {
             assert_eq!(p.light.1, tlfr_core::sampling::sample(i, 6, seed));
             assert!(p.u * p.u + p.v * p.v <= 1.0 + 1e-6);
         }
+    }
+
+    /// A floor point a quarter in the shadow of a blocker under a square light, seen from above.
+    fn penumbra_scene(light_samples: u32) -> Scene {
+        let json = format!(
+            r#"{{
+            "camera": {{"position": [-0.3, 3, 0.01], "look_at": [-0.3, 0, 0], "fov_y_deg": 10,
+                       "focus_distance": 3}},
+            "light": {{"corner": [-1, 2, -1], "edge_u": [2, 0, 0], "edge_v": [0, 0, 2],
+                      "radiance": [4, 4, 4], "samples": {light_samples}}},
+            "sky": {{"ambient": [0, 0, 0], "background": [0, 0, 0]}},
+            "materials": [{{"name": "white", "albedo": {{"type": "constant", "color": [1, 1, 1]}}}}],
+            "objects": [
+                {{"shape": {{"type": "quad", "corner": [-5, 0, 5], "edge_u": [10, 0, 0],
+                           "edge_v": [0, 0, -10]}}, "material": "white"}},
+                {{"shape": {{"type": "quad", "corner": [0.3, 1.5, 5], "edge_u": [10, 0, 0],
+                           "edge_v": [0, 0, -10]}}, "material": "white"}}
+            ]
+        }}"#
+        );
+        let desc = crate::scene::parse_scene(&json, std::path::Path::new("penumbra.json")).unwrap();
+        Scene::build(&desc, std::path::Path::new(".")).unwrap()
+    }
+
+    /// Mean and variance of the radiance of `count` samples of the pixel at the image centre.
+    fn centre_pixel_statistics(scene: &Scene, count: u32) -> (f64, f64) {
+        let camera = RenderCamera::new(&scene.camera, 16, 16).unwrap();
+        let values: Vec<f64> = (0..count)
+            .map(|i| {
+                let mut p = sample_point(7, 8, i, 3);
+                (p.x, p.y) = (7.5, 8.5);
+                shade(scene, &camera, &p, None).radiance[0] as f64
+            })
+            .collect();
+        let mean = values.iter().sum::<f64>() / count as f64;
+        let variance = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / count as f64;
+        (mean, variance)
+    }
+
+    #[test]
+    fn more_light_samples_estimate_the_same_light_with_less_noise() {
+        let (one_mean, one_variance) = centre_pixel_statistics(&penumbra_scene(1), 1024);
+        let (many_mean, many_variance) = centre_pixel_statistics(&penumbra_scene(16), 1024);
+        assert!(one_variance > 0.0, "the pixel is not in the penumbra");
+        assert!(
+            (one_mean - many_mean).abs() < 0.05 * one_mean,
+            "{one_mean} vs {many_mean}"
+        );
+        assert!(
+            many_variance < one_variance / 8.0,
+            "{many_variance} vs {one_variance}"
+        );
     }
 }

@@ -16,6 +16,18 @@ pub struct RectLight {
     pub edge_v: Vec3,
     /// Emitted radiance (linear RGB).
     pub radiance: Vec3,
+    /// Shadow rays per camera sample for direct light (default 1); more give camera samples
+    /// less shading noise at the cost of more rays.
+    #[serde(default = "one_sample", skip_serializing_if = "is_one_sample")]
+    pub samples: u32,
+}
+
+fn one_sample() -> u32 {
+    1
+}
+
+fn is_one_sample(samples: &u32) -> bool {
+    *samples == 1
 }
 
 impl RectLight {
@@ -82,6 +94,7 @@ mod tests {
             edge_u: Vec3::new(1.0, 0.0, 0.0),
             edge_v: Vec3::new(0.0, 0.0, 1.0),
             radiance: Vec3::splat(1.0),
+            samples: 1,
         };
         assert!(light.normal().y < -0.99);
         let q = light.point(0.5, 0.5);

@@ -183,9 +183,20 @@ pub struct SurfaceHit {
     pub material: u32,
 }
 
+/// Largest number of shadow rays per camera sample a light may ask for.
+pub const MAX_LIGHT_SAMPLES: u32 = 256;
+
 impl Scene {
     /// Builds a scene from its description; relative file paths resolve against `base_dir`.
     pub fn build(desc: &SceneDesc, base_dir: &Path) -> Result<Scene, RenderError> {
+        if let Some(light) = &desc.light {
+            if !(1..=MAX_LIGHT_SAMPLES).contains(&light.samples) {
+                return Err(RenderError::Invalid(format!(
+                    "light: samples must be 1 to {MAX_LIGHT_SAMPLES}, not {}",
+                    light.samples
+                )));
+            }
+        }
         let mut materials = Vec::with_capacity(desc.materials.len());
         for m in &desc.materials {
             materials.push(Material {
@@ -474,5 +485,27 @@ mod tests {
         let desc = parse_scene(&unknown, Path::new("s.json")).unwrap();
         let err = Scene::build(&desc, Path::new(".")).unwrap_err().to_string();
         assert!(err.contains("unknown material `red`"), "{err}");
+    }
+
+    #[test]
+    fn light_samples_must_be_in_range() {
+        let with_samples = |samples: u32| {
+            SMALL.replace(
+                "\"materials\"",
+                &format!(
+                    "\"light\": {{\"corner\": [-1, 4, -1], \"edge_u\": [2, 0, 0], \
+                     \"edge_v\": [0, 0, 2], \"radiance\": [1, 1, 1], \"samples\": {samples}}},\n\
+                     \"materials\""
+                ),
+            )
+        };
+        for samples in [0, MAX_LIGHT_SAMPLES + 1] {
+            let desc = parse_scene(&with_samples(samples), Path::new("s.json")).unwrap();
+            let err = Scene::build(&desc, Path::new(".")).unwrap_err().to_string();
+            assert!(err.contains("light: samples must be 1 to 256"), "{err}");
+        }
+        let desc = parse_scene(&with_samples(8), Path::new("s.json")).unwrap();
+        assert_eq!(desc.light.unwrap().samples, 8);
+        assert!(Scene::build(&desc, Path::new(".")).is_ok());
     }
 }
