@@ -4,8 +4,9 @@
 #[path = "common/synthetic.rs"]
 mod synthetic;
 
-use synthetic::mixed_scene;
+use synthetic::{mixed_scene, Layer, Scene};
 use tlfr_core::box_filter::box_integrate;
+use tlfr_core::camera::CocCoefficients;
 use tlfr_core::image::Image;
 use tlfr_core::metrics::{mse, psnr};
 use tlfr_core::recon::gather::{gather_point, Candidates, Hit, Location};
@@ -205,4 +206,65 @@ fn samples_behind_the_camera_are_dropped_and_counted() {
     assert_eq!(stats.dropped_behind_camera, 5);
     assert_eq!(stats.queries, 64 * 4);
     assert!(n > 5);
+}
+
+/// A defocused plate (depth 2) in front of a textured wall (depth 5, in focus), behind a
+/// nearer, even more defocused bar (depth 1.2) that hides the plate from much of the lens:
+/// the plate's samples are sparse where the bar hides it from most lens positions.
+fn partly_hidden_plate() -> Scene {
+    let flat = |depth: f32, disc: Option<([f32; 2], f32)>, colour: [f32; 3]| Layer {
+        depth,
+        motion: [0.0; 3],
+        disc,
+        frequency: 0.0,
+        colour,
+    };
+    Scene {
+        width: 48,
+        height: 32,
+        coc: CocCoefficients { c0: -20.0, c1: 4.0 },
+        layers: vec![
+            Layer {
+                frequency: 0.9,
+                ..flat(5.0, None, [0.9, 0.9, 0.9])
+            },
+            flat(2.0, Some(([24.0, 16.0], 12.0)), [0.1, 0.5, 0.1]),
+            flat(1.2, Some(([36.0, 16.0], 9.0)), [0.8, 0.1, 0.1]),
+        ],
+    }
+}
+
+#[test]
+fn sparse_front_surfaces_are_not_skipped_for_the_surface_behind() {
+    let scene = partly_hidden_plate();
+    let buffer = scene.buffer(16, 3);
+    let rec = Reconstructor::new(&buffer).unwrap();
+    let mut scratch = Scratch::default();
+    let (mut plate, mut wrong) = (0, 0);
+    for i in 0..4000u32 {
+        let r = |d: usize| sample(i, d, 91);
+        let (u, v) = tlfr_core::sampling::square_to_disk(r(2), r(3));
+        let q = Location {
+            x: 14.0 + 22.0 * r(0),
+            y: 6.0 + 20.0 * r(1),
+            u,
+            v,
+            t: 0.5,
+        };
+        let Some((_, _, 1)) = scene.trace(q.x, q.y, q.u, q.v, q.t) else {
+            continue;
+        };
+        plate += 1;
+        let value = rec.reconstruct_location(&q, &mut scratch);
+        // The wall is bright grey, the bar red, the plate dark green.
+        if value[0] > 0.3 {
+            wrong += 1;
+        }
+    }
+    assert!(plate > 500, "{plate} locations on the plate");
+    // Judging the wall at once at the base radius gives 38 of 2390.
+    assert!(
+        wrong * 100 <= plate,
+        "{wrong} of {plate} plate locations took another surface"
+    );
 }

@@ -121,7 +121,12 @@ pub fn resolve(ctx: &Context, q: &Location, scratch: &mut Scratch) -> [f32; 3] {
             merge_small(starts, MIN_SURFACE_SAMPLES);
         }
         let outside = outside_quadrants(q.x, q.y, radius, params.size.0, params.size.1);
-        for (i, &start) in starts.iter().enumerate() {
+        // At the base radius only the front-most surface may claim the location. A front
+        // surface that other geometry hides from much of the lens has sparse samples and
+        // often no small triangle around the query; judged at once, the dense surface behind
+        // it would show through. After a regather, every surface is tried front to back.
+        let judged = if round == 0 { 1 } else { starts.len() };
+        for (i, &start) in starts.iter().enumerate().take(judged) {
             let end = starts.get(i + 1).map_or(hits.len(), |&e| e as usize);
             let surface = &hits[start as usize..end];
             let covered = fills_quadrants(surface, outside)
