@@ -31,7 +31,7 @@ pub struct Args {
     /// Input samples per pixel.
     #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=1024))]
     pub spp: u32,
-    /// Samples per pixel of the reference image.
+    /// Samples per pixel of the reference image (one shadow ray each).
     #[arg(long, default_value_t = 1024, value_parser = clap::value_parser!(u32).range(1..))]
     pub reference_spp: u32,
     /// Print neither progress nor timing details.
@@ -62,8 +62,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         &format!("rendering the {}-spp reference", args.reference_spp),
         args.quiet,
     );
+    // Its camera samples trace one shadow ray each, whatever the scene asks of the input:
+    // the same expected image, and at 1024 spp the scene's extra shadow rays would cost
+    // several times the rest of the demo.
+    let mut reference_scene = scene;
+    if let Some(light) = &mut reference_scene.light {
+        light.samples = 1;
+    }
     let start = Instant::now();
-    let reference = render_image(&scene, &reference_options, &|_| {})?;
+    let reference = render_image(&reference_scene, &reference_options, &|_| {})?;
     let reference_seconds = start.elapsed().as_secs_f64();
     step.finish_and_clear();
 
