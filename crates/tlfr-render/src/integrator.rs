@@ -147,12 +147,13 @@ fn direct_light(
     for k in 0..count {
         let a = (k as f32 / count as f32 + p.light.0).fract();
         let b = (bits_to_unit(k.reverse_bits()) + p.light.1).fract();
-        let contribution = light.contribution(*x, n, light.point(a, b));
+        let q = light.point(a, b);
+        let contribution = light.contribution(*x, n, q);
         if contribution == Vec3::ZERO {
             continue;
         }
         unoccluded = unoccluded + contribution;
-        if !shadowed(scene, x, n, light.point(a, b), p.t) {
+        if !shadowed(scene, x, n, q, p.t) {
             lit = lit + contribution;
         }
     }
