@@ -98,8 +98,8 @@ pub struct Candidates {
     curved: CurvedCandidates,
     /// Squared distances of the last scan.
     d2: Vec<f32>,
-    /// Candidates with their mid-shutter depth, for sorting.
-    found: Vec<(f32, u32)>,
+    /// Candidate indices as the hierarchy yields them.
+    found: Vec<u32>,
 }
 
 #[derive(Default)]
@@ -124,15 +124,12 @@ struct CurvedCandidates {
 }
 
 impl Candidates {
-    /// Replaces the list with the hierarchy's candidates for `query`, sorted front to back
-    /// by mid-shutter depth so that scans yield hits nearly in the order the surface
-    /// separation wants.
+    /// Replaces the list with the hierarchy's candidates for `query`, in the hierarchy's
+    /// order (the surface separation sorts the few hits of each scan itself).
     pub fn fill(&mut self, hierarchy: &Hierarchy, coc: (f32, f32), query: &QueryBox) {
         let samples = hierarchy.samples();
         self.found.clear();
-        hierarchy.for_each_candidate(query, |i| self.found.push((samples[i as usize].hw, i)));
-        self.found
-            .sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        hierarchy.for_each_candidate(query, |i| self.found.push(i));
         let (l, c) = (&mut self.linear, &mut self.curved);
         for v in [&mut l.x0, &mut l.y0, &mut l.k, &mut l.mx, &mut l.my] {
             v.clear();
@@ -144,7 +141,7 @@ impl Candidates {
         }
         l.index.clear();
         c.index.clear();
-        for &(_, i) in &self.found {
+        for &i in &self.found {
             let p = &samples[i as usize];
             if p.motion[2] == 0.0 && p.hw > MIN_DEPTH {
                 let inv = 1.0 / p.hw;

@@ -131,8 +131,16 @@ pub fn merge_small(starts: &mut Vec<u32>, min_samples: usize) {
     }
 }
 
-/// Insertion sort: the lists are short and usually nearly sorted.
+/// Lists up to this long are insertion-sorted; longer ones (after regathers) use the
+/// library sort. Both give the same order: `in_front` is a strict total order.
+const INSERTION_SORT_MAX: usize = 32;
+
+/// Sorts `hits` front to back: insertion sort for the short lists of most gathers.
 fn sort_front_to_back(hits: &mut [Hit]) {
+    if hits.len() > INSERTION_SORT_MAX {
+        hits.sort_unstable_by(|a, b| a.w.total_cmp(&b.w).then(a.index.cmp(&b.index)));
+        return;
+    }
     for i in 1..hits.len() {
         let mut j = i;
         while j > 0 && in_front(&hits[j], &hits[j - 1]) {
@@ -194,6 +202,31 @@ mod tests {
         assert!(hits[..2].iter().all(|h| h.w == 1.0));
         merge_small(&mut starts, 4);
         assert_eq!(starts, vec![0]);
+    }
+
+    #[test]
+    fn short_and_long_lists_sort_front_to_back_the_same_way() {
+        // Depths repeat, so ties are broken by index; the order of arrival must not matter.
+        let make = |count: u32| -> Vec<Hit> {
+            (0..count)
+                .map(|i| {
+                    let scrambled = (i * 7919) % count;
+                    hit(
+                        scrambled,
+                        0.01 * i as f32,
+                        2.0 + (scrambled % 5) as f32,
+                        1.0,
+                    )
+                })
+                .collect()
+        };
+        for count in [INSERTION_SORT_MAX as u32, 3 * INSERTION_SORT_MAX as u32] {
+            let mut hits = make(count);
+            sort_front_to_back(&mut hits);
+            assert!(hits
+                .windows(2)
+                .all(|p| p[0].w < p[1].w || (p[0].w == p[1].w && p[0].index < p[1].index)));
+        }
     }
 
     #[test]
