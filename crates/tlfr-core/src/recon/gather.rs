@@ -98,8 +98,6 @@ pub struct Candidates {
     curved: CurvedCandidates,
     /// Squared distances of the last scan.
     d2: Vec<f32>,
-    /// Candidate indices as the hierarchy yields them.
-    found: Vec<u32>,
 }
 
 #[derive(Default)]
@@ -128,8 +126,6 @@ impl Candidates {
     /// order (the surface separation sorts the few hits of each scan itself).
     pub fn fill(&mut self, hierarchy: &Hierarchy, coc: (f32, f32), query: &QueryBox) {
         let samples = hierarchy.samples();
-        self.found.clear();
-        hierarchy.for_each_candidate(query, |i| self.found.push(i));
         let (l, c) = (&mut self.linear, &mut self.curved);
         for v in [&mut l.x0, &mut l.y0, &mut l.k, &mut l.mx, &mut l.my] {
             v.clear();
@@ -141,7 +137,7 @@ impl Candidates {
         }
         l.index.clear();
         c.index.clear();
-        for &i in &self.found {
+        hierarchy.for_each_candidate(query, |i| {
             let p = &samples[i as usize];
             if p.motion[2] == 0.0 && p.hw > MIN_DEPTH {
                 let inv = 1.0 / p.hw;
@@ -160,7 +156,7 @@ impl Candidates {
                 c.vy.push(p.motion[1]);
                 c.vw.push(p.motion[2]);
             }
-        }
+        });
         self.d2
             .resize(self.linear.index.len().max(self.curved.index.len()), 0.0);
     }
