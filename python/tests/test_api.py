@@ -215,6 +215,10 @@ def test_render_and_reference():
     assert {"albedo", "normal"} <= set(buf.channel_names)
     assert buf.channel("normal").shape == (buf.len, 3)
     assert buf.channel("missing") is None
+    wide = tlfr.render("shadows", 2, 32, 18, overscan=3)
+    assert (wide.width, wide.height, wide.display_window) == (38, 24, (3, 3, 32, 18))
+    assert buf.display_window is None
+    assert tlfr.reconstruct(wide, rps=2).shape == (18, 32, 3)
     ref = tlfr.render_reference("shadows", 8, 32, 18)
     assert ref.shape == (18, 32, 3) and ref.dtype == np.float32
     with pytest.raises(ValueError, match="unknown scene"):

@@ -55,6 +55,8 @@ class SampleBuffer:
     @property
     def shutter(self) -> Tuple[float, float]: ...
     @property
+    def display_window(self) -> Optional[Tuple[int, int, int, int]]: ...
+    @property
     def spp_range(self) -> Tuple[int, int]: ...
     @property
     def channel_names(self) -> List[str]: ...
@@ -113,6 +115,7 @@ def render(
     seed: int = 0,
     extra_channels: bool = False,
     threads: Optional[int] = None,
+    overscan: int = 0,
 ) -> SampleBuffer: ...
 def render_reference(
     scene: str,

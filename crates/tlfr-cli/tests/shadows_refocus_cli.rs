@@ -126,3 +126,44 @@ fn reconstruct_uses_the_shadow_field_and_takes_focus_options() {
     let bad = tlfr(&[&base[..], &["--aperture-scale", "nan"]].concat());
     assert_eq!(bad.status.code(), Some(1));
 }
+
+/// Width and height of a binary PFM image.
+fn pfm_size(path: &Path) -> (u32, u32) {
+    let bytes = std::fs::read(path).unwrap();
+    let text = String::from_utf8_lossy(&bytes[..bytes.len().min(64)]).into_owned();
+    let mut lines = text.lines().skip(1);
+    let mut size = lines.next().unwrap().split_whitespace();
+    let mut next = || size.next().unwrap().parse().unwrap();
+    (next(), next())
+}
+
+#[test]
+fn overscan_renders_a_guard_band_and_outputs_only_the_image() {
+    let dir = tempfile::tempdir().unwrap();
+    let buffer = dir.path().join("wide.tlfr");
+    let render = [
+        "render", "foliage", "--spp", "2", "--width", "24", "--height", "16",
+    ];
+    let wide = [&render[..], &["--overscan", "3", "-q", "-o", path(&buffer)]].concat();
+    assert_success(&tlfr(&wide));
+    let info = tlfr(&["info", path(&buffer)]);
+    assert_success(&info);
+    let text = String::from_utf8_lossy(&info.stdout).into_owned();
+    assert!(text.contains("30 x 22 pixels"), "{text}");
+    assert!(text.contains("display window  24 x 16 pixels at (3, 3)"), "{text}");
+    let runs: [(&str, &[&str]); 2] = [("tlfr", &["--focus-distance", "3"]), ("box", &[])];
+    for (method, focus) in runs {
+        let image = dir.path().join(format!("{method}.pfm"));
+        let args = ["reconstruct", path(&buffer), "--method", method, "--rps", "2"];
+        let out = ["-q", "-o", path(&image)];
+        assert_success(&tlfr(&[&args[..], focus, &out[..]].concat()));
+        assert_eq!(pfm_size(&image), (24, 16), "{method}");
+    }
+    let v13 = dir.path().join("wide.bin");
+    let refused = tlfr(&["convert", path(&buffer), path(&v13)]);
+    assert_eq!(refused.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("display window"));
+    let image = dir.path().join("image.exr");
+    let refused = tlfr(&[&render[..], &["--overscan", "3", "--image", path(&image)]].concat());
+    assert!(!refused.status.success() && !image.exists());
+}

@@ -11,7 +11,8 @@ use rayon::prelude::*;
 
 /// The box-filtered image of `buffer`: each pixel is the mean radiance of the samples whose
 /// `(floor(x), floor(y))` is that pixel; pixels without samples are black and samples
-/// outside the image are ignored.
+/// outside the image are ignored. With a display window (overscan) the image is that window;
+/// a window that does not fit the image, which no reader accepts, is ignored.
 pub fn box_integrate(buffer: &SampleBuffer) -> Image {
     let (width, height) = (buffer.width, buffer.height);
     let mut image = Image::new(width, height);
@@ -21,7 +22,10 @@ pub fn box_integrate(buffer: &SampleBuffer) -> Image {
     if !integrate_if_sorted(&mut image, &buffer.samples) {
         integrate_bucketed(&mut image, &buffer.samples);
     }
-    image
+    match buffer.camera.display_window {
+        Some(w) if w.fits(width, height) => image.crop(w.x, w.y, w.width, w.height),
+        _ => image,
+    }
 }
 
 /// The pixel `(column, row)` a sample at `(x, y)` falls in, or `None` outside the image

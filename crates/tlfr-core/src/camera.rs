@@ -106,6 +106,43 @@ pub struct Camera {
     pub shutter: [f64; 2],
     /// Interpretation of the motion vectors.
     pub motion_model: MotionModel,
+    /// The part of the image to output, when the samples also cover a guard band around it
+    /// (overscan: the buffer's width x height is the rendered area, and refocusing or strong
+    /// blur can bring samples from the band into the window). `None`: the whole image.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub display_window: Option<PixelWindow>,
+}
+
+/// A rectangle of whole pixels: columns `x..x + width`, rows `y..y + height`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PixelWindow {
+    /// First column.
+    pub x: u32,
+    /// First row.
+    pub y: u32,
+    /// Number of columns.
+    pub width: u32,
+    /// Number of rows.
+    pub height: u32,
+}
+
+impl PixelWindow {
+    /// The whole of a `width` x `height` image.
+    pub fn full(width: u32, height: u32) -> Self {
+        PixelWindow {
+            x: 0,
+            y: 0,
+            width,
+            height,
+        }
+    }
+
+    /// Whether the window is non-empty and lies inside a `width` x `height` image.
+    pub fn fits(&self, width: u32, height: u32) -> bool {
+        let end_x = self.x as u64 + self.width as u64;
+        let end_y = self.y as u64 + self.height as u64;
+        self.width > 0 && self.height > 0 && end_x <= width as u64 && end_y <= height as u64
+    }
 }
 
 impl Default for Camera {
@@ -116,6 +153,7 @@ impl Default for Camera {
             pixel_to_camera: None,
             shutter: [0.0, 1.0],
             motion_model: MotionModel::Affine,
+            display_window: None,
         }
     }
 }
@@ -143,6 +181,19 @@ pub enum Refocus {
 }
 
 impl Camera {
+    /// The pixels to output for a `width` x `height` buffer: the display window if there is
+    /// one, else the whole image. Errors when the window does not fit the image.
+    pub fn output_window(&self, width: u32, height: u32) -> Result<PixelWindow> {
+        match self.display_window {
+            None => Ok(PixelWindow::full(width, height)),
+            Some(w) if w.fits(width, height) => Ok(w),
+            Some(w) => Err(Error::Invalid(format!(
+                "display window {}x{} at ({}, {}) does not fit the {width}x{height} image",
+                w.width, w.height, w.x, w.y
+            ))),
+        }
+    }
+
     /// This camera with a new focus and aperture, for a `width` x `height` image.
     ///
     /// With thin-lens parameters the coefficients are recomputed by [`ThinLens::coc`]. With

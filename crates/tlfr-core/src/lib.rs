@@ -15,7 +15,7 @@ pub mod sample;
 pub mod sampling;
 pub mod shadow;
 
-pub use camera::{Camera, CocCoefficients, MotionModel, Refocus, ThinLens};
+pub use camera::{Camera, CocCoefficients, MotionModel, PixelWindow, Refocus, ThinLens};
 pub use error::{Error, Result};
 pub use image::Image;
 pub use sample::{Channel, Sample, SampleBuffer};

@@ -3,7 +3,9 @@
 use std::path::Path;
 use tlfr_core::format::{self, native, v13, FormatKind};
 use tlfr_core::sample::channel_names;
-use tlfr_core::{Camera, Channel, CocCoefficients, MotionModel, Sample, SampleBuffer, ThinLens};
+use tlfr_core::{
+    Camera, Channel, CocCoefficients, MotionModel, PixelWindow, Sample, SampleBuffer, ThinLens,
+};
 
 /// A small deterministic generator, so the tests need no extra dependency.
 struct Lcg(u64);
@@ -266,6 +268,12 @@ fn native_keeps_optional_channels_and_the_whole_camera() {
         pixel_to_camera: Some([[0.1, 0.2, 0.3, 0.4]; 4]),
         shutter: [0.25, 1.0 / 7.0],
         motion_model: MotionModel::Perspective,
+        display_window: Some(PixelWindow {
+            x: 1,
+            y: 1,
+            width: 3,
+            height: 2,
+        }),
     };
     let path = dir.path().join("all.tlfr");
     native::write(&buffer, &path).unwrap();
@@ -375,4 +383,26 @@ fn multi_chunk_reads_are_exact_and_report_the_first_bad_sample_whatever_the_thre
             "{threads}: {err}"
         );
     }
+}
+
+#[test]
+fn v13_refuses_a_buffer_with_a_display_window() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut buffer = pixel_ordered(6, 4, 2, 21);
+    buffer.camera.display_window = Some(PixelWindow {
+        x: 1,
+        y: 1,
+        width: 4,
+        height: 2,
+    });
+    for name in ["window.bin", "window.txt"] {
+        let path = dir.path().join(name);
+        let error = format::save(&buffer, &path).unwrap_err().to_string();
+        assert!(error.contains("display window"), "{error}");
+        assert!(!path.exists(), "{name} was written");
+    }
+    let native_path = dir.path().join("window.tlfr");
+    format::save(&buffer, &native_path).unwrap();
+    let read = format::load(&native_path).unwrap();
+    assert_eq!(read.camera.display_window, buffer.camera.display_window);
 }

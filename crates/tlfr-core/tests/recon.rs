@@ -14,7 +14,7 @@ use tlfr_core::recon::hierarchy::QueryBox;
 use tlfr_core::recon::location::Scratch;
 use tlfr_core::recon::{reconstruct, ReconstructOptions, Reconstructor};
 use tlfr_core::sampling::{hash_words, sample};
-use tlfr_core::SampleBuffer;
+use tlfr_core::{PixelWindow, SampleBuffer};
 
 fn silent(_: u64, _: u64) {}
 
@@ -65,6 +65,30 @@ fn image_is_identical_for_any_thread_count() {
             reconstruct_on(&buffer, &options(16), threads).pixels
         );
     }
+}
+
+#[test]
+fn display_window_reconstructs_only_its_pixels_and_the_same_values() {
+    let scene = mixed_scene(40, 28);
+    let mut buffer = scene.buffer(4, 5);
+    let full = reconstruct(&buffer, &options(8), &silent).unwrap().0;
+    let full_box = box_integrate(&buffer);
+    let window = PixelWindow {
+        x: 5,
+        y: 3,
+        width: 29,
+        height: 19,
+    };
+    buffer.camera.display_window = Some(window);
+    let (image, stats) = reconstruct(&buffer, &options(8), &silent).unwrap();
+    assert_eq!((image.width, image.height), (29, 19));
+    assert_eq!(stats.queries, 29 * 19 * 8);
+    let crop = |img: &Image| img.crop(window.x, window.y, window.width, window.height);
+    assert_eq!(image.pixels, crop(&full).pixels);
+    assert_eq!(box_integrate(&buffer).pixels, crop(&full_box).pixels);
+    buffer.camera.display_window = Some(PixelWindow { x: 20, ..window });
+    let error = reconstruct(&buffer, &options(8), &silent).unwrap_err();
+    assert!(error.to_string().contains("does not fit"), "{error}");
 }
 
 #[test]

@@ -274,6 +274,16 @@ impl PySampleBuffer {
         (s[0], s[1])
     }
 
+    /// The image inside the rendered area, `(x, y, width, height)`, when the samples overscan
+    /// it; `None` when the whole `width` x `height` is the image.
+    #[getter]
+    fn display_window(&self) -> Option<(u32, u32, u32, u32)> {
+        self.inner
+            .camera
+            .display_window
+            .map(|w| (w.x, w.y, w.width, w.height))
+    }
+
     /// Samples per pixel, `(min, max)` over the pixels.
     #[getter]
     fn spp_range(&self) -> (u32, u32) {

@@ -164,13 +164,15 @@ fn render_options(
         spp,
         seed,
         extra_channels,
+        overscan: 0,
     }
 }
 
 /// Renders a sample buffer of a built-in preset or a JSON scene file with the built-in ray
-/// tracer; `extra_channels` adds albedo, normal, direct and indirect channels.
+/// tracer; `extra_channels` adds albedo, normal, direct and indirect channels; `overscan`
+/// renders a guard band of that many pixels around the image (its display window).
 #[pyfunction]
-#[pyo3(signature = (scene, spp, width=320, height=180, seed=0, extra_channels=false, threads=None))]
+#[pyo3(signature = (scene, spp, width=320, height=180, seed=0, extra_channels=false, threads=None, overscan=0))]
 #[allow(clippy::too_many_arguments)]
 fn render(
     py: Python<'_>,
@@ -181,8 +183,12 @@ fn render(
     seed: u32,
     extra_channels: bool,
     threads: Option<usize>,
+    overscan: u32,
 ) -> PyResult<PySampleBuffer> {
-    let options = render_options(spp, width, height, seed, extra_channels);
+    let options = RenderOptions {
+        overscan,
+        ..render_options(spp, width, height, seed, extra_channels)
+    };
     let inner = py
         .detach(|| {
             on_pool(threads, || {

@@ -10,6 +10,7 @@ fn presets(c: &mut Criterion) {
         spp: 16,
         seed: 0,
         extra_channels: false,
+        overscan: 0,
     };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(1)

@@ -53,6 +53,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         spp,
         seed: 1,
         extra_channels: false,
+        overscan: 0,
     };
     let buffer = render_samples(&scene, &options, &|_| {})?;
     let recon = ReconstructOptions {

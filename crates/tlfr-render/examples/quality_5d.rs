@@ -33,6 +33,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         spp,
         seed,
         extra_channels: false,
+        overscan: 0,
     };
     let reference = cached_render(&args[0], &scene, &options(ref_spp, 1000))?;
     for run in &args[4..] {

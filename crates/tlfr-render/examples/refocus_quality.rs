@@ -3,6 +3,9 @@
 //! reconstruction of a buffer rendered there, both against a reference rendered there; then
 //! the frame-to-frame stability of a focus pull. `cargo run --release -p tlfr-render
 //! --example refocus_quality -- WIDTH HEIGHT SPP REFERENCE_SPP RPS FRAMES OUT_DIR`.
+//!
+//! `OVERSCAN=N` renders the buffer to be refocused with a guard band of N pixels on each side
+//! (the buffers rendered at each focus have none); `FOCI=d1,d2,..` replaces the five distances.
 
 use std::path::PathBuf;
 use tlfr_core::camera::focus_pull;
@@ -38,6 +41,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         spp,
         seed,
         extra_channels: false,
+        overscan: 0,
     };
     let recon = |buffer: &SampleBuffer| -> Result<Image, tlfr_core::Error> {
         let o = ReconstructOptions {
@@ -52,7 +56,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         scene.camera.focus_distance = focus as f32;
         Ok(scene)
     };
-    let original = render_samples(&focused(7.8)?, &options(spp, 1), &|_| ())?;
+    let overscan: u32 = std::env::var("OVERSCAN").map_or(Ok(0), |v| v.parse())?;
+    let original = render_samples(
+        &focused(7.8)?,
+        &RenderOptions {
+            overscan,
+            ..options(spp, 1)
+        },
+        &|_| (),
+    )?;
+    if overscan > 0 {
+        let rays = |s: u32| (s + 2 * overscan) as f64 / s as f64;
+        println!(
+            "refocused buffer: {overscan} px of overscan, {:.3}x the camera rays",
+            rays(w) * rays(h)
+        );
+    }
     println!(
         "focus, PSNR refocused (dB), PSNR rendered at focus (dB), difference (dB), same inside \
          a border of M pixels (M, dB, dB, dB)"
@@ -78,7 +97,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .ceil() as u32;
         let refocused = recon(&moved)?;
         let (a, b) = (psnr(&refocused, &reference)?, psnr(&direct, &reference)?);
-        let inner = |img: &Image| crop(img, margin);
+        let inner = |img: &Image| {
+            img.crop(
+                margin,
+                margin,
+                img.width - 2 * margin,
+                img.height - 2 * margin,
+            )
+        };
         let (ia, ib) = (
             psnr(&inner(&refocused), &inner(&reference))?,
             psnr(&inner(&direct), &inner(&reference))?,
@@ -138,17 +164,4 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("focus pull: {frames} frames, per-frame mean abs change {changes:.5?}");
     println!("second difference / mean change: max {worst:.3}, rms {rms:.3}");
     Ok(())
-}
-
-/// `img` without a border of `margin` pixels.
-fn crop(img: &Image, margin: u32) -> Image {
-    let (w, h) = (img.width - 2 * margin, img.height - 2 * margin);
-    let mut out = Image::new(w, h);
-    for y in 0..h {
-        for x in 0..w {
-            out.pixels[(y * w + x) as usize] =
-                img.pixels[((y + margin) * img.width + x + margin) as usize];
-        }
-    }
-    out
 }

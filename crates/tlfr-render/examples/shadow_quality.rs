@@ -34,6 +34,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         spp,
         seed,
         extra_channels: false,
+        overscan: 0,
     };
     let save = |img: &Image, name: &str| -> Result<(), Box<dyn std::error::Error>> {
         image::write(

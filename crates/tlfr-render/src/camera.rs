@@ -10,7 +10,7 @@
 use crate::error::RenderError;
 use crate::math::{Ray, Vec3};
 use serde::{Deserialize, Serialize};
-use tlfr_core::{Camera, CocCoefficients, MotionModel, ThinLens};
+use tlfr_core::{Camera, CocCoefficients, MotionModel, PixelWindow, ThinLens};
 
 /// A static look-at thin-lens camera as a scene file describes it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -50,11 +50,24 @@ pub struct RenderCamera {
     lens: ThinLens,
     width: u32,
     height: u32,
+    display_window: Option<PixelWindow>,
 }
 
 impl RenderCamera {
     /// Prepares `desc` for a `width` x `height` image.
     pub fn new(desc: &CameraDesc, width: u32, height: u32) -> Result<Self, RenderError> {
+        Self::with_overscan(desc, width, height, 0)
+    }
+
+    /// Prepares `desc` for a `width` x `height` image surrounded by a guard band of
+    /// `overscan` pixels on each side: the film is `width + 2 overscan` x `height + 2
+    /// overscan` pixels at the same pixel scale, and the image is its display window.
+    pub fn with_overscan(
+        desc: &CameraDesc,
+        width: u32,
+        height: u32,
+        overscan: u32,
+    ) -> Result<Self, RenderError> {
         let forward = (desc.look_at - desc.position).normalize();
         let right = forward.cross(desc.up).normalize();
         let valid = forward.length() > 0.5
@@ -70,23 +83,36 @@ impl RenderCamera {
                 "camera: unusable parameters {desc:?} for a {width}x{height} image"
             )));
         }
-        let lens = ThinLens {
+        let mut lens = ThinLens {
             fov_y: (desc.fov_y_deg as f64).to_radians(),
             focus_distance: desc.focus_distance as f64,
             lens_radius: desc.lens_radius as f64,
         };
+        let display_window = (overscan > 0).then_some(PixelWindow {
+            x: overscan,
+            y: overscan,
+            width,
+            height,
+        });
+        let pixels_per_unit = lens.pixels_per_unit(width, height);
+        let (width, height) = (width + 2 * overscan, height + 2 * overscan);
+        if overscan > 0 {
+            // The wider film keeps the pixel scale: its shorter side spans more of the view.
+            lens.fov_y = 2.0 * (width.min(height) as f64 / (2.0 * pixels_per_unit)).atan();
+        }
         Ok(RenderCamera {
             origin: desc.position,
             right,
             down: forward.cross(right),
             forward,
-            pixels_per_unit: lens.pixels_per_unit(width, height) as f32,
+            pixels_per_unit: pixels_per_unit as f32,
             centre: (width as f32 * 0.5, height as f32 * 0.5),
             lens_radius: desc.lens_radius,
             focus_distance: desc.focus_distance,
             lens,
             width,
             height,
+            display_window,
         })
     }
 
@@ -163,7 +189,13 @@ impl RenderCamera {
             ]),
             shutter: [0.0, 1.0],
             motion_model: MotionModel::Affine,
+            display_window: self.display_window,
         }
+    }
+
+    /// Film width and height in pixels (the image and its guard band).
+    pub fn film_size(&self) -> (u32, u32) {
+        (self.width, self.height)
     }
 }
 
@@ -198,6 +230,33 @@ mod tests {
             assert!((lx - (px + r * u)).abs() < 1e-3, "{lx} vs {}", px + r * u);
             assert!((ly - (py + r * v)).abs() < 1e-3);
         }
+    }
+
+    #[test]
+    fn overscan_widens_the_film_around_the_same_image() {
+        let plain = camera();
+        let desc = CameraDesc {
+            position: Vec3::new(1.0, 2.0, 3.0),
+            look_at: Vec3::new(0.0, 1.0, -4.0),
+            up: default_up(),
+            fov_y_deg: 40.0,
+            focus_distance: 5.0,
+            lens_radius: 0.2,
+        };
+        let wide = RenderCamera::with_overscan(&desc, 320, 180, 12).unwrap();
+        assert_eq!(wide.film_size(), (344, 204));
+        let a = plain.generate_ray(100.25, 40.5, 0.3, -0.8, 0.5);
+        let b = wide.generate_ray(112.25, 52.5, 0.3, -0.8, 0.5);
+        assert!((a.origin - b.origin).length() < 1e-6);
+        assert!((a.dir - b.dir).length() < 1e-5);
+        let (c0, c1) = (plain.coc(), wide.coc());
+        assert!((c0.c0 - c1.c0).abs() < 1e-9 * c0.c0.abs() && (c0.c1 - c1.c1).abs() < 1e-9);
+        let window = wide.core_camera().display_window.unwrap();
+        assert_eq!(
+            (window.x, window.y, window.width, window.height),
+            (12, 12, 320, 180)
+        );
+        assert_eq!(plain.core_camera().display_window, None);
     }
 
     #[test]

@@ -27,6 +27,11 @@ pub struct RenderOptions {
     pub seed: u32,
     /// Whether to store the albedo, normal, direct and indirect channels.
     pub extra_channels: bool,
+    /// Guard band rendered around the image, in pixels on each side, for sample buffers:
+    /// the buffer covers `width + 2 overscan` x `height + 2 overscan` pixels and records the
+    /// image as its display window, so that refocusing and reconstruction near the image
+    /// edges find the samples that a new lens or a strong blur brings in from outside.
+    pub overscan: u32,
 }
 
 impl Default for RenderOptions {
@@ -37,6 +42,7 @@ impl Default for RenderOptions {
             spp: 16,
             seed: 0,
             extra_channels: false,
+            overscan: 0,
         }
     }
 }
@@ -53,19 +59,39 @@ pub const MAX_SPP: u32 = 1 << 20;
 /// Samples rendered per batch when streaming to a file (memory bound of the writer path).
 const STREAM_BATCH_SAMPLES: u64 = 1 << 22;
 
-fn prepare(scene: &Scene, options: &RenderOptions) -> Result<RenderCamera, RenderError> {
+/// Checks `options` and prepares the camera; the options returned describe the whole film
+/// (the image and its guard band), which is what the render loops cover.
+pub(crate) fn prepare(
+    scene: &Scene,
+    options: &RenderOptions,
+) -> Result<(RenderCamera, RenderOptions), RenderError> {
     let sides = 1..=MAX_SIDE;
+    let film = |side: u32| side as u64 + 2 * options.overscan as u64;
     if !sides.contains(&options.width)
         || !sides.contains(&options.height)
+        || film(options.width.max(options.height)) > MAX_SIDE as u64
         || !(1..=MAX_SPP).contains(&options.spp)
     {
         return Err(RenderError::Invalid(format!(
-            "cannot render {}x{} pixels at {} samples per pixel (sides 1..={MAX_SIDE}, \
-             1..={MAX_SPP} samples per pixel)",
-            options.width, options.height, options.spp
+            "cannot render {}x{} pixels with {} pixels of overscan at {} samples per pixel \
+             (film sides 1..={MAX_SIDE}, 1..={MAX_SPP} samples per pixel)",
+            options.width, options.height, options.overscan, options.spp
         )));
     }
-    RenderCamera::new(&scene.camera, options.width, options.height)
+    let camera = RenderCamera::with_overscan(
+        &scene.camera,
+        options.width,
+        options.height,
+        options.overscan,
+    )?;
+    let (width, height) = camera.film_size();
+    let film_options = RenderOptions {
+        width,
+        height,
+        overscan: 0,
+        ..*options
+    };
+    Ok((camera, film_options))
 }
 
 /// The samples of pixels `first..end` (row-major pixel indices), in order, and, when asked,
@@ -116,7 +142,7 @@ pub fn render_samples(
     options: &RenderOptions,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<SampleBuffer, RenderError> {
-    let camera = prepare(scene, options)?;
+    let (camera, options) = &prepare(scene, options)?;
     let total = options.width as u64 * options.height as u64 * options.spp as u64;
     if total > MAX_BUFFER_SAMPLES {
         return Err(RenderError::Invalid(format!(
@@ -126,7 +152,7 @@ pub fn render_samples(
     let rows: Vec<(Vec<Sample>, Vec<f32>)> = (0..options.height)
         .into_par_iter()
         .map(|y| {
-            let row = render_row(scene, &camera, options, y);
+            let row = render_row(scene, camera, options, y);
             progress(row.0.len() as u64);
             row
         })
@@ -175,7 +201,7 @@ pub fn render_to_native(
     path: &Path,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<(), RenderError> {
-    let camera = prepare(scene, options)?;
+    let (camera, options) = &prepare(scene, options)?;
     let channels: &[(&str, u32)] = if options.extra_channels {
         &EXTRA_CHANNELS
     } else {
@@ -197,7 +223,7 @@ pub fn render_to_native(
         let firsts: Vec<u64> = (start..end).step_by(per_task as usize).collect();
         let tasks: Vec<(Vec<Sample>, Vec<f32>)> = firsts
             .into_par_iter()
-            .map(|first| render_pixels(scene, &camera, options, first, (first + per_task).min(end)))
+            .map(|first| render_pixels(scene, camera, options, first, (first + per_task).min(end)))
             .collect();
         for (samples, extra) in tasks {
             let mut values = extra.chunks_exact(EXTRA_VALUES);
@@ -218,7 +244,12 @@ pub fn render_image(
     options: &RenderOptions,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<Image, RenderError> {
-    let camera = prepare(scene, options)?;
+    if options.overscan > 0 {
+        return Err(RenderError::Invalid(
+            "overscan applies to sample buffers; an image is rendered without a guard band".into(),
+        ));
+    }
+    let (camera, _) = prepare(scene, options)?;
     let rows: Vec<Vec<[f32; 3]>> = (0..options.height)
         .into_par_iter()
         .map(|y| {

@@ -15,7 +15,7 @@ use crate::error::RenderError;
 use crate::integrator::{depth_gradient, motion_vector, sample_point, BACKGROUND_DEPTH};
 use crate::light::RectLight;
 use crate::math::{Ray, Vec3};
-use crate::render::{split_channels, RenderOptions};
+use crate::render::{prepare, split_channels, RenderOptions};
 use crate::scene::Scene;
 use rayon::prelude::*;
 use tlfr_core::sample::channel_names::{DIRECT, INDIRECT, NORMAL};
@@ -216,13 +216,13 @@ pub fn render_shadowed(
             options.spp, shadow.width, shadow.height, shadow.spp
         )));
     }
-    let camera = RenderCamera::new(&scene.camera, options.width, options.height)?;
+    let (camera, options) = &prepare(scene, options)?;
     let rows: Vec<(Vec<Sample>, Vec<[f32; CHANNEL_VALUES]>)> = (0..options.height)
         .into_par_iter()
         .map(|y| {
             let row: (Vec<Sample>, Vec<[f32; CHANNEL_VALUES]>) = (0..options.width)
                 .flat_map(|x| (0..options.spp).map(move |i| (x, i)))
-                .map(|(x, i)| camera_sample(scene, &light, &camera, x, y, i, options.seed))
+                .map(|(x, i)| camera_sample(scene, &light, camera, x, y, i, options.seed))
                 .unzip();
             progress(row.0.len() as u64);
             row

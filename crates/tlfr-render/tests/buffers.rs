@@ -11,6 +11,7 @@ fn options(extra_channels: bool) -> RenderOptions {
         spp: 4,
         seed: 3,
         extra_channels,
+        overscan: 0,
     }
 }
 

@@ -19,6 +19,7 @@ fn options(spp: u32, seed: u32) -> RenderOptions {
         spp,
         seed,
         extra_channels: false,
+        overscan: 0,
     }
 }
 

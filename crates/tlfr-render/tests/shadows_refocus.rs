@@ -22,6 +22,7 @@ fn options(width: u32, height: u32, spp: u32, seed: u32) -> RenderOptions {
         spp,
         seed,
         extra_channels: false,
+        overscan: 0,
     }
 }
 
@@ -63,6 +64,50 @@ fn refocused_reconstruction_matches_one_rendered_at_that_focus() {
         let psnr_wrong = psnr(&recon(&wrong, 16), &reference).unwrap();
         assert!(psnr_wrong < psnr_refocused - 1.0, "{psnr_wrong:.2} dB");
     }
+}
+
+#[test]
+fn overscan_supplies_the_rays_a_nearer_focus_brings_into_the_image() {
+    let (w, h) = (64, 36);
+    let render = |overscan| {
+        let o = RenderOptions {
+            overscan,
+            ..options(w, h, 8, 1)
+        };
+        render_samples(&focused("foliage", 7.8), &o, &|_| ()).unwrap()
+    };
+    let (plain, wide) = (render(0), render(6));
+    assert_eq!((wide.width, wide.height), (w + 12, h + 12));
+    let scene = focused("foliage", 2.5);
+    let reference = render_image(&scene, &options(w, h, 256, 9), &|_| ()).unwrap();
+    let refocus = |buffer: &SampleBuffer| {
+        let image = recon(&focus_buffer_at(buffer, 2.5, None).unwrap(), 16);
+        assert_eq!((image.width, image.height), (w, h));
+        image
+    };
+    // Only the border band differs: compare it alone.
+    let border = |img: &Image| -> f64 {
+        let inner = 4;
+        let (sum, n) = (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .filter(|&(x, y)| x < inner || y < inner || x >= w - inner || y >= h - inner)
+            .fold((0.0, 0), |(sum, n), (x, y)| {
+                let (a, b) = (img.get(x, y), reference.get(x, y));
+                let e: f64 = (0..3).map(|c| ((a[c] - b[c]) as f64).powi(2)).sum();
+                (sum + e / 3.0, n + 1)
+            });
+        sum / n as f64
+    };
+    let (without, with) = (border(&refocus(&plain)), border(&refocus(&wide)));
+    let direct = render_samples(&scene, &options(w, h, 8, 1), &|_| ()).unwrap();
+    let rendered = border(&recon(&direct, 16));
+    eprintln!(
+        "border MSE: without overscan {without:.3e}, with {with:.3e}, rendered there \
+         {rendered:.3e}"
+    );
+    // Without the band the edges lack rays; with it they are as good as a render there.
+    assert!(without > 1.3 * rendered, "without {without:.3e}");
+    assert!(with < 1.1 * rendered, "with {with:.3e}");
 }
 
 /// Per-frame mean absolute change between consecutive frames.

@@ -193,6 +193,15 @@ impl<'a> Summary<'a> {
         line("format", self.format.to_string());
         line("file size", format_bytes(self.file_size));
         line("image", format!("{} x {} pixels", self.width, self.height));
+        if let Some(w) = camera.display_window {
+            line(
+                "display window",
+                format!(
+                    "{} x {} pixels at ({}, {}): overscan",
+                    w.width, w.height, w.x, w.y
+                ),
+            );
+        }
         line("samples", self.sample_count.to_string());
         line("spp", format!("{} .. {}", self.spp.0, self.spp.1));
         line(
@@ -309,6 +318,7 @@ impl<'a> Summary<'a> {
                 "pixel_to_camera": camera.pixel_to_camera,
                 "shutter": camera.shutter,
                 "motion_model": camera.motion_model.name(),
+                "display_window": camera.display_window,
             },
             "ranges": ranges,
             "channels": channels,

@@ -86,6 +86,7 @@ pub fn render_input(
         spp,
         seed: 1,
         extra_channels: false,
+        overscan: 0,
     };
     let step = spinner(&format!("rendering {scene_name} at {spp} spp"), quiet);
     let start = Instant::now();

@@ -49,9 +49,16 @@ pub struct Args {
     /// trace no shadow rays and carry direct, indirect, position and normal channels).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub shadow_spp: Option<u32>,
-    /// Grid of the shadow light field, `WIDTHxHEIGHT` (default: the image size).
+    /// Grid of the shadow light field, `WIDTHxHEIGHT` (default: the image size, guard band
+    /// included).
     #[arg(long, value_name = "WxH", requires = "shadow_spp")]
     pub shadow_grid: Option<String>,
+    /// Guard band of extra pixels rendered on each side of the image (sample buffers only).
+    /// The buffer records the image as its display window: reconstruction writes only the
+    /// image, but refocusing and strong blur near the edges use the band's samples. Refocus
+    /// needs about the largest change of circle-of-confusion radius, in pixels.
+    #[arg(long, default_value_t = 0, value_name = "PIXELS")]
+    pub overscan: u32,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -68,6 +75,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         spp: args.spp,
         seed: args.seed,
         extra_channels: args.extra_channels,
+        overscan: args.overscan,
     };
     // Check output names before the (possibly long) render.
     let target = match (&args.output, &args.image) {
@@ -75,6 +83,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         (None, Some(img)) => Target::Image(check_image_name(img)?),
         _ => bail!("give exactly one of -o/--output and --image"),
     };
+    if args.overscan > 0 && !matches!(target, Target::Samples(FormatKind::Native, _)) {
+        bail!(
+            "--overscan needs a .tlfr sample buffer output (images have no guard band, v1.3 \
+             cannot record the display window)"
+        );
+    }
     if args.extra_channels && !matches!(target, Target::Samples(FormatKind::Native, _)) {
         bail!("--extra-channels needs a .tlfr output (v1.3 and images have no channels)");
     }
@@ -87,7 +101,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if let (Some(shadow), Target::Samples(_, path)) = (shadow, &target) {
         return render_with_shadows(&scene, &options, &shadow, path, args);
     }
-    let total = options.width as u64 * options.height as u64 * options.spp as u64;
+    let film = |side: u32| side as u64 + 2 * options.overscan as u64;
+    let total = film(options.width) * film(options.height) * options.spp as u64;
     let bar = progress_bar(total, args.quiet);
     let start = Instant::now();
     let tick = |n: u64| bar.inc(n);
@@ -110,7 +125,10 @@ fn shadow_options(args: &Args) -> anyhow::Result<Option<ShadowOptions>> {
         return Ok(None);
     };
     let (width, height) = match &args.shadow_grid {
-        None => (args.width, args.height),
+        None => (
+            args.width.saturating_add(2 * args.overscan),
+            args.height.saturating_add(2 * args.overscan),
+        ),
         Some(text) => parse_grid(text)?,
     };
     Ok(Some(ShadowOptions { width, height, spp }))
@@ -134,7 +152,8 @@ fn render_with_shadows(
     path: &Path,
     args: &Args,
 ) -> anyhow::Result<()> {
-    let camera_rays = options.width as u64 * options.height as u64 * options.spp as u64;
+    let film = |side: u32| side as u64 + 2 * options.overscan as u64;
+    let camera_rays = film(options.width) * film(options.height) * options.spp as u64;
     let total = camera_rays + shadow.width as u64 * shadow.height as u64 * shadow.spp as u64;
     let bar = progress_bar(total, args.quiet);
     let start = Instant::now();
@@ -145,9 +164,9 @@ fn render_with_shadows(
     bar.finish_and_clear();
     native::write_with_shadow(&shadowed.camera, Some(&shadowed.shadow), path)?;
     if !args.quiet {
-        let pixels = options.width as f64 * options.height as f64;
+        let pixels = film(options.width) as f64 * film(options.height) as f64;
         eprintln!(
-            "{}: {} camera rays + {} light-space rays ({:.1} rays per pixel) in {:.2} s",
+            "{}: {} camera rays + {} light-space rays ({:.1} rays per rendered pixel) in {:.2} s",
             args.scene,
             rays.camera,
             rays.light,

@@ -187,6 +187,21 @@ fn check_layout(
     Ok(())
 }
 
+/// Checks that the camera's display window, if any, lies inside the image.
+fn check_display_window(
+    width: u32,
+    height: u32,
+    camera: &Camera,
+) -> std::result::Result<(), String> {
+    camera
+        .output_window(width, height)
+        .map(|_| ())
+        .map_err(|e| match e {
+            Error::Invalid(message) => message,
+            other => other.to_string(),
+        })
+}
+
 /// Serialises the header with the single section, padded with spaces to `len` bytes when
 /// given, or to the next multiple of [`ALIGNMENT`] (counting the prefix) otherwise.
 fn header_bytes(section: &SamplesSection, len: Option<usize>) -> Result<Vec<u8>> {
@@ -233,7 +248,9 @@ impl NativeWriter {
         camera: &Camera,
         channels: &[(&str, u32)],
     ) -> Result<Self> {
-        check_layout(width, height, channels).map_err(|m| Error::format(path, m))?;
+        check_layout(width, height, channels)
+            .and_then(|_| check_display_window(width, height, camera))
+            .map_err(|m| Error::format(path, m))?;
         let mut section = SamplesSection::new(width, height, camera, channels);
         // Reserve room for the largest values the final header can hold.
         let mut largest = section.clone();
@@ -533,6 +550,7 @@ fn samples_section(path: &Path, value: &serde_json::Value, name: &str) -> Result
         .get(CORE_FIELDS.len()..)
         .map_or_else(Vec::new, |_| section.channels().collect());
     check_layout(section.width, section.height, &channels).map_err(&fail)?;
+    check_display_window(section.width, section.height, &section.camera).map_err(&fail)?;
     let expected = SamplesSection::new(section.width, section.height, &section.camera, &channels);
     if section.fields != expected.fields || section.record_bytes != expected.record_bytes {
         return Err(fail(format!(
@@ -675,7 +693,9 @@ fn encode_buffer(buffer: &SampleBuffer, path: &Path) -> Result<Vec<u8>> {
         .iter()
         .map(|c| (c.name.as_str(), c.components))
         .collect();
-    check_layout(buffer.width, buffer.height, &channels).map_err(|m| Error::format(path, m))?;
+    check_layout(buffer.width, buffer.height, &channels)
+        .and_then(|_| check_display_window(buffer.width, buffer.height, &buffer.camera))
+        .map_err(|m| Error::format(path, m))?;
     check_channel_lengths(buffer)?;
     let mut out = Vec::with_capacity(buffer.len() * (CORE_BYTES + 4 * channels.len()));
     let mut extra = Vec::new();

@@ -592,6 +592,13 @@ fn record_values(
 /// Checks that a buffer can be written as v1.3 and returns its samples per pixel and the
 /// storage order (stably sorted by pixel, or `None` when already in pixel order).
 fn plan_write(buffer: &SampleBuffer) -> Result<(u32, Option<Vec<usize>>)> {
+    if let Some(w) = buffer.camera.display_window {
+        return Err(Error::Invalid(format!(
+            "v1.3 cannot record a display window (this buffer's {}x{} samples overscan a \
+             {}x{} image); write it as .tlfr instead",
+            buffer.width, buffer.height, w.width, w.height
+        )));
+    }
     if let Some((index, field, problem)) = buffer.find_invalid_sample() {
         return Err(Error::Invalid(format!(
             "cannot write sample {index}: field `{field}` {problem}"

@@ -138,20 +138,20 @@ pub struct DenseScratch {
     sums: Vec<[f32; 3]>,
 }
 
-/// Reconstructs the block whose top-left pixel is `(bx, by)`, clipped to the image, into
-/// `out` (row-major over the clipped block).
+/// Reconstructs the block whose top-left pixel is `(bx, by)`, clipped to the columns and rows
+/// before `end`, into `out` (row-major over the clipped block).
 #[allow(clippy::too_many_arguments)]
 pub fn reconstruct_block(
     ctx: &Context,
     pattern: &Pattern,
     grouping: &Grouping,
-    image_size: (u32, u32),
+    end: (u32, u32),
     (bx, by): (u32, u32),
     scratch: &mut DenseScratch,
     out: &mut Vec<[f32; 3]>,
 ) {
-    let bw = BLOCK.min(image_size.0 - bx);
-    let bh = BLOCK.min(image_size.1 - by);
+    let bw = BLOCK.min(end.0 - bx);
+    let bh = BLOCK.min(end.1 - by);
     out.clear();
     out.resize((bw * bh) as usize, [0.0; 3]);
     let t = grouping.tile;

@@ -21,6 +21,7 @@ pub mod shadow;
 pub mod sharp;
 pub mod surfaces;
 
+use crate::camera::PixelWindow;
 use crate::error::{Error, Result};
 use crate::image::Image;
 use crate::sample::SampleBuffer;
@@ -106,8 +107,7 @@ pub struct Reconstructor {
     hierarchy: Hierarchy,
     sharp: SharpIndex,
     params: Params,
-    width: u32,
-    height: u32,
+    window: PixelWindow,
     dropped: u64,
     nominal_spp: u32,
     build_seconds: f64,
@@ -135,6 +135,7 @@ impl Reconstructor {
                 "sample {index}: field `{field}` {problem}"
             )));
         }
+        let window = buffer.camera.output_window(buffer.width, buffer.height)?;
         let start = Instant::now();
         let prepared: Vec<Prepared> = buffer
             .samples
@@ -154,8 +155,7 @@ impl Reconstructor {
                 neighbourhood: Neighbourhood::default(),
                 size: (buffer.width as f32, buffer.height as f32),
             },
-            width: buffer.width,
-            height: buffer.height,
+            window,
             dropped,
             nominal_spp,
             build_seconds: start.elapsed().as_secs_f64(),
@@ -186,8 +186,9 @@ impl Reconstructor {
         }
     }
 
-    /// Reconstructs the image: the average of `options.rps` locations per pixel, in parallel
-    /// over blocks of pixels on the current rayon pool; `progress(done, total)` counts blocks.
+    /// Reconstructs the image (the buffer's display window, when it has one): the average of
+    /// `options.rps` locations per pixel, in parallel over blocks of pixels on the current
+    /// rayon pool; `progress(done, total)` counts blocks.
     pub fn reconstruct(
         &self,
         options: &ReconstructOptions,
@@ -201,16 +202,18 @@ impl Reconstructor {
             seed: options.seed,
         };
         let grouping = Grouping::default();
-        let blocks_x = self.width.div_ceil(BLOCK);
-        let blocks_y = self.height.div_ceil(BLOCK);
+        let w = self.window;
+        let end = (w.x + w.width, w.y + w.height);
+        let blocks_x = w.width.div_ceil(BLOCK);
+        let blocks_y = w.height.div_ceil(BLOCK);
         let total = blocks_x as u64 * blocks_y as u64;
         let done = AtomicU64::new(0);
         let results: Vec<(Vec<[f32; 3]>, Counters)> = (0..total)
             .into_par_iter()
             .map_init(DenseScratch::default, |scratch, b| {
                 let origin = (
-                    (b % blocks_x as u64) as u32 * BLOCK,
-                    (b / blocks_x as u64) as u32 * BLOCK,
+                    w.x + (b % blocks_x as u64) as u32 * BLOCK,
+                    w.y + (b / blocks_x as u64) as u32 * BLOCK,
                 );
                 let before = scratch.location.counters;
                 let mut out = Vec::new();
@@ -218,7 +221,7 @@ impl Reconstructor {
                     &self.context(),
                     &pattern,
                     &grouping,
-                    (self.width, self.height),
+                    end,
                     origin,
                     scratch,
                     &mut out,
@@ -229,15 +232,15 @@ impl Reconstructor {
                 (out, counters)
             })
             .collect();
-        let mut image = Image::new(self.width, self.height);
+        let mut image = Image::new(w.width, w.height);
         let mut stats = self.base_stats();
         for (b, (pixels, counters)) in results.iter().enumerate() {
             let bx = (b as u32 % blocks_x) * BLOCK;
             let by = (b as u32 / blocks_x) * BLOCK;
-            let bw = BLOCK.min(self.width - bx);
+            let bw = BLOCK.min(w.width - bx);
             for (i, value) in pixels.iter().enumerate() {
                 let (x, y) = (bx + i as u32 % bw, by + i as u32 / bw);
-                image.pixels[(y * self.width + x) as usize] = *value;
+                image.pixels[(y * w.width + x) as usize] = *value;
             }
             stats.add_counters(counters);
         }

@@ -18,6 +18,7 @@
 use super::gather::Location;
 use super::location::Scratch;
 use super::{ReconstructOptions, Reconstructor};
+use crate::camera::PixelWindow;
 use crate::error::{Error, Result};
 use crate::image::Image;
 use crate::sample::channel_names::{DIRECT, INDIRECT, NORMAL};
@@ -41,8 +42,7 @@ pub struct ShadowReconstructor {
     light: Reconstructor,
     projection: LightProjection,
     light_size: (f32, f32),
-    width: u32,
-    height: u32,
+    window: PixelWindow,
 }
 
 /// Per-thread working memory of one 7D location.
@@ -125,8 +125,7 @@ impl ShadowReconstructor {
             light: Reconstructor::new(light)?,
             projection: shadowed.shadow.projection,
             light_size: (light.width as f32, light.height as f32),
-            width: camera.width,
-            height: camera.height,
+            window: camera.camera.output_window(camera.width, camera.height)?,
         })
     }
 
@@ -237,7 +236,8 @@ impl ShadowReconstructor {
         [0, 1, 2].map(|c| indirect[c] + lit * weight * direct[c])
     }
 
-    /// Reconstructs the image: `options.rps` 7D locations per pixel (low-discrepancy over
+    /// Reconstructs the image (the display window, when the camera buffer has one):
+    /// `options.rps` 7D locations per pixel (low-discrepancy over
     /// pixel, lens, time and light, scrambled per pixel), in parallel over rows on the current
     /// rayon pool; `progress(done, total)` counts rows. Independent of the thread count.
     pub fn reconstruct(
@@ -247,18 +247,19 @@ impl ShadowReconstructor {
     ) -> Result<Image> {
         super::validate_options(options)?;
         let done = AtomicU64::new(0);
-        let total = self.height as u64;
-        let rows: Vec<Vec<[f32; 3]>> = (0..self.height)
+        let w = self.window;
+        let total = w.height as u64;
+        let rows: Vec<Vec<[f32; 3]>> = (w.y..w.y + w.height)
             .into_par_iter()
             .map_init(ShadowScratch::default, |scratch, y| {
-                let row = (0..self.width)
+                let row = (w.x..w.x + w.width)
                     .map(|x| self.pixel(x, y, options, scratch))
                     .collect();
                 progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
                 row
             })
             .collect();
-        let mut image = Image::new(self.width, self.height);
+        let mut image = Image::new(w.width, w.height);
         image.pixels = rows.into_iter().flatten().collect();
         Ok(image)
     }

@@ -523,7 +523,7 @@ pub fn write_corpus(dir: &Path) -> Vec<MalformedCase> {
         native_case(dir, "native_oversized", |b| b.extend([0u8; 3])),
         "oversized",
     );
-    let json_cases: [(&'static str, &'static str, &str, &str, &'static str); 7] = [
+    let json_cases: [(&'static str, &'static str, &str, &str, &'static str); 8] = [
         (
             "native 10^12 samples claimed",
             "native_huge_count",
@@ -565,6 +565,13 @@ pub fn write_corpus(dir: &Path) -> Vec<MalformedCase> {
             "{\"sections\"",
             "{sections",
             "malformed JSON header",
+        ),
+        (
+            "native display window outside the image",
+            "native_bad_display_window",
+            "\"motion_model\":\"affine\"",
+            "\"motion_model\":\"affine\",\"display_window\":{\"x\":2,\"y\":0,\"width\":3,\"height\":1}",
+            "display window 3x1 at (2, 0) does not fit the 4x",
         ),
         (
             "native unfinished writer",
