@@ -150,11 +150,21 @@ fn overscan_renders_a_guard_band_and_outputs_only_the_image() {
     assert_success(&info);
     let text = String::from_utf8_lossy(&info.stdout).into_owned();
     assert!(text.contains("30 x 22 pixels"), "{text}");
-    assert!(text.contains("display window  24 x 16 pixels at (3, 3)"), "{text}");
+    assert!(
+        text.contains("display window  24 x 16 pixels at (3, 3)"),
+        "{text}"
+    );
     let runs: [(&str, &[&str]); 2] = [("tlfr", &["--focus-distance", "3"]), ("box", &[])];
     for (method, focus) in runs {
         let image = dir.path().join(format!("{method}.pfm"));
-        let args = ["reconstruct", path(&buffer), "--method", method, "--rps", "2"];
+        let args = [
+            "reconstruct",
+            path(&buffer),
+            "--method",
+            method,
+            "--rps",
+            "2",
+        ];
         let out = ["-q", "-o", path(&image)];
         assert_success(&tlfr(&[&args[..], focus, &out[..]].concat()));
         assert_eq!(pfm_size(&image), (24, 16), "{method}");

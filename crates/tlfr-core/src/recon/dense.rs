@@ -9,6 +9,8 @@
 use super::gather::{Candidates, Location};
 use super::hierarchy::QueryBox;
 use super::location::{resolve, Context, Scratch};
+use super::preprocess::Prepared;
+use crate::camera::{CocCoefficients, PixelWindow};
 use crate::sampling::{
     bits_to_unit, hash_u32, hash_words, owen_scramble, sobol_bits, square_to_disk,
 };
@@ -36,6 +38,74 @@ impl Default for Grouping {
             time_cells: 2,
         }
     }
+}
+
+/// Screen distance, in pixels, that a sample of the block's mean defocus should sweep across
+/// one lens cell: finer cells keep candidate lists short where the blur is wide, at the cost
+/// of more hierarchy walks (measured on butterflies at 320x180 to 1280x720).
+const CELL_SWEEP: f32 = 6.0;
+
+/// Most cells per lens axis or along time.
+const MAX_CELLS: u32 = 8;
+
+impl Grouping {
+    /// The grouping for a block whose samples have a mean circle-of-confusion radius of
+    /// `coc` pixels and a mean screen motion over the shutter of `motion` pixels: the default
+    /// up to 6 px of sweep per cell, then more lens or time cells (and 4x4-pixel tiles, so
+    /// that each list still serves many locations) as the blur widens.
+    pub fn for_blur(coc: f32, motion: f32) -> Grouping {
+        let cells = |extent: f32| ((extent / CELL_SWEEP).ceil() as u32).clamp(2, MAX_CELLS);
+        let (lens_cells, time_cells) = (cells(2.0 * coc), cells(motion));
+        Grouping {
+            tile: if lens_cells > 2 || time_cells > 2 {
+                4
+            } else {
+                2
+            },
+            lens_cells,
+            time_cells,
+        }
+    }
+}
+
+/// The grouping of every block of `window` (row-major, blocks of [`BLOCK`] pixels from the
+/// window's corner), from the mean circle of confusion of the samples whose lens-centre
+/// position falls in the block (samples outside the window count for the nearest block).
+pub fn block_groupings(
+    samples: &[Prepared],
+    coc: &CocCoefficients,
+    window: PixelWindow,
+) -> Vec<Grouping> {
+    let blocks_x = window.width.div_ceil(BLOCK) as usize;
+    let blocks_y = window.height.div_ceil(BLOCK) as usize;
+    let mut sums = vec![(0.0f64, 0.0f64, 0u64); blocks_x * blocks_y];
+    for p in samples {
+        if p.hw <= 0.0 {
+            continue;
+        }
+        let block = |h: f32, origin: u32, blocks: usize| {
+            let offset = (h / p.hw - origin as f32) / BLOCK as f32;
+            (offset.max(0.0) as usize).min(blocks - 1)
+        };
+        let b = block(p.hx, window.x, blocks_x) + blocks_x * block(p.hy, window.y, blocks_y);
+        let radius = coc.coc(p.hw).abs();
+        let motion = p.motion[0].hypot(p.motion[1]) / p.hw;
+        if radius.is_finite() && motion.is_finite() {
+            sums[b].0 += radius as f64;
+            sums[b].1 += motion as f64;
+            sums[b].2 += 1;
+        }
+    }
+    sums.iter()
+        .map(|&(radius, motion, n)| {
+            if n == 0 {
+                Grouping::default()
+            } else {
+                let mean = |sum: f64| (sum / n as f64) as f32;
+                Grouping::for_blur(mean(radius), mean(motion))
+            }
+        })
+        .collect()
 }
 
 /// Where the locations of a pixel lie.
@@ -292,6 +362,47 @@ fn bounding_query(queries: &[(Location, u16)], members: &[u32], radius: f32) -> 
 mod tests {
     use super::*;
     use crate::sampling::sample;
+
+    #[test]
+    fn wide_blur_gets_finer_cells_and_larger_tiles() {
+        assert_eq!(Grouping::for_blur(3.0, 0.0), Grouping::default());
+        assert_eq!(Grouping::for_blur(f32::NAN, 1.0), Grouping::default());
+        let defocused = Grouping::for_blur(14.0, 0.0);
+        assert_eq!(
+            (defocused.tile, defocused.lens_cells, defocused.time_cells),
+            (4, 5, 2)
+        );
+        let moving = Grouping::for_blur(1.0, 20.0);
+        assert_eq!(
+            (moving.tile, moving.lens_cells, moving.time_cells),
+            (4, 2, 4)
+        );
+        assert_eq!(Grouping::for_blur(1e9, 1e9).lens_cells, MAX_CELLS);
+    }
+
+    #[test]
+    fn each_block_is_grouped_by_the_blur_of_its_own_samples() {
+        let coc = CocCoefficients {
+            c0: -40.0,
+            c1: 10.0,
+        };
+        // In focus at depth 4; at depth 1 the circle of confusion is 30 px.
+        let at = |x: f32, w: f32| Prepared {
+            hx: x * w,
+            hy: 5.0 * w,
+            hw: w,
+            motion: [0.0; 3],
+            rgb: [0.0; 3],
+        };
+        let samples = [at(3.0, 4.0), at(20.0, 1.0), at(-50.0, 1.0), at(40.0, 4.0)];
+        let window = PixelWindow::full(48, 16);
+        let groupings = block_groupings(&samples, &coc, window);
+        assert_eq!(groupings.len(), 3);
+        // The sample left of the window counts for the first block.
+        assert_eq!(groupings[0].lens_cells, 5);
+        assert_eq!(groupings[1].lens_cells, MAX_CELLS);
+        assert_eq!(groupings[2], Grouping::default());
+    }
 
     #[test]
     fn locations_are_the_shared_sobol_pattern() {

@@ -108,6 +108,8 @@ pub struct Reconstructor {
     sharp: SharpIndex,
     params: Params,
     window: PixelWindow,
+    /// How each block of the window groups its locations, from its blur.
+    groupings: Vec<Grouping>,
     dropped: u64,
     nominal_spp: u32,
     build_seconds: f64,
@@ -143,6 +145,7 @@ impl Reconstructor {
             .filter_map(|s| Prepared::new(s, &coc))
             .collect();
         let dropped = (buffer.len() - prepared.len()) as u64;
+        let groupings = dense::block_groupings(&prepared, &coc, window);
         let sharp = SharpIndex::new(&prepared, &coc, buffer.width, buffer.height);
         let hierarchy = Hierarchy::build(prepared, &coc);
         let nominal_spp = dispersion::nominal_spp(buffer);
@@ -156,6 +159,7 @@ impl Reconstructor {
                 size: (buffer.width as f32, buffer.height as f32),
             },
             window,
+            groupings,
             dropped,
             nominal_spp,
             build_seconds: start.elapsed().as_secs_f64(),
@@ -201,7 +205,6 @@ impl Reconstructor {
             at: options.at,
             seed: options.seed,
         };
-        let grouping = Grouping::default();
         let w = self.window;
         let end = (w.x + w.width, w.y + w.height);
         let blocks_x = w.width.div_ceil(BLOCK);
@@ -220,7 +223,7 @@ impl Reconstructor {
                 dense::reconstruct_block(
                     &self.context(),
                     &pattern,
-                    &grouping,
+                    &self.groupings[b as usize],
                     end,
                     origin,
                     scratch,
