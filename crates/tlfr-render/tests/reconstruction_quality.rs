@@ -42,20 +42,11 @@ fn measure(scene: &Scene, reference: &Image, spp: u32) -> Measured {
     }
 }
 
-/// Which 32x32 tiles the tile check covers.
-#[derive(Clone, Copy, PartialEq)]
-enum Tiles {
-    All,
-    /// Tiles off the image border: there, strongly blurred foreground lacks the samples
-    /// from beyond the frame that its blur would bring in (see docs/QUALITY.md).
-    Interior,
-}
-
 /// Checks, for one scene: reconstruction beats box filtering of the same samples at 1, 4 and
-/// 16 spp; its error falls at least 2x from 4 to 16 spp; at 16 spp no 32x32 tile of `tiles`
-/// is more than 1.1x worse than box filtering (tiles with negligible error aside). Returns
-/// the 1-spp PSNR.
-fn check_scene(name: &str, tiles: Tiles) -> f64 {
+/// 16 spp; its error falls at least 2x from 4 to 16 spp; at 16 spp no 32x32 tile (border
+/// tiles included) is more than 1.1x worse than box filtering (tiles with negligible error
+/// aside). Returns the 1-spp PSNR.
+fn check_scene(name: &str) -> f64 {
     let scene = load_scene(name).unwrap();
     let reference = render_image(&scene, &options(REFERENCE_SPP, 1000), &|_| {}).unwrap();
     let runs: Vec<(u32, Measured)> = [1, 4, 16]
@@ -80,15 +71,7 @@ fn check_scene(name: &str, tiles: Tiles) -> f64 {
     let at16 = &runs[2].1;
     let tlfr_tiles = tile_mse(&at16.tlfr, &reference, 32).unwrap();
     let box_tiles = tile_mse(&at16.box_image, &reference, 32).unwrap();
-    let checked = |t: &&tlfr_core::metrics::TileError| {
-        tiles == Tiles::All
-            || (t.x0 > 0 && t.y0 > 0 && t.x0 + t.width < WIDTH && t.y0 + t.height < HEIGHT)
-    };
-    for (t, b) in tlfr_tiles
-        .iter()
-        .filter(checked)
-        .zip(box_tiles.iter().filter(checked))
-    {
+    for (t, b) in tlfr_tiles.iter().zip(&box_tiles) {
         // Tiles whose error is below the reference's own noise are not comparable.
         let floor = 1e-6;
         assert!(
@@ -105,16 +88,16 @@ fn check_scene(name: &str, tiles: Tiles) -> f64 {
 
 #[test]
 fn butterflies() {
-    let one_spp_db = check_scene("butterflies", Tiles::All);
+    let one_spp_db = check_scene("butterflies");
     assert!(one_spp_db >= 30.0, "1 spp: {one_spp_db:.2} dB");
 }
 
 #[test]
 fn chairs() {
-    check_scene("chairs", Tiles::All);
+    check_scene("chairs");
 }
 
 #[test]
 fn foliage() {
-    check_scene("foliage", Tiles::Interior);
+    check_scene("foliage");
 }

@@ -146,7 +146,7 @@ impl Reconstructor {
             .collect();
         let dropped = (buffer.len() - prepared.len()) as u64;
         let groupings = dense::block_groupings(&prepared, &coc, window);
-        let sharp = SharpIndex::new(&prepared, &coc, buffer.width, buffer.height);
+        let sharp = SharpIndex::new(&buffer.samples, &coc, buffer.width, buffer.height);
         let hierarchy = Hierarchy::build(prepared, &coc);
         let nominal_spp = dispersion::nominal_spp(buffer);
         Ok(Reconstructor {

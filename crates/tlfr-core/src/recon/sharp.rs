@@ -11,10 +11,16 @@
 use super::gather::Hit;
 use super::preprocess::{LinearTrajectory, Prepared};
 use crate::camera::CocCoefficients;
+use crate::sample::Sample;
 
 /// A trajectory is sharp when it moves less than this many pixels over all lens positions
 /// and times.
 pub const SHARP_REACH: f32 = 0.3;
+
+/// Fewest samples of the surface a pixel must hold for the footprint mean: one sample is box
+/// filtering at 1 spp, noisier than the tent over the neighbours' samples (foliage at 1 spp,
+/// 320x180: 1.16e-3 with two, 1.54e-3 with one).
+const MIN_FOOTPRINT_SAMPLES: u32 = 2;
 
 /// Depth tolerance, relative, of the depth window selecting a surface's samples.
 const DEPTH_TOLERANCE: f32 = 0.02;
@@ -42,23 +48,26 @@ pub struct SharpIndex {
 }
 
 impl SharpIndex {
-    /// Indexes the sharp samples among `samples` by the pixel they land in.
-    pub fn new(samples: &[Prepared], coc: &CocCoefficients, width: u32, height: u32) -> SharpIndex {
+    /// Indexes the sharp samples among `samples` by the pixel they were taken in (where box
+    /// filtering counts them, so that a pixel's footprint mean is box filtering's estimate
+    /// of that surface, stratification included).
+    pub fn new(samples: &[Sample], coc: &CocCoefficients, width: u32, height: u32) -> SharpIndex {
         let pixels = width as usize * height as usize;
-        let pixel_of = |p: &Prepared| -> Option<usize> {
+        let sharp_in_pixel = |s: &Sample| -> Option<(usize, Prepared)> {
+            let p = Prepared::new(s, coc)?;
             if p.motion[2] != 0.0 {
                 return None;
             }
-            let lin = LinearTrajectory::new(p, coc)?;
+            let lin = LinearTrajectory::new(&p, coc)?;
             let reach = lin.k.abs() + 0.5 * (lin.mx.abs() + lin.my.abs());
-            let inside = lin.x0 >= 0.0 && lin.y0 >= 0.0;
-            let (px, py) = (lin.x0 as u32, lin.y0 as u32);
+            let inside = s.x >= 0.0 && s.y >= 0.0;
+            let (px, py) = (s.x as u32, s.y as u32);
             (reach <= SHARP_REACH && inside && px < width && py < height)
-                .then(|| py as usize * width as usize + px as usize)
+                .then(|| (py as usize * width as usize + px as usize, p))
         };
         let mut offsets = vec![0u32; pixels + 1];
-        for p in samples {
-            if let Some(i) = pixel_of(p) {
+        for s in samples {
+            if let Some((i, _)) = sharp_in_pixel(s) {
                 offsets[i + 1] += 1;
             }
         }
@@ -73,8 +82,8 @@ impl SharpIndex {
             };
             offsets[pixels] as usize
         ];
-        for p in samples {
-            if let Some(i) = pixel_of(p) {
+        for s in samples {
+            if let Some((i, p)) = sharp_in_pixel(s) {
                 entries[cursor[i] as usize] = Entry {
                     w: p.hw,
                     rgb: p.rgb,
@@ -97,7 +106,7 @@ impl SharpIndex {
 
     /// The footprint-filtered colour of a sharp surface at pixel `(x, y)`: the mean of the
     /// pixel's sharp samples within the surface's depth range, or `None` when the surface is
-    /// not sharp or the pixel has no such sample.
+    /// not sharp or the pixel has fewer than two such samples.
     pub fn footprint(&self, surface: &[Hit], x: f32, y: f32) -> Option<[f32; 3]> {
         if !surface.iter().all(is_sharp) || x < 0.0 || y < 0.0 {
             return None;
@@ -121,7 +130,7 @@ impl SharpIndex {
             }
             count += 1;
         }
-        (count > 0).then(|| sum.map(|s| s / count as f32))
+        (count >= MIN_FOOTPRINT_SAMPLES).then(|| sum.map(|s| s / count as f32))
     }
 }
 
@@ -147,30 +156,38 @@ mod tests {
     fn sharp_surfaces_take_the_mean_of_their_pixel_samples() {
         // In focus at depth 4.
         let coc = CocCoefficients { c0: -8.0, c1: 2.0 };
-        let prepared = |x: f32, y: f32, w: f32, value: f32| {
-            let s = Sample {
-                x,
-                y,
-                w,
-                t: 0.5,
-                radiance: [value; 3],
-                ..Default::default()
-            };
-            Prepared::new(&s, &coc).unwrap()
+        let prepared = |x: f32, y: f32, w: f32, value: f32| Sample {
+            x,
+            y,
+            w,
+            t: 0.5,
+            radiance: [value; 3],
+            ..Default::default()
         };
         let samples = [
             prepared(1.2, 0.5, 4.0, 1.0),
             prepared(1.7, 0.9, 4.0, 0.5),
-            // Another pixel.
+            // Other pixels: two samples, and one alone.
             prepared(2.5, 0.5, 4.0, 7.0),
+            prepared(2.2, 0.7, 4.0, 5.0),
+            prepared(3.5, 0.5, 4.0, 2.0),
             // Same pixel, a different (nearer, sharp-enough) surface.
             prepared(1.5, 0.5, 3.9, 9.0),
             // Same pixel, defocused: never indexed.
             prepared(1.5, 0.2, 8.0, 5.0),
+            // Taken in this pixel through the lens edge; its lens-centre position is in the
+            // next pixel, but it counts where it was taken, as for box filtering.
+            Sample {
+                u: -1.0,
+                ..prepared(1.995, 0.5, 4.02, 0.75)
+            },
         ];
         let index = SharpIndex::new(&samples, &coc, 4, 2);
         let value = index.footprint(&[hit(4.0, 0.0)], 1.9, 0.1).unwrap();
         assert_eq!(value, [0.75; 3]);
+        assert_eq!(index.footprint(&[hit(4.0, 0.0)], 2.5, 0.5), Some([6.0; 3]));
+        // One sample is too few: the tent over the neighbours' samples does better.
+        assert_eq!(index.footprint(&[hit(4.0, 0.0)], 3.5, 0.5), None);
         // A blurred surface is not filtered by footprint.
         assert_eq!(index.footprint(&[hit(8.0, 1.0)], 1.9, 0.1), None);
         // No sample of the surface in that pixel.
