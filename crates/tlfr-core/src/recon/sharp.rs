@@ -17,11 +17,6 @@ use crate::sample::Sample;
 /// and times.
 pub const SHARP_REACH: f32 = 0.3;
 
-/// Fewest samples of the surface a pixel must hold for the footprint mean: one sample is box
-/// filtering at 1 spp, noisier than the tent over the neighbours' samples (foliage at 1 spp,
-/// 320x180: 1.16e-3 with two, 1.54e-3 with one).
-const MIN_FOOTPRINT_SAMPLES: u32 = 2;
-
 /// Depth tolerance, relative, of the depth window selecting a surface's samples.
 const DEPTH_TOLERANCE: f32 = 0.02;
 
@@ -106,7 +101,7 @@ impl SharpIndex {
 
     /// The footprint-filtered colour of a sharp surface at pixel `(x, y)`: the mean of the
     /// pixel's sharp samples within the surface's depth range, or `None` when the surface is
-    /// not sharp or the pixel has fewer than two such samples.
+    /// not sharp or the pixel has no such sample.
     pub fn footprint(&self, surface: &[Hit], x: f32, y: f32) -> Option<[f32; 3]> {
         if !surface.iter().all(is_sharp) || x < 0.0 || y < 0.0 {
             return None;
@@ -130,7 +125,7 @@ impl SharpIndex {
             }
             count += 1;
         }
-        (count >= MIN_FOOTPRINT_SAMPLES).then(|| sum.map(|s| s / count as f32))
+        (count > 0).then(|| sum.map(|s| s / count as f32))
     }
 }
 
@@ -167,7 +162,7 @@ mod tests {
         let samples = [
             prepared(1.2, 0.5, 4.0, 1.0),
             prepared(1.7, 0.9, 4.0, 0.5),
-            // Other pixels: two samples, and one alone.
+            // Other pixels.
             prepared(2.5, 0.5, 4.0, 7.0),
             prepared(2.2, 0.7, 4.0, 5.0),
             prepared(3.5, 0.5, 4.0, 2.0),
@@ -186,8 +181,7 @@ mod tests {
         let value = index.footprint(&[hit(4.0, 0.0)], 1.9, 0.1).unwrap();
         assert_eq!(value, [0.75; 3]);
         assert_eq!(index.footprint(&[hit(4.0, 0.0)], 2.5, 0.5), Some([6.0; 3]));
-        // One sample is too few: the tent over the neighbours' samples does better.
-        assert_eq!(index.footprint(&[hit(4.0, 0.0)], 3.5, 0.5), None);
+        assert_eq!(index.footprint(&[hit(4.0, 0.0)], 3.5, 0.5), Some([2.0; 3]));
         // A blurred surface is not filtered by footprint.
         assert_eq!(index.footprint(&[hit(8.0, 1.0)], 1.9, 0.1), None);
         // No sample of the surface in that pixel.
