@@ -203,16 +203,19 @@ impl RenderCamera {
 mod tests {
     use super::*;
 
-    fn camera() -> RenderCamera {
-        let desc = CameraDesc {
+    fn desc() -> CameraDesc {
+        CameraDesc {
             position: Vec3::new(1.0, 2.0, 3.0),
             look_at: Vec3::new(0.0, 1.0, -4.0),
             up: default_up(),
             fov_y_deg: 40.0,
             focus_distance: 5.0,
             lens_radius: 0.2,
-        };
-        RenderCamera::new(&desc, 320, 180).unwrap()
+        }
+    }
+
+    fn camera() -> RenderCamera {
+        RenderCamera::new(&desc(), 320, 180).unwrap()
     }
 
     #[test]
@@ -235,15 +238,7 @@ mod tests {
     #[test]
     fn overscan_widens_the_film_around_the_same_image() {
         let plain = camera();
-        let desc = CameraDesc {
-            position: Vec3::new(1.0, 2.0, 3.0),
-            look_at: Vec3::new(0.0, 1.0, -4.0),
-            up: default_up(),
-            fov_y_deg: 40.0,
-            focus_distance: 5.0,
-            lens_radius: 0.2,
-        };
-        let wide = RenderCamera::with_overscan(&desc, 320, 180, 12).unwrap();
+        let wide = RenderCamera::with_overscan(&desc(), 320, 180, 12).unwrap();
         assert_eq!(wide.film_size(), (344, 204));
         let a = plain.generate_ray(100.25, 40.5, 0.3, -0.8, 0.5);
         let b = wide.generate_ray(112.25, 52.5, 0.3, -0.8, 0.5);
