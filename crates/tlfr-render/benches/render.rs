@@ -9,8 +9,7 @@ fn presets(c: &mut Criterion) {
         height: 36,
         spp: 16,
         seed: 0,
-        extra_channels: false,
-        overscan: 0,
+        ..RenderOptions::default()
     };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(1)

@@ -52,8 +52,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         height,
         spp,
         seed: 1,
-        extra_channels: false,
-        overscan: 0,
+        ..RenderOptions::default()
     };
     let buffer = render_samples(&scene, &options, &|_| {})?;
     let recon = ReconstructOptions {

@@ -32,8 +32,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         height,
         spp,
         seed,
-        extra_channels: false,
-        overscan: 0,
+        ..RenderOptions::default()
     };
     let reference = cached_render(&args[0], &scene, &options(ref_spp, 1000))?;
     for run in &args[4..] {

@@ -40,8 +40,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         height: h,
         spp,
         seed,
-        extra_channels: false,
-        overscan: 0,
+        ..RenderOptions::default()
     };
     let recon = |buffer: &SampleBuffer| -> Result<Image, tlfr_core::Error> {
         let o = ReconstructOptions {

@@ -33,8 +33,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         height,
         spp,
         seed,
-        extra_channels: false,
-        overscan: 0,
+        ..RenderOptions::default()
     };
     let save = |img: &Image, name: &str| -> Result<(), Box<dyn std::error::Error>> {
         image::write(

@@ -26,8 +26,7 @@ fn error_falls_as_one_over_spp_on_every_preset() {
             height: 9,
             spp,
             seed,
-            extra_channels: false,
-            overscan: 0,
+            ..RenderOptions::default()
         };
         let reference = render_image(&scene, &options(4096, 99), &|_| {}).unwrap();
         let errors: Vec<(u32, f64)> = [16, 64, 256, 1024]

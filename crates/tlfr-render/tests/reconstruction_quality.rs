@@ -18,8 +18,7 @@ fn options(spp: u32, seed: u32) -> RenderOptions {
         height: HEIGHT,
         spp,
         seed,
-        extra_channels: false,
-        overscan: 0,
+        ..RenderOptions::default()
     }
 }
 

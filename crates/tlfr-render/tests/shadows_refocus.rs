@@ -21,8 +21,7 @@ fn options(width: u32, height: u32, spp: u32, seed: u32) -> RenderOptions {
         height,
         spp,
         seed,
-        extra_channels: false,
-        overscan: 0,
+        ..RenderOptions::default()
     }
 }
 

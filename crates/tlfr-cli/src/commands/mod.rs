@@ -85,8 +85,7 @@ pub fn render_input(
         height,
         spp,
         seed: 1,
-        extra_channels: false,
-        overscan: 0,
+        ..RenderOptions::default()
     };
     let step = spinner(&format!("rendering {scene_name} at {spp} spp"), quiet);
     let start = Instant::now();
