@@ -149,13 +149,14 @@ impl Reconstructor {
         let sharp = SharpIndex::new(&buffer.samples, &coc, buffer.width, buffer.height);
         let hierarchy = Hierarchy::build(prepared, &coc);
         let nominal_spp = dispersion::nominal_spp(buffer);
+        let radius = dispersion::dispersion(nominal_spp);
         Ok(Reconstructor {
             hierarchy,
             sharp,
             params: Params {
-                radius: dispersion::dispersion(nominal_spp),
+                radius,
                 coc: (coc.c0 as f32, coc.c1 as f32),
-                neighbourhood: Neighbourhood::default(),
+                neighbourhood: Neighbourhood::for_radius(radius),
                 size: (buffer.width as f32, buffer.height as f32),
             },
             window,

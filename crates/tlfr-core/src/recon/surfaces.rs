@@ -20,14 +20,33 @@ pub struct Neighbourhood {
     pub tolerance: f32,
 }
 
-impl Default for Neighbourhood {
-    fn default() -> Self {
+/// The crossing tolerance of the original method, in pixels.
+const PUBLISHED_TOLERANCE: f32 = 0.1;
+
+/// The gather radius (4 spp) at which the original method's tolerance applies.
+const PUBLISHED_RADIUS: f32 = 1.1;
+
+impl Neighbourhood {
+    /// The neighbourhood of gathers at `radius` pixels: the original lens box and time
+    /// interval, and a crossing tolerance of 0.1 px at the 1.1 px of 4 spp that shrinks in
+    /// proportion to smaller radii. The gathered samples of two layers lie closer together
+    /// as the input rate grows; a fixed tolerance would keep merging layers whose defocus
+    /// slopes differ by less than about 1 px per unit of lens offset, at any input rate: a
+    /// bias that never falls.
+    pub fn for_radius(radius: f32) -> Neighbourhood {
         let spacing = 1.0 / 128f32.sqrt();
         Neighbourhood {
             lens: spacing,
             time: 0.5 * spacing,
-            tolerance: 0.1,
+            tolerance: PUBLISHED_TOLERANCE * (radius / PUBLISHED_RADIUS).min(1.0),
         }
+    }
+}
+
+impl Default for Neighbourhood {
+    /// The original method's neighbourhood (its 4-spp radius).
+    fn default() -> Self {
+        Neighbourhood::for_radius(PUBLISHED_RADIUS)
     }
 }
 
@@ -242,5 +261,16 @@ mod tests {
             &hit(1, 0.1, 1.0, 30.0),
             &n
         ));
+    }
+
+    #[test]
+    fn close_layers_separate_at_the_small_radii_of_dense_inputs() {
+        // Two layers 0.2 px apart whose slopes differ by 3 px over the lens: the original
+        // tolerance merges them, as it would at any input rate; at 64 spp's radius they part.
+        let (back, front) = (hit(0, 0.0, 4.0, 1.0), hit(1, 0.2, 3.0, 4.0));
+        assert!(!crosses(&back, &front, &Neighbourhood::default()));
+        assert!(crosses(&back, &front, &Neighbourhood::for_radius(0.27)));
+        assert_eq!(Neighbourhood::for_radius(2.0), Neighbourhood::default());
+        assert!(Neighbourhood::for_radius(0.55).tolerance < 0.051);
     }
 }
