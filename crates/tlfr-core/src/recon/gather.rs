@@ -90,6 +90,56 @@ pub fn gather_point(
     });
 }
 
+/// Calls `found(i)`, in increasing order, for every `i` with `values[i] <= bound`.
+///
+/// Few candidates of a scan are hits, so the values are compared four at a time and a group
+/// without a hit costs one well-predicted branch instead of four.
+#[inline]
+fn for_each_at_most(values: &[f32], bound: f32, mut found: impl FnMut(usize)) {
+    let groups = values.chunks_exact(4);
+    let tail = groups.remainder();
+    for (g, group) in groups.enumerate() {
+        let mut mask = at_most_mask(group, bound);
+        while mask != 0 {
+            found(4 * g + mask.trailing_zeros() as usize);
+            mask &= mask - 1;
+        }
+    }
+    let start = values.len() - tail.len();
+    for (i, &value) in tail.iter().enumerate() {
+        if value <= bound {
+            found(start + i);
+        }
+    }
+}
+
+/// Bit `j` set where `group[j] <= bound`, for a group of four values.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn at_most_mask(group: &[f32], bound: f32) -> u32 {
+    use std::arch::x86_64::{_mm_cmple_ps, _mm_loadu_ps, _mm_movemask_ps, _mm_set1_ps};
+    assert!(group.len() >= 4);
+    // SAFETY: SSE is part of every x86_64 target, and the load reads the four values the
+    // assertion guarantees.
+    unsafe {
+        let values = _mm_loadu_ps(group.as_ptr());
+        _mm_movemask_ps(_mm_cmple_ps(values, _mm_set1_ps(bound))) as u32
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+use portable_at_most_mask as at_most_mask;
+
+/// [`at_most_mask`] without vector instructions.
+#[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+#[inline(always)]
+fn portable_at_most_mask(group: &[f32], bound: f32) -> u32 {
+    group[..4]
+        .iter()
+        .enumerate()
+        .fold(0, |mask, (j, &v)| mask | (((v <= bound) as u32) << j))
+}
+
 /// A candidate list in structure-of-arrays form: samples at constant depth, whose
 /// trajectories are linear (`x = x0 + k u + mx (t - 0.5)`), apart from the others.
 #[derive(Default)]
@@ -205,11 +255,7 @@ impl Candidates {
             let dy = y0[i] + k[i] * q.v + my[i] * s - q.y;
             *d2 = dx * dx + dy * dy;
         }
-        for (i, &d2) in self.d2[..n].iter().enumerate() {
-            if d2 <= coarse {
-                keep(l.index[i], hits);
-            }
-        }
+        for_each_at_most(&self.d2[..n], coarse, |i| keep(l.index[i], hits));
 
         let c = &self.curved;
         let n = c.index.len();
@@ -225,10 +271,31 @@ impl Candidates {
             let d = dx * dx + dy * dy;
             *d2 = if w > MIN_DEPTH { d } else { f32::INFINITY };
         }
-        for (i, &d2) in self.d2[..n].iter().enumerate() {
-            if d2 <= coarse {
-                keep(c.index[i], hits);
-            }
+        for_each_at_most(&self.d2[..n], coarse, |i| keep(c.index[i], hits));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grouped_comparison_finds_exactly_the_values_at_most_the_bound() {
+        let values: Vec<f32> = (0..23u32)
+            .map(|i| match i % 7 {
+                0 => f32::NAN,
+                1 => 0.25,
+                _ => crate::sampling::hash_u32(i) as f32 / u32::MAX as f32,
+            })
+            .collect();
+        for n in 0..values.len() {
+            let mut found = Vec::new();
+            for_each_at_most(&values[..n], 0.25, |i| found.push(i));
+            let expected: Vec<usize> = (0..n).filter(|&i| values[i] <= 0.25).collect();
+            assert_eq!(found, expected, "first {n} values");
+        }
+        for group in values.windows(4) {
+            assert_eq!(at_most_mask(group, 0.5), portable_at_most_mask(group, 0.5));
         }
     }
 }
