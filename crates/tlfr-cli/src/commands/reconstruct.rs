@@ -23,7 +23,9 @@ pub struct Args {
     /// the temporal light field.
     #[arg(long, value_enum, default_value_t = Method::Tlfr)]
     pub method: Method,
-    /// Reconstructed locations per pixel (method `tlfr`).
+    /// Reconstructed locations per pixel (method `tlfr`). Their average integrates the
+    /// reconstructed light field over the pixel: inputs of 64 spp and more gain from more
+    /// (512 cut the error of 64-spp `chairs` 2.5x).
     #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u32).range(1..))]
     pub rps: u32,
     /// Worker threads (default: all cores). The image does not depend on it.
