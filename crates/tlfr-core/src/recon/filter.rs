@@ -3,18 +3,17 @@
 //! The method's filter is a tent of the gather radius over the covering surface's samples.
 
 use super::gather::Hit;
-use super::preprocess::Prepared;
 
-/// The tent-weighted average colour of `surface` around the query, with weights
-/// `1 - d / radius`; the nearest sample's colour when no sample has any weight.
-pub fn tent(surface: &[Hit], samples: &[Prepared], radius: f32) -> [f32; 3] {
+/// The tent-weighted average of `colour(index)` over `surface` around the query, with
+/// weights `1 - d / radius`; the nearest sample's colour when no sample has any weight.
+pub fn tent(surface: &[Hit], colour: impl Fn(u32) -> [f32; 3], radius: f32) -> [f32; 3] {
     let inv = 1.0 / radius;
     let mut sum = [0.0f32; 3];
     let mut total = 0.0f32;
     for h in surface {
         let weight = 1.0 - h.d2.sqrt() * inv;
         if weight > 0.0 {
-            let rgb = samples[h.index as usize].rgb;
+            let rgb = colour(h.index);
             for c in 0..3 {
                 sum[c] += weight * rgb[c];
             }
@@ -24,16 +23,16 @@ pub fn tent(surface: &[Hit], samples: &[Prepared], radius: f32) -> [f32; 3] {
     if total > 0.0 {
         sum.map(|s| s / total)
     } else {
-        nearest(surface, samples)
+        nearest(surface, colour)
     }
 }
 
 /// The colour of the sample of `surface` nearest the query (black for an empty surface).
-pub fn nearest(surface: &[Hit], samples: &[Prepared]) -> [f32; 3] {
+pub fn nearest(surface: &[Hit], colour: impl Fn(u32) -> [f32; 3]) -> [f32; 3] {
     surface
         .iter()
         .min_by(|a, b| a.d2.total_cmp(&b.d2).then(a.index.cmp(&b.index)))
-        .map_or([0.0; 3], |h| samples[h.index as usize].rgb)
+        .map_or([0.0; 3], |h| colour(h.index))
 }
 
 #[cfg(test)]
@@ -53,26 +52,21 @@ mod tests {
         }
     }
 
-    fn coloured(value: f32) -> Prepared {
-        Prepared {
-            rgb: [value; 3],
-            ..Default::default()
-        }
+    fn colours(values: &[f32]) -> impl Fn(u32) -> [f32; 3] + '_ {
+        |i| [values[i as usize]; 3]
     }
 
     #[test]
     fn tent_weights_by_distance() {
-        let samples = [coloured(1.0), coloured(0.0)];
         // Weights 0.75 and 0.25.
-        let value = tent(&[hit(0, 0.25), hit(1, 0.75)], &samples, 1.0);
+        let value = tent(&[hit(0, 0.25), hit(1, 0.75)], colours(&[1.0, 0.0]), 1.0);
         assert!((value[0] - 0.75).abs() < 1e-6);
     }
 
     #[test]
     fn no_weight_falls_back_to_nearest() {
-        let samples = [coloured(1.0), coloured(0.5)];
-        let value = tent(&[hit(0, 1.5), hit(1, -1.2)], &samples, 1.0);
+        let value = tent(&[hit(0, 1.5), hit(1, -1.2)], colours(&[1.0, 0.5]), 1.0);
         assert_eq!(value, [0.5; 3]);
-        assert_eq!(nearest(&[], &samples), [0.0; 3]);
+        assert_eq!(nearest(&[], colours(&[])), [0.0; 3]);
     }
 }

@@ -214,6 +214,30 @@ impl Hierarchy {
         }
     }
 
+    /// Builds the hierarchy as [`Hierarchy::build`] does, and the index in `samples` of each
+    /// of its samples, so that other per-sample quantities can be put in its order.
+    pub fn build_with_order(
+        mut samples: Vec<Prepared>,
+        coc: &CocCoefficients,
+    ) -> (Hierarchy, Vec<u32>) {
+        // The build reads only the geometry: each sample's index rides through it in the
+        // bits of its red channel and the colours are put back afterwards.
+        let red: Vec<f32> = samples.iter().map(|s| s.rgb[0]).collect();
+        for (i, s) in samples.iter_mut().enumerate() {
+            s.rgb[0] = f32::from_bits(i as u32);
+        }
+        let mut hierarchy = Hierarchy::build(samples, coc);
+        let order: Vec<u32> = hierarchy
+            .samples
+            .iter()
+            .map(|s| s.rgb[0].to_bits())
+            .collect();
+        for (s, &i) in hierarchy.samples.iter_mut().zip(&order) {
+            s.rgb[0] = red[i as usize];
+        }
+        (hierarchy, order)
+    }
+
     /// All samples, indexed as the candidates that queries report.
     pub fn samples(&self) -> &[Prepared] {
         &self.samples
@@ -360,6 +384,26 @@ mod tests {
                 Prepared::new(&s, coc)
             })
             .collect()
+    }
+
+    #[test]
+    fn the_order_names_where_each_sample_came_from() {
+        let coc = CocCoefficients { c0: -20.0, c1: 5.0 };
+        let mut input = samples_of_kinds(3000, 5, &coc);
+        for (i, p) in input.iter_mut().enumerate() {
+            p.rgb = [i as f32 * 0.5, 1.0, f32::NAN];
+        }
+        let plain = Hierarchy::build(input.clone(), &coc);
+        let (hierarchy, order) = Hierarchy::build_with_order(input.clone(), &coc);
+        assert_eq!(order.len(), input.len());
+        for (k, (p, &i)) in hierarchy.samples().iter().zip(&order).enumerate() {
+            let original = &input[i as usize];
+            assert_eq!(
+                (p.hx, p.hy, p.hw, p.rgb[0]),
+                (original.hx, original.hy, original.hw, original.rgb[0])
+            );
+            assert_eq!(p.hx, plain.samples()[k].hx);
+        }
     }
 
     #[test]

@@ -96,8 +96,48 @@ pub fn reconstruct_location(ctx: &Context, q: &Location, scratch: &mut Scratch) 
 /// Reconstructs location `q` given the samples already gathered at the base radius in
 /// `scratch.hits` (in any order).
 pub fn resolve(ctx: &Context, q: &Location, scratch: &mut Scratch) -> [f32; 3] {
+    let samples = ctx.hierarchy.samples();
+    match cover(ctx, q, scratch) {
+        Some(covering) => covering.filter(ctx.sharp, q, &scratch.hits, |i| samples[i as usize].rgb),
+        None => [0.0; 3],
+    }
+}
+
+/// The surface that a location's value comes from: `hits[start..end]` of the scratch that
+/// found it, filtered at `radius`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Covering {
+    /// First of the surface's hits.
+    pub start: usize,
+    /// One past the last of the surface's hits.
+    pub end: usize,
+    /// Gather radius at which it was found.
+    pub radius: f32,
+}
+
+impl Covering {
+    /// The surface's value of the per-sample quantity `colour` (indexed as the hierarchy's
+    /// samples) at `q`: the footprint mean of a sharp surface (from `sharp`, which indexes the
+    /// same quantity), else the tent filter.
+    pub fn filter(
+        &self,
+        sharp: &SharpIndex,
+        q: &Location,
+        hits: &[Hit],
+        colour: impl Fn(u32) -> [f32; 3],
+    ) -> [f32; 3] {
+        let surface = &hits[self.start..self.end];
+        sharp
+            .footprint(surface, q.x, q.y)
+            .unwrap_or_else(|| filter::tent(surface, colour, self.radius))
+    }
+}
+
+/// Finds the surface covering location `q` given the samples already gathered at the base
+/// radius in `scratch.hits` (in any order): apparent surfaces, coverage, regathers at doubled
+/// radii. `None` when no sample lies within the largest radius.
+pub fn cover(ctx: &Context, q: &Location, scratch: &mut Scratch) -> Option<Covering> {
     let (hierarchy, params) = (ctx.hierarchy, ctx.params);
-    let samples = hierarchy.samples();
     scratch.counters.queries += 1;
     scratch.counters.hits += scratch.hits.len() as u64;
     let mut radius = params.radius;
@@ -132,21 +172,22 @@ pub fn resolve(ctx: &Context, q: &Location, scratch: &mut Scratch) -> [f32; 3] {
             let covered = fills_quadrants(surface, outside)
                 || covering_triangle(surface, 2.0 * radius, params.radius, nearest).is_some();
             if covered {
-                return ctx
-                    .sharp
-                    .footprint(surface, q.x, q.y)
-                    .unwrap_or_else(|| filter::tent(surface, samples, radius));
+                return Some(Covering {
+                    start: start as usize,
+                    end,
+                    radius,
+                });
             }
         }
         if round == MAX_DOUBLINGS {
             counters.uncovered += 1;
-            let last = &hits[*starts.last().unwrap_or(&0) as usize..];
-            return ctx
-                .sharp
-                .footprint(last, q.x, q.y)
-                .unwrap_or_else(|| filter::tent(last, samples, radius));
+            return Some(Covering {
+                start: *starts.last().unwrap_or(&0) as usize,
+                end: hits.len(),
+                radius,
+            });
         }
     }
     scratch.counters.empty += 1;
-    [0.0; 3]
+    None
 }

@@ -26,9 +26,10 @@ use crate::error::{Error, Result};
 use crate::image::Image;
 use crate::sample::SampleBuffer;
 use dense::{DenseScratch, Grouping, Pattern, BLOCK};
+use gather::gather_point;
 use gather::Location;
 use hierarchy::Hierarchy;
-use location::{Context, Counters, Params, Scratch};
+use location::{Context, Counters, Covering, Params, Scratch};
 use preprocess::Prepared;
 use rayon::prelude::*;
 use sharp::SharpIndex;
@@ -102,6 +103,13 @@ impl ReconstructStats {
     }
 }
 
+/// A per-sample quantity other than the radiance, in a [`Reconstructor`]'s sample order, with
+/// its own index of sharp samples: several quantities filtered over one gather.
+pub struct Payload {
+    values: Vec<[f32; 3]>,
+    sharp: SharpIndex,
+}
+
 /// A sample buffer prepared for reconstruction: pre-processed samples in their hierarchy.
 pub struct Reconstructor {
     hierarchy: Hierarchy,
@@ -119,6 +127,17 @@ impl Reconstructor {
     /// Pre-processes `buffer`'s samples and builds their hierarchy (in parallel on the current
     /// rayon pool).
     pub fn new(buffer: &SampleBuffer) -> Result<Reconstructor> {
+        Ok(Reconstructor::build(buffer, false)?.0)
+    }
+
+    /// As [`Reconstructor::new`], and the index in `buffer.samples` of each of the
+    /// hierarchy's samples, for [`Reconstructor::payload`].
+    pub fn new_with_order(buffer: &SampleBuffer) -> Result<(Reconstructor, Vec<u32>)> {
+        let (reconstructor, order) = Reconstructor::build(buffer, true)?;
+        Ok((reconstructor, order.unwrap_or_default()))
+    }
+
+    fn build(buffer: &SampleBuffer, with_order: bool) -> Result<(Reconstructor, Option<Vec<u32>>)> {
         let coc = buffer.camera.coc;
         if !(coc.c0.is_finite() && coc.c1.is_finite()) {
             return Err(Error::Invalid(format!(
@@ -139,18 +158,36 @@ impl Reconstructor {
         }
         let window = buffer.camera.output_window(buffer.width, buffer.height)?;
         let start = Instant::now();
-        let prepared: Vec<Prepared> = buffer
-            .samples
-            .par_iter()
-            .filter_map(|s| Prepared::new(s, &coc))
-            .collect();
+        let (prepared, kept): (Vec<Prepared>, Option<Vec<u32>>) = if with_order {
+            let (kept, prepared) = buffer
+                .samples
+                .par_iter()
+                .enumerate()
+                .filter_map(|(i, s)| Some((i as u32, Prepared::new(s, &coc)?)))
+                .unzip();
+            (prepared, Some(kept))
+        } else {
+            let prepared = buffer
+                .samples
+                .par_iter()
+                .filter_map(|s| Prepared::new(s, &coc))
+                .collect();
+            (prepared, None)
+        };
         let dropped = (buffer.len() - prepared.len()) as u64;
         let groupings = dense::block_groupings(&prepared, &coc, window);
         let sharp = SharpIndex::new(&buffer.samples, &coc, buffer.width, buffer.height);
-        let hierarchy = Hierarchy::build(prepared, &coc);
+        let (hierarchy, order) = match kept {
+            Some(kept) => {
+                let (hierarchy, order) = Hierarchy::build_with_order(prepared, &coc);
+                let order = order.iter().map(|&i| kept[i as usize]).collect();
+                (hierarchy, Some(order))
+            }
+            None => (Hierarchy::build(prepared, &coc), None),
+        };
         let nominal_spp = dispersion::nominal_spp(buffer);
         let radius = dispersion::dispersion(nominal_spp);
-        Ok(Reconstructor {
+        let reconstructor = Reconstructor {
             hierarchy,
             sharp,
             params: Params {
@@ -164,7 +201,8 @@ impl Reconstructor {
             dropped,
             nominal_spp,
             build_seconds: start.elapsed().as_secs_f64(),
-        })
+        };
+        Ok((reconstructor, order))
     }
 
     /// The base gather radius in pixels.
@@ -181,6 +219,62 @@ impl Reconstructor {
     /// surfaces, coverage, filter. `scratch` is reusable working memory (one per thread).
     pub fn reconstruct_location(&self, location: &Location, scratch: &mut Scratch) -> [f32; 3] {
         location::reconstruct_location(&self.context(), location, scratch)
+    }
+
+    /// The surface covering location `q` (gathering at the base radius first), whose samples
+    /// stay in `scratch` for [`Reconstructor::filter`] and [`Reconstructor::filter_payload`];
+    /// `None` when no sample lies within the largest radius.
+    pub fn cover_location(&self, q: &Location, scratch: &mut Scratch) -> Option<Covering> {
+        let params = &self.params;
+        gather_point(
+            &self.hierarchy,
+            params.coc,
+            q,
+            params.radius,
+            &mut scratch.hits,
+        );
+        location::cover(&self.context(), q, scratch)
+    }
+
+    /// The buffer's radiance over the surface `covering` of location `q`, as
+    /// [`Reconstructor::reconstruct_location`] gives it.
+    pub fn filter(&self, covering: &Covering, q: &Location, scratch: &Scratch) -> [f32; 3] {
+        let samples = self.hierarchy.samples();
+        covering.filter(&self.sharp, q, &scratch.hits, |i| samples[i as usize].rgb)
+    }
+
+    /// Another per-sample quantity of the buffer, ready to be filtered over the surfaces this
+    /// reconstructor finds: `values` holds the samples of `buffer` (the samples this
+    /// reconstructor was built from, in the same order) with the quantity as their radiance;
+    /// `order` is what [`Reconstructor::new_with_order`] returned.
+    pub fn payload(&self, order: &[u32], values: &SampleBuffer) -> Result<Payload> {
+        if let Some((index, field, problem)) = values.find_invalid_sample() {
+            return Err(Error::Invalid(format!(
+                "sample {index}: field `{field}` {problem}"
+            )));
+        }
+        let coc = &values.camera.coc;
+        Ok(Payload {
+            values: order
+                .iter()
+                .map(|&i| values.samples[i as usize].radiance)
+                .collect(),
+            sharp: SharpIndex::new(&values.samples, coc, values.width, values.height),
+        })
+    }
+
+    /// The quantity `payload` over the surface `covering` of location `q`: what a
+    /// reconstructor of the buffer with that quantity as its radiance would give.
+    pub fn filter_payload(
+        &self,
+        payload: &Payload,
+        covering: &Covering,
+        q: &Location,
+        scratch: &Scratch,
+    ) -> [f32; 3] {
+        covering.filter(&payload.sharp, q, &scratch.hits, |i| {
+            payload.values[i as usize]
+        })
     }
 
     fn context(&self) -> Context<'_> {

@@ -17,7 +17,7 @@
 
 use super::gather::Location;
 use super::location::Scratch;
-use super::{ReconstructOptions, Reconstructor};
+use super::{Payload, ReconstructOptions, Reconstructor};
 use crate::camera::PixelWindow;
 use crate::error::{Error, Result};
 use crate::image::Image;
@@ -34,11 +34,13 @@ pub const DEPTH_TOLERANCE: f32 = 0.02;
 
 /// A camera sample buffer and its shadow light field, prepared for reconstruction.
 pub struct ShadowReconstructor {
+    /// The camera samples with their unoccluded direct radiance; the other quantities are
+    /// filtered over the surfaces its gathers find.
     direct: Reconstructor,
-    indirect: Reconstructor,
-    position: Reconstructor,
-    normal: Reconstructor,
-    velocity: Option<Reconstructor>,
+    indirect: Payload,
+    position: Payload,
+    normal: Payload,
+    velocity: Option<Payload>,
     light: Reconstructor,
     projection: LightProjection,
     light_size: (f32, f32),
@@ -104,24 +106,25 @@ impl ShadowReconstructor {
             .chunks_exact(3)
             .map(|d| luminance([d[0], d[1], d[2]]).max(0.0))
             .collect();
-        let weighted = |name| -> Result<Reconstructor> {
-            Reconstructor::new(&with_radiance(
-                camera,
-                channel(camera, name)?,
-                Some(&weights),
-            ))
+        let (reconstructor, order) =
+            Reconstructor::new_with_order(&with_radiance(camera, direct, None))?;
+        let payload = |name, weights: Option<&[f32]>| -> Result<Payload> {
+            reconstructor.payload(
+                &order,
+                &with_radiance(camera, channel(camera, name)?, weights),
+            )
         };
         let moving = channel(camera, VELOCITY_CHANNEL).is_ok_and(|v| v.iter().any(|&x| x != 0.0));
         Ok(ShadowReconstructor {
-            direct: Reconstructor::new(&with_radiance(camera, direct, None))?,
-            indirect: Reconstructor::new(&with_radiance(camera, channel(camera, INDIRECT)?, None))?,
-            position: weighted(POSITION_CHANNEL)?,
-            normal: weighted(NORMAL)?,
+            indirect: payload(INDIRECT, None)?,
+            position: payload(POSITION_CHANNEL, Some(&weights))?,
+            normal: payload(NORMAL, Some(&weights))?,
             velocity: if moving {
-                Some(weighted(VELOCITY_CHANNEL)?)
+                Some(payload(VELOCITY_CHANNEL, Some(&weights))?)
             } else {
                 None
             },
+            direct: reconstructor,
             light: Reconstructor::new(light)?,
             projection: shadowed.shadow.projection,
             light_size: (light.width as f32, light.height as f32),
@@ -205,23 +208,25 @@ impl ShadowReconstructor {
         light_point: (f32, f32),
         scratch: &mut ShadowScratch,
     ) -> [f32; 3] {
-        let indirect = self.indirect.reconstruct_location(q, &mut scratch.camera);
-        let direct = self.direct.reconstruct_location(q, &mut scratch.camera);
+        let camera = &mut scratch.camera;
+        let Some(covering) = self.direct.cover_location(q, camera) else {
+            return [0.0; 3];
+        };
+        let over_surface = |payload| self.direct.filter_payload(payload, &covering, q, camera);
+        let indirect = over_surface(&self.indirect);
+        let direct = self.direct.filter(&covering, q, camera);
         if direct.iter().all(|&d| d <= 0.0) {
             return indirect;
         }
         let total = luminance(direct);
-        let mut position = self
-            .position
-            .reconstruct_location(q, &mut scratch.camera)
-            .map(|c| c / total);
+        let mut position = over_surface(&self.position).map(|c| c / total);
         if let Some(velocity) = &self.velocity {
-            let v = velocity.reconstruct_location(q, &mut scratch.camera);
+            let v = over_surface(velocity);
             for c in 0..3 {
                 position[c] += (q.t - 0.5) * v[c] / total;
             }
         }
-        let normal = self.normal.reconstruct_location(q, &mut scratch.camera);
+        let normal = over_surface(&self.normal);
         let weight = self.light_weight(position, normal, light_point);
         if weight <= 0.0 {
             return indirect;
