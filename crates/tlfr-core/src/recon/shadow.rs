@@ -3,9 +3,10 @@
 //! For each location (x, y, u, v, t) the 5D machinery reconstructs, from the camera samples,
 //! the unoccluded direct radiance (integrated over the light), the rest (`indirect`), the
 //! world-space hit point at the location's time (mid-shutter position plus motion) and its
-//! normal (each a [`Reconstructor`] over the same samples, so gather, surfaces and coverage
-//! agree; geometry is weighted by the direct light, so that where the filter mixes a lit
-//! surface with the sky or a surface facing away, the point is the lit surface's). A
+//! normal (all filtered over the covering surface of one camera-side gather, see
+//! [`Reconstructor::cover_location`]; geometry is weighted by the direct light, so that where
+//! the filter mixes a lit surface with the sky or a surface facing away, the point is the lit
+//! surface's). A
 //! point (u', v') of the light is drawn per location; the hit point's light-space position
 //! and depth Z give the light-space location `(x_l + coc_l(Z) u', y_l + coc_l(Z) v', u', v', t)`,
 //! where the same machinery reconstructs the depth of the front-most surface the light sees
