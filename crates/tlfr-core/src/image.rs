@@ -101,7 +101,7 @@ impl Image {
     }
 }
 
-/// Options for [`write`].
+/// Options for [`write()`].
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct WriteOptions {
     /// Exposure in stops applied to PNG previews: the stored value is `linear * 2^exposure`
