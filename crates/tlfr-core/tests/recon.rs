@@ -292,3 +292,37 @@ fn sparse_front_surfaces_are_not_skipped_for_the_surface_behind() {
         "{wrong} of {plate} plate locations took another surface"
     );
 }
+
+#[test]
+fn payloads_filter_like_the_radiance_and_refuse_non_finite_values() {
+    let scene = mixed_scene(32, 24);
+    let buffer = scene.buffer(4, 5);
+    let (reconstructor, order) = Reconstructor::new_with_order(&buffer).unwrap();
+    let same = reconstructor.payload(&order, &buffer).unwrap();
+    let mut scratch = Scratch::default();
+    for k in 0..200u32 {
+        let d = |dim| sample(k, dim, 41);
+        let q = Location {
+            x: 32.0 * d(0),
+            y: 24.0 * d(1),
+            u: 2.0 * d(2) - 1.0,
+            v: 2.0 * d(3) - 1.0,
+            t: d(4),
+        };
+        let own = reconstructor.reconstruct_location(&q, &mut scratch);
+        let covering = reconstructor.cover_location(&q, &mut scratch).unwrap();
+        assert_eq!(reconstructor.filter(&covering, &q, &scratch), own);
+        assert_eq!(
+            reconstructor.filter_payload(&same, &covering, &q, &scratch),
+            own
+        );
+    }
+    let mut bad = buffer.clone();
+    bad.samples[7].radiance[1] = f32::NAN;
+    let err = reconstructor
+        .payload(&order, &bad)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(err.contains("sample 7: field `g` is not finite"), "{err}");
+}

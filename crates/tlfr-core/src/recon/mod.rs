@@ -151,10 +151,8 @@ impl Reconstructor {
                 buffer.width, buffer.height
             )));
         }
-        if let Some((index, field, problem)) = buffer.find_invalid_sample() {
-            return Err(Error::Invalid(format!(
-                "sample {index}: field `{field}` {problem}"
-            )));
+        if let Some(invalid) = buffer.find_invalid_sample() {
+            return Err(invalid_sample(invalid));
         }
         let window = buffer.camera.output_window(buffer.width, buffer.height)?;
         let start = Instant::now();
@@ -248,10 +246,14 @@ impl Reconstructor {
     /// reconstructor was built from, in the same order) with the quantity as their radiance;
     /// `order` is what [`Reconstructor::new_with_order`] returned.
     pub fn payload(&self, order: &[u32], values: &SampleBuffer) -> Result<Payload> {
-        if let Some((index, field, problem)) = values.find_invalid_sample() {
-            return Err(Error::Invalid(format!(
-                "sample {index}: field `{field}` {problem}"
-            )));
+        // The geometry is the one this reconstructor was built from and already checked.
+        let channels = ["r", "g", "b"];
+        let non_finite = values.samples.iter().enumerate().find_map(|(i, s)| {
+            let c = s.radiance.iter().position(|v| !v.is_finite())?;
+            Some((i, channels[c], format!("is not finite ({})", s.radiance[c])))
+        });
+        if let Some(invalid) = non_finite {
+            return Err(invalid_sample(invalid));
         }
         let coc = &values.camera.coc;
         Ok(Payload {
@@ -357,6 +359,11 @@ impl Reconstructor {
             ..Default::default()
         }
     }
+}
+
+/// The error for the invalid sample `(index, field, problem)` of a buffer.
+fn invalid_sample((index, field, problem): (usize, &str, String)) -> Error {
+    Error::Invalid(format!("sample {index}: field `{field}` {problem}"))
 }
 
 fn subtract(c: &mut Counters, before: &Counters) {
