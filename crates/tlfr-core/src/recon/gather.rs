@@ -146,8 +146,10 @@ fn portable_at_most_mask(group: &[f32], bound: f32) -> u32 {
 pub struct Candidates {
     linear: LinearCandidates,
     curved: CurvedCandidates,
-    /// Squared distances of the last scan.
+    /// Squared distances of the last scan of the curved candidates.
     d2: Vec<f32>,
+    /// Positions in their part of the list of the candidates the last scan found.
+    found: Vec<u32>,
 }
 
 #[derive(Default)]
@@ -171,44 +173,377 @@ struct CurvedCandidates {
     vw: Vec<f32>,
 }
 
+impl LinearCandidates {
+    fn clear(&mut self) {
+        self.index.clear();
+        for v in [
+            &mut self.x0,
+            &mut self.y0,
+            &mut self.k,
+            &mut self.mx,
+            &mut self.my,
+        ] {
+            v.clear();
+        }
+    }
+
+    /// Appends candidate `index` with its model `[x0, y0, k, mx, my]`.
+    #[inline]
+    fn push(&mut self, index: u32, [x0, y0, k, mx, my]: [f32; 5]) {
+        self.index.push(index);
+        self.x0.push(x0);
+        self.y0.push(y0);
+        self.k.push(k);
+        self.mx.push(mx);
+        self.my.push(my);
+    }
+
+    /// Writes to the front of `found`, in increasing order, every candidate `i` whose
+    /// reprojection to `q` lies within a squared distance `bound` of it; returns how many.
+    /// `found` holds at least one entry per candidate.
+    ///
+    /// Few candidates are found, so on x86-64 eight (with AVX) or four are reprojected and
+    /// compared at a time in vector registers, a group without one costs one well-predicted
+    /// branch, and the found ones are only noted, so that the loop keeps everything in
+    /// registers.
+    #[inline]
+    fn scan(&self, q: &Location, bound: f32, found: &mut [u32]) -> usize {
+        let n = self.index.len();
+        let (start, mut count) = scan_vectors(self, q, bound, found);
+        for i in start..n {
+            if self.squared_distance(i, q) <= bound {
+                found[count] = i as u32;
+                count += 1;
+            }
+        }
+        count
+    }
+
+    /// Squared distance from `q` to candidate `i` reprojected to its lens point and time.
+    #[inline(always)]
+    fn squared_distance(&self, i: usize, q: &Location) -> f32 {
+        let s = q.t - 0.5;
+        let dx = self.x0[i] + self.k[i] * q.u + self.mx[i] * s - q.x;
+        let dy = self.y0[i] + self.k[i] * q.v + self.my[i] * s - q.y;
+        dx * dx + dy * dy
+    }
+}
+
+impl CurvedCandidates {
+    fn clear(&mut self) {
+        self.index.clear();
+        for v in [
+            &mut self.hx,
+            &mut self.hy,
+            &mut self.hw,
+            &mut self.vx,
+            &mut self.vy,
+            &mut self.vw,
+        ] {
+            v.clear();
+        }
+    }
+
+    /// Appends candidate `index` with its homogeneous position and motion.
+    #[inline]
+    fn push(&mut self, index: u32, [hx, hy, hw, vx, vy, vw]: [f32; 6]) {
+        self.index.push(index);
+        self.hx.push(hx);
+        self.hy.push(hy);
+        self.hw.push(hw);
+        self.vx.push(vx);
+        self.vy.push(vy);
+        self.vw.push(vw);
+    }
+
+    /// [`LinearCandidates::scan`] for trajectories that change depth: writes to the front of
+    /// `found` every candidate whose reprojection to `q` lies within a squared distance
+    /// `bound` of it and in front of the camera; returns how many. `d2` is scratch; both hold
+    /// at least one entry per candidate.
+    #[inline]
+    fn scan(
+        &self,
+        q: &Location,
+        coc: (f32, f32),
+        bound: f32,
+        d2: &mut [f32],
+        found: &mut [u32],
+    ) -> usize {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the processor has AVX.
+            return unsafe { self.scan_eights(q, coc, bound, found) };
+        }
+        self.scan_portable(q, coc, bound, d2, found)
+    }
+
+    /// [`CurvedCandidates::scan`] without AVX: distances first (a loop the compiler
+    /// vectorises), then the grouped comparison.
+    fn scan_portable(
+        &self,
+        q: &Location,
+        coc: (f32, f32),
+        bound: f32,
+        d2: &mut [f32],
+        found: &mut [u32],
+    ) -> usize {
+        let n = self.index.len();
+        for (i, d2) in d2[..n].iter_mut().enumerate() {
+            *d2 = self.squared_distance(i, q, coc);
+        }
+        let mut count = 0;
+        for_each_at_most(&d2[..n], bound, |i| {
+            found[count] = i as u32;
+            count += 1;
+        });
+        count
+    }
+
+    /// Squared distance from `q` to candidate `i` reprojected to its lens point and time;
+    /// infinite when it is then behind the camera.
+    #[inline(always)]
+    fn squared_distance(&self, i: usize, q: &Location, coc: (f32, f32)) -> f32 {
+        let s = q.t - 0.5;
+        let w = self.hw[i] + s * self.vw[i];
+        let inv = 1.0 / w;
+        let dx = (self.hx[i] + s * self.vx[i] + coc.0 * q.u) * inv + (coc.1 * q.u - q.x);
+        let dy = (self.hy[i] + s * self.vy[i] + coc.0 * q.v) * inv + (coc.1 * q.v - q.y);
+        let d = dx * dx + dy * dy;
+        if w > MIN_DEPTH {
+            d
+        } else {
+            f32::INFINITY
+        }
+    }
+
+    /// [`CurvedCandidates::scan`] eight candidates at a time in AVX registers (with the
+    /// arithmetic of [`CurvedCandidates::squared_distance`] in each lane), the rest one by one.
+    ///
+    /// # Safety
+    /// The processor must have AVX.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn scan_eights(
+        &self,
+        q: &Location,
+        coc: (f32, f32),
+        bound: f32,
+        found: &mut [u32],
+    ) -> usize {
+        use std::arch::x86_64::{
+            _mm256_add_ps, _mm256_and_ps, _mm256_cmp_ps, _mm256_div_ps, _mm256_loadu_ps,
+            _mm256_movemask_ps, _mm256_mul_ps, _mm256_set1_ps, _CMP_GT_OQ, _CMP_LE_OQ,
+        };
+        let n = self.index.len();
+        let groups = n / 8;
+        let (hx, hy, hw) = (&self.hx[..n], &self.hy[..n], &self.hw[..n]);
+        let (vx, vy, vw) = (&self.vx[..n], &self.vy[..n], &self.vw[..n]);
+        let mut count = 0;
+        let s = q.t - 0.5;
+        let (lens_x, lens_y) = (_mm256_set1_ps(coc.0 * q.u), _mm256_set1_ps(coc.0 * q.v));
+        let (off_x, off_y) = (
+            _mm256_set1_ps(coc.1 * q.u - q.x),
+            _mm256_set1_ps(coc.1 * q.v - q.y),
+        );
+        let (one, near, limit) = (
+            _mm256_set1_ps(1.0),
+            _mm256_set1_ps(MIN_DEPTH),
+            _mm256_set1_ps(bound),
+        );
+        let time = _mm256_set1_ps(s);
+        for g in 0..groups {
+            let i = 8 * g;
+            // SAFETY: eight values from 8 g of a slice of length n, with 8 g + 8 <= n.
+            let load = |values: &[f32]| unsafe { _mm256_loadu_ps(values.as_ptr().add(i)) };
+            let w = _mm256_add_ps(load(hw), _mm256_mul_ps(time, load(vw)));
+            let inv = _mm256_div_ps(one, w);
+            let x = _mm256_add_ps(
+                _mm256_add_ps(load(hx), _mm256_mul_ps(time, load(vx))),
+                lens_x,
+            );
+            let dx = _mm256_add_ps(_mm256_mul_ps(x, inv), off_x);
+            let y = _mm256_add_ps(
+                _mm256_add_ps(load(hy), _mm256_mul_ps(time, load(vy))),
+                lens_y,
+            );
+            let dy = _mm256_add_ps(_mm256_mul_ps(y, inv), off_y);
+            let d2 = _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy));
+            let within = _mm256_and_ps(
+                _mm256_cmp_ps::<_CMP_LE_OQ>(d2, limit),
+                _mm256_cmp_ps::<_CMP_GT_OQ>(w, near),
+            );
+            let mut mask = _mm256_movemask_ps(within) as u32;
+            while mask != 0 {
+                found[count] = (i + mask.trailing_zeros() as usize) as u32;
+                count += 1;
+                mask &= mask - 1;
+            }
+        }
+        for i in 8 * groups..n {
+            if self.squared_distance(i, q, coc) <= bound {
+                found[count] = i as u32;
+                count += 1;
+            }
+        }
+        count
+    }
+}
+
+/// [`LinearCandidates::scan`] over the candidates that fill vector registers: groups of
+/// eight where the processor has AVX, else of four; returns where the remainder starts and
+/// how many were found.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn scan_vectors(
+    l: &LinearCandidates,
+    q: &Location,
+    bound: f32,
+    found: &mut [u32],
+) -> (usize, usize) {
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the processor has AVX.
+        unsafe { scan_eights(l, q, bound, found) }
+    } else {
+        scan_groups(l, q, bound, found)
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+use scan_groups as scan_vectors;
+
+/// [`scan_groups`] eight candidates at a time, in AVX registers.
+///
+/// # Safety
+/// The processor must have AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn scan_eights(
+    l: &LinearCandidates,
+    q: &Location,
+    bound: f32,
+    found: &mut [u32],
+) -> (usize, usize) {
+    use std::arch::x86_64::{
+        _mm256_add_ps, _mm256_cmp_ps, _mm256_loadu_ps, _mm256_movemask_ps, _mm256_mul_ps,
+        _mm256_set1_ps, _mm256_sub_ps, _CMP_LE_OQ,
+    };
+    let n = l.index.len();
+    let groups = n / 8;
+    let (x0, y0, k) = (&l.x0[..n], &l.y0[..n], &l.k[..n]);
+    let (mx, my) = (&l.mx[..n], &l.my[..n]);
+    let mut count = 0;
+    let (u, v, s) = (
+        _mm256_set1_ps(q.u),
+        _mm256_set1_ps(q.v),
+        _mm256_set1_ps(q.t - 0.5),
+    );
+    let (qx, qy, bound) = (
+        _mm256_set1_ps(q.x),
+        _mm256_set1_ps(q.y),
+        _mm256_set1_ps(bound),
+    );
+    for g in 0..groups {
+        let i = 8 * g;
+        // SAFETY: eight values from 8 g of a slice of length n, with 8 g + 8 <= n.
+        let load = |values: &[f32]| unsafe { _mm256_loadu_ps(values.as_ptr().add(i)) };
+        let slope = load(k);
+        let dx = _mm256_add_ps(load(x0), _mm256_mul_ps(slope, u));
+        let dx = _mm256_sub_ps(_mm256_add_ps(dx, _mm256_mul_ps(load(mx), s)), qx);
+        let dy = _mm256_add_ps(load(y0), _mm256_mul_ps(slope, v));
+        let dy = _mm256_sub_ps(_mm256_add_ps(dy, _mm256_mul_ps(load(my), s)), qy);
+        let d2 = _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy));
+        let mut mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(d2, bound)) as u32;
+        while mask != 0 {
+            found[count] = (i + mask.trailing_zeros() as usize) as u32;
+            count += 1;
+            mask &= mask - 1;
+        }
+    }
+    (8 * groups, count)
+}
+
+/// [`LinearCandidates::scan`] over every complete group of four candidates, with the same
+/// arithmetic as [`LinearCandidates::squared_distance`] in each lane; returns where the
+/// remainder starts and how many were found.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn scan_groups(
+    l: &LinearCandidates,
+    q: &Location,
+    bound: f32,
+    found: &mut [u32],
+) -> (usize, usize) {
+    use std::arch::x86_64::{
+        _mm_add_ps, _mm_cmple_ps, _mm_loadu_ps, _mm_movemask_ps, _mm_mul_ps, _mm_set1_ps,
+        _mm_sub_ps,
+    };
+    let n = l.index.len();
+    let groups = n / 4;
+    let (x0, y0, k) = (&l.x0[..n], &l.y0[..n], &l.k[..n]);
+    let (mx, my) = (&l.mx[..n], &l.my[..n]);
+    let mut count = 0;
+    // SAFETY: SSE is part of every x86_64 target, and every load reads the four values from
+    // 4 g of a slice of length n, with 4 g + 4 <= 4 groups <= n.
+    unsafe {
+        let (u, v, s) = (_mm_set1_ps(q.u), _mm_set1_ps(q.v), _mm_set1_ps(q.t - 0.5));
+        let (qx, qy, bound) = (_mm_set1_ps(q.x), _mm_set1_ps(q.y), _mm_set1_ps(bound));
+        for g in 0..groups {
+            let i = 4 * g;
+            let load = |values: &[f32]| _mm_loadu_ps(values.as_ptr().add(i));
+            let slope = load(k);
+            let dx = _mm_add_ps(load(x0), _mm_mul_ps(slope, u));
+            let dx = _mm_sub_ps(_mm_add_ps(dx, _mm_mul_ps(load(mx), s)), qx);
+            let dy = _mm_add_ps(load(y0), _mm_mul_ps(slope, v));
+            let dy = _mm_sub_ps(_mm_add_ps(dy, _mm_mul_ps(load(my), s)), qy);
+            let d2 = _mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy));
+            let mut mask = _mm_movemask_ps(_mm_cmple_ps(d2, bound)) as u32;
+            while mask != 0 {
+                found[count] = (i + mask.trailing_zeros() as usize) as u32;
+                count += 1;
+                mask &= mask - 1;
+            }
+        }
+    }
+    (4 * groups, count)
+}
+
+/// Without vector instructions the remainder is everything.
+#[cfg(not(target_arch = "x86_64"))]
+#[inline(always)]
+fn scan_groups(_: &LinearCandidates, _: &Location, _: f32, _: &mut [u32]) -> (usize, usize) {
+    (0, 0)
+}
+
 impl Candidates {
     /// Replaces the list with the hierarchy's candidates for `query`, in the hierarchy's
     /// order (the surface separation sorts the few hits of each scan itself).
     pub fn fill(&mut self, hierarchy: &Hierarchy, coc: (f32, f32), query: &QueryBox) {
         let samples = hierarchy.samples();
         let (l, c) = (&mut self.linear, &mut self.curved);
-        for v in [&mut l.x0, &mut l.y0, &mut l.k, &mut l.mx, &mut l.my] {
-            v.clear();
-        }
-        for v in [
-            &mut c.hx, &mut c.hy, &mut c.hw, &mut c.vx, &mut c.vy, &mut c.vw,
-        ] {
-            v.clear();
-        }
-        l.index.clear();
-        c.index.clear();
+        l.clear();
+        c.clear();
         hierarchy.for_each_candidate(query, |i| {
             let p = &samples[i as usize];
             if p.motion[2] == 0.0 && p.hw > MIN_DEPTH {
                 let inv = 1.0 / p.hw;
-                l.index.push(i);
-                l.x0.push(p.hx * inv);
-                l.y0.push(p.hy * inv);
-                l.k.push(coc.0 * inv + coc.1);
-                l.mx.push(p.motion[0] * inv);
-                l.my.push(p.motion[1] * inv);
+                let k = coc.0 * inv + coc.1;
+                l.push(
+                    i,
+                    [
+                        p.hx * inv,
+                        p.hy * inv,
+                        k,
+                        p.motion[0] * inv,
+                        p.motion[1] * inv,
+                    ],
+                );
             } else {
-                c.index.push(i);
-                c.hx.push(p.hx);
-                c.hy.push(p.hy);
-                c.hw.push(p.hw);
-                c.vx.push(p.motion[0]);
-                c.vy.push(p.motion[1]);
-                c.vw.push(p.motion[2]);
+                c.push(i, [p.hx, p.hy, p.hw, p.motion[0], p.motion[1], p.motion[2]]);
             }
         });
-        self.d2
-            .resize(self.linear.index.len().max(self.curved.index.len()), 0.0);
+        self.d2.resize(self.curved.index.len(), 0.0);
+        self.found
+            .resize(self.linear.index.len().max(self.curved.index.len()), 0);
     }
 
     /// Number of candidates.
@@ -235,7 +570,6 @@ impl Candidates {
         hits: &mut Vec<Hit>,
     ) {
         hits.clear();
-        let s = q.t - 0.5;
         let coarse = (radius + 1e-3).powi(2);
         let r2 = radius * radius;
         let samples = hierarchy.samples();
@@ -248,30 +582,16 @@ impl Candidates {
         };
 
         let l = &self.linear;
-        let n = l.index.len();
-        let (x0, y0, k, mx, my) = (&l.x0[..n], &l.y0[..n], &l.k[..n], &l.mx[..n], &l.my[..n]);
-        for (i, d2) in self.d2[..n].iter_mut().enumerate() {
-            let dx = x0[i] + k[i] * q.u + mx[i] * s - q.x;
-            let dy = y0[i] + k[i] * q.v + my[i] * s - q.y;
-            *d2 = dx * dx + dy * dy;
+        let found = l.scan(q, coarse, &mut self.found);
+        for &i in &self.found[..found] {
+            keep(l.index[i as usize], hits);
         }
-        for_each_at_most(&self.d2[..n], coarse, |i| keep(l.index[i], hits));
 
         let c = &self.curved;
-        let n = c.index.len();
-        let (lens_x, lens_y) = (coc.0 * q.u, coc.0 * q.v);
-        let (off_x, off_y) = (coc.1 * q.u - q.x, coc.1 * q.v - q.y);
-        let (hx, hy, hw) = (&c.hx[..n], &c.hy[..n], &c.hw[..n]);
-        let (vx, vy, vw) = (&c.vx[..n], &c.vy[..n], &c.vw[..n]);
-        for (i, d2) in self.d2[..n].iter_mut().enumerate() {
-            let w = hw[i] + s * vw[i];
-            let inv = 1.0 / w;
-            let dx = (hx[i] + s * vx[i] + lens_x) * inv + off_x;
-            let dy = (hy[i] + s * vy[i] + lens_y) * inv + off_y;
-            let d = dx * dx + dy * dy;
-            *d2 = if w > MIN_DEPTH { d } else { f32::INFINITY };
+        let found = c.scan(q, coc, coarse, &mut self.d2, &mut self.found);
+        for &i in &self.found[..found] {
+            keep(c.index[i as usize], hits);
         }
-        for_each_at_most(&self.d2[..n], coarse, |i| keep(c.index[i], hits));
     }
 }
 
@@ -296,6 +616,106 @@ mod tests {
         }
         for group in values.windows(4) {
             assert_eq!(at_most_mask(group, 0.5), portable_at_most_mask(group, 0.5));
+        }
+    }
+
+    /// Linear candidates spread over a few pixels around (8, 8), with blur and motion.
+    fn linear_candidates(count: u32) -> LinearCandidates {
+        let mut list = LinearCandidates::default();
+        let r = |i: u32, d: u32| crate::sampling::hash_words(&[i, d]) as f32 / u32::MAX as f32;
+        for i in 0..count {
+            let model = [
+                8.0 + 4.0 * r(i, 0),
+                8.0 + 4.0 * r(i, 1),
+                3.0 * (r(i, 2) - 0.5),
+                4.0 * (r(i, 3) - 0.5),
+                4.0 * (r(i, 4) - 0.5),
+            ];
+            list.push(i, model);
+        }
+        list
+    }
+
+    #[test]
+    fn curved_scans_find_exactly_what_the_scalar_distance_finds() {
+        let q = Location {
+            x: 9.6,
+            y: 10.1,
+            u: 0.3,
+            v: -0.55,
+            t: 0.9,
+        };
+        let coc = (-6.0, 2.0);
+        let r = |i: u32, d: u32| crate::sampling::hash_words(&[i, d]) as f32 / u32::MAX as f32;
+        for count in [0, 5, 8, 21, 64] {
+            let mut list = CurvedCandidates::default();
+            for i in 0..count {
+                let w = 0.5 + 2.0 * r(i, 0);
+                // Every fourth one passes behind the camera before the query's time.
+                let vw = if i % 4 == 0 {
+                    -3.0 * w
+                } else {
+                    w * (r(i, 1) - 0.5)
+                };
+                let (x, y) = (8.0 + 4.0 * r(i, 2), 8.0 + 4.0 * r(i, 3));
+                list.push(i, [x * w, y * w, w, 3.0 * r(i, 4), 3.0 * r(i, 5), vw]);
+            }
+            let n = count as usize;
+            for bound in [0.25, 2.0, 1e9] {
+                let expected: Vec<u32> = (0..n)
+                    .filter(|&i| list.squared_distance(i, &q, coc) <= bound)
+                    .map(|i| i as u32)
+                    .collect();
+                let (mut d2, mut found) = (vec![0.0; n], vec![0; n]);
+                let found_count = list.scan(&q, coc, bound, &mut d2, &mut found);
+                assert_eq!(
+                    found[..found_count],
+                    expected[..],
+                    "{n} candidates, bound {bound}"
+                );
+                let found_count = list.scan_portable(&q, coc, bound, &mut d2, &mut found);
+                assert_eq!(
+                    found[..found_count],
+                    expected[..],
+                    "portable, {n} candidates"
+                );
+            }
+            assert!(count < 8 || (0..n).any(|i| list.squared_distance(i, &q, coc).is_infinite()));
+        }
+    }
+
+    #[test]
+    fn vector_scans_find_exactly_what_the_scalar_distance_finds() {
+        let q = Location {
+            x: 9.6,
+            y: 10.1,
+            u: 0.3,
+            v: -0.55,
+            t: 0.8,
+        };
+        for count in [0, 3, 4, 9, 16, 61] {
+            let list = linear_candidates(count);
+            let n = count as usize;
+            for bound in [0.25, 1.0, 4.0] {
+                let expected: Vec<u32> = (0..n)
+                    .filter(|&i| list.squared_distance(i, &q) <= bound)
+                    .map(|i| i as u32)
+                    .collect();
+                let mut found = vec![0; n];
+                let count = list.scan(&q, bound, &mut found);
+                assert_eq!(
+                    found[..count],
+                    expected[..],
+                    "{n} candidates, bound {bound}"
+                );
+                let (start, count) = scan_groups(&list, &q, bound, &mut found);
+                let groups: Vec<u32> = expected
+                    .iter()
+                    .copied()
+                    .filter(|&i| (i as usize) < start)
+                    .collect();
+                assert_eq!(found[..count], groups[..], "groups of four, {n} candidates");
+            }
         }
     }
 }

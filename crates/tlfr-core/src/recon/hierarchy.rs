@@ -122,21 +122,55 @@ impl Bounds {
     }
 }
 
-/// Whether one sample's trajectory can reach the query's rectangle.
-#[inline]
-fn trajectory_reaches(lin: &LinearTrajectory, q: &QueryBox) -> bool {
-    let ku = [lin.k * q.u[0], lin.k * q.u[1]];
-    let ms = [lin.mx * q.s[0], lin.mx * q.s[1]];
-    let x_lo = lin.x0 + ku[0].min(ku[1]) + ms[0].min(ms[1]) - lin.err;
-    let x_hi = lin.x0 + ku[0].max(ku[1]) + ms[0].max(ms[1]) + lin.err;
-    if x_lo > q.x[1] || x_hi < q.x[0] {
-        return false;
+/// The linear models of one leaf's samples, lane by lane, so that a query tests all of them
+/// at once; lanes past the last sample are NaN and reach nothing.
+#[derive(Clone, Copy, Debug)]
+struct LeafModels {
+    x0: [f32; LEAF_SIZE],
+    y0: [f32; LEAF_SIZE],
+    k: [f32; LEAF_SIZE],
+    mx: [f32; LEAF_SIZE],
+    my: [f32; LEAF_SIZE],
+    err: [f32; LEAF_SIZE],
+}
+
+impl LeafModels {
+    fn of(lins: &[LinearTrajectory]) -> LeafModels {
+        let lane = |field: fn(&LinearTrajectory) -> f32| {
+            std::array::from_fn(|j| lins.get(j).map_or(f32::NAN, field))
+        };
+        LeafModels {
+            x0: lane(|l| l.x0),
+            y0: lane(|l| l.y0),
+            k: lane(|l| l.k),
+            mx: lane(|l| l.mx),
+            my: lane(|l| l.my),
+            err: lane(|l| l.err),
+        }
     }
-    let kv = [lin.k * q.v[0], lin.k * q.v[1]];
-    let ms = [lin.my * q.s[0], lin.my * q.s[1]];
-    let y_lo = lin.y0 + kv[0].min(kv[1]) + ms[0].min(ms[1]) - lin.err;
-    let y_hi = lin.y0 + kv[0].max(kv[1]) + ms[0].max(ms[1]) + lin.err;
-    y_lo <= q.y[1] && y_hi >= q.y[0]
+
+    /// Bit `j` set where sample `j`'s trajectory can reach the query's rectangle. Every lane
+    /// is tested without branches, so the loop runs in vector registers.
+    #[inline]
+    fn reach_mask(&self, q: &QueryBox) -> u32 {
+        let min = |a: f32, b: f32| if a < b { a } else { b };
+        let max = |a: f32, b: f32| if a > b { a } else { b };
+        let mut mask = 0;
+        for j in 0..LEAF_SIZE {
+            let (k, e) = (self.k[j], self.err[j]);
+            let axis = |base: f32, lens: [f32; 2], motion: f32, range: [f32; 2]| {
+                let ku = [k * lens[0], k * lens[1]];
+                let ms = [motion * q.s[0], motion * q.s[1]];
+                let lo = base + min(ku[0], ku[1]) + min(ms[0], ms[1]) - e;
+                let hi = base + max(ku[0], ku[1]) + max(ms[0], ms[1]) + e;
+                (lo <= range[1]) & (hi >= range[0])
+            };
+            let x = axis(self.x0[j], q.u, self.mx[j], q.x);
+            let y = axis(self.y0[j], q.v, self.my[j], q.y);
+            mask |= ((x & y) as u32) << j;
+        }
+        mask
+    }
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -184,8 +218,10 @@ pub struct Hierarchy {
     nodes: Vec<Node>,
     /// Bounded samples in leaf order, then the unbounded ones.
     samples: Vec<Prepared>,
-    /// Linear models of the bounded samples, in leaf order.
-    lins: Vec<LinearTrajectory>,
+    /// Linear models of the bounded samples, leaf by leaf.
+    leaves: Vec<LeafModels>,
+    /// Number of bounded samples (the first ones).
+    bounded: usize,
 }
 
 impl Hierarchy {
@@ -204,13 +240,15 @@ impl Hierarchy {
         if !items.is_empty() {
             build_subtree(&mut items, &mut nodes, 0, 0);
         }
-        let lins = items.iter().map(|i| i.lin).collect();
+        let lins: Vec<LinearTrajectory> = items.iter().map(|i| i.lin).collect();
+        let leaves = lins.chunks(LEAF_SIZE).map(LeafModels::of).collect();
         let mut ordered: Vec<Prepared> = items.into_iter().map(|i| i.sample).collect();
         ordered.extend(unbounded);
         Hierarchy {
             nodes,
             samples: ordered,
-            lins,
+            leaves,
+            bounded: lins.len(),
         }
     }
 
@@ -245,7 +283,7 @@ impl Hierarchy {
 
     /// Number of samples whose trajectories could not be bounded.
     pub fn unbounded_count(&self) -> usize {
-        self.samples.len() - self.lins.len()
+        self.samples.len() - self.bounded
     }
 
     /// Number of nodes.
@@ -257,7 +295,7 @@ impl Hierarchy {
     pub fn memory_bytes(&self) -> usize {
         self.nodes.len() * std::mem::size_of::<Node>()
             + self.samples.len() * std::mem::size_of::<Prepared>()
-            + self.lins.len() * std::mem::size_of::<LinearTrajectory>()
+            + self.leaves.len() * std::mem::size_of::<LeafModels>()
     }
 
     /// Calls `found` with the index of every sample whose trajectory may reach the query's
@@ -272,17 +310,16 @@ impl Hierarchy {
                 continue;
             }
             if node.leaf != u32::MAX {
-                let first = node.leaf as usize * LEAF_SIZE;
-                let last = (first + LEAF_SIZE).min(self.lins.len());
-                for (j, lin) in self.lins[first..last].iter().enumerate() {
-                    if trajectory_reaches(lin, q) {
-                        found((first + j) as u32);
-                    }
+                let first = node.leaf * LEAF_SIZE as u32;
+                let mut mask = self.leaves[node.leaf as usize].reach_mask(q);
+                while mask != 0 {
+                    found(first + mask.trailing_zeros());
+                    mask &= mask - 1;
                 }
             }
             i += 1;
         }
-        (self.lins.len()..self.samples.len()).for_each(|j| found(j as u32));
+        (self.bounded..self.samples.len()).for_each(|j| found(j as u32));
     }
 }
 
@@ -404,6 +441,28 @@ mod tests {
             );
             assert_eq!(p.hx, plain.samples()[k].hx);
         }
+    }
+
+    #[test]
+    fn a_partial_leaf_reports_each_of_its_samples_once() {
+        let coc = CocCoefficients { c0: -20.0, c1: 5.0 };
+        let hierarchy = Hierarchy::build(samples_of_kinds(13, 2, &coc), &coc);
+        assert_eq!(hierarchy.samples().len() % LEAF_SIZE, 5);
+        let everything = QueryBox {
+            u: [-1.0, 1.0],
+            v: [-1.0, 1.0],
+            s: [-0.5, 0.5],
+            x: [-1e6, 1e6],
+            y: [-1e6, 1e6],
+        };
+        let mut found = Vec::new();
+        hierarchy.for_each_candidate(&everything, |i| found.push(i));
+        assert_eq!(found, (0..13).collect::<Vec<u32>>());
+        let nowhere = QueryBox {
+            x: [1e6, 1e6 + 1.0],
+            ..everything
+        };
+        hierarchy.for_each_candidate(&nowhere, |i| panic!("sample {i} cannot reach"));
     }
 
     #[test]

@@ -151,27 +151,43 @@ pub fn merge_small(starts: &mut Vec<u32>, min_samples: usize) {
 }
 
 /// Lists up to this long are insertion-sorted; longer ones (after regathers) use the
-/// library sort. Both give the same order: `in_front` is a strict total order.
+/// library sort. Both give the same order, by depth then sample index, a strict total order
+/// (a gather holds each sample once).
 const INSERTION_SORT_MAX: usize = 32;
 
-/// Sorts `hits` front to back: insertion sort for the short lists of most gathers.
+/// Sorts `hits` front to back (gathered depths exceed `MIN_DEPTH > 0`): insertion sort for
+/// the short lists of most gathers.
 fn sort_front_to_back(hits: &mut [Hit]) {
-    if hits.len() > INSERTION_SORT_MAX {
+    let n = hits.len();
+    if n > INSERTION_SORT_MAX {
         hits.sort_unstable_by(|a, b| a.w.total_cmp(&b.w).then(a.index.cmp(&b.index)));
         return;
     }
-    for i in 1..hits.len() {
+    if n < 2 {
+        return;
+    }
+    // Short lists: an insertion sort of 16-byte keys, (depth, index, position), whose integer
+    // order is the order wanted (depths are positive, so their bits order them), then one
+    // permutation of the 32-byte hits.
+    let mut keys = [0u128; INSERTION_SORT_MAX];
+    for (position, (key, h)) in keys.iter_mut().zip(hits.iter()).enumerate() {
+        *key = (h.w.to_bits() as u128) << 64 | (h.index as u128) << 32 | position as u128;
+    }
+    let keys = &mut keys[..n];
+    for i in 1..n {
+        let key = keys[i];
         let mut j = i;
-        while j > 0 && in_front(&hits[j], &hits[j - 1]) {
-            hits.swap(j, j - 1);
+        while j > 0 && keys[j - 1] > key {
+            keys[j] = keys[j - 1];
             j -= 1;
         }
+        keys[j] = key;
     }
-}
-
-#[inline]
-fn in_front(a: &Hit, b: &Hit) -> bool {
-    a.w < b.w || (a.w == b.w && a.index < b.index)
+    let mut unsorted = [hits[0]; INSERTION_SORT_MAX];
+    unsorted[..n].copy_from_slice(hits);
+    for (h, key) in hits.iter_mut().zip(keys.iter()) {
+        *h = unsorted[*key as u32 as usize];
+    }
 }
 
 #[cfg(test)]
@@ -239,12 +255,23 @@ mod tests {
                 })
                 .collect()
         };
-        for count in [INSERTION_SORT_MAX as u32, 3 * INSERTION_SORT_MAX as u32] {
-            let mut hits = make(count);
+        for count in [
+            2,
+            7,
+            INSERTION_SORT_MAX as u32,
+            3 * INSERTION_SORT_MAX as u32,
+        ] {
+            let original = make(count);
+            let mut hits = original.clone();
             sort_front_to_back(&mut hits);
             assert!(hits
                 .windows(2)
                 .all(|p| p[0].w < p[1].w || (p[0].w == p[1].w && p[0].index < p[1].index)));
+            // A permutation: every hit is one of the originals, whole, and none repeats.
+            let mut indices: Vec<u32> = hits.iter().map(|h| h.index).collect();
+            indices.sort_unstable();
+            assert_eq!(indices, (0..count).collect::<Vec<_>>());
+            assert!(hits.iter().all(|h| original.contains(h)));
         }
     }
 
