@@ -135,9 +135,9 @@ struct LeafModels {
 }
 
 impl LeafModels {
-    fn of(lins: &[LinearTrajectory]) -> LeafModels {
+    fn of(items: &[Item]) -> LeafModels {
         let lane = |field: fn(&LinearTrajectory) -> f32| {
-            std::array::from_fn(|j| lins.get(j).map_or(f32::NAN, field))
+            std::array::from_fn(|j| items.get(j).map_or(f32::NAN, |item| field(&item.lin)))
         };
         LeafModels {
             x0: lane(|l| l.x0),
@@ -240,15 +240,15 @@ impl Hierarchy {
         if !items.is_empty() {
             build_subtree(&mut items, &mut nodes, 0, 0);
         }
-        let lins: Vec<LinearTrajectory> = items.iter().map(|i| i.lin).collect();
-        let leaves = lins.chunks(LEAF_SIZE).map(LeafModels::of).collect();
+        let leaves = items.chunks(LEAF_SIZE).map(LeafModels::of).collect();
+        let bounded = items.len();
         let mut ordered: Vec<Prepared> = items.into_iter().map(|i| i.sample).collect();
         ordered.extend(unbounded);
         Hierarchy {
             nodes,
             samples: ordered,
             leaves,
-            bounded: lins.len(),
+            bounded,
         }
     }
 
