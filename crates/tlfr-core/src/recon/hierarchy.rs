@@ -6,9 +6,11 @@
 //! times follows by interval arithmetic. The tree is built top-down by median splits along
 //! the coefficient that spreads the samples' reach the most, so leaves gather samples with
 //! similar positions *and* slopes, keeping the bounds tight for blurred and sharp samples
-//! alike. Leaves are fixed-size runs of the reordered samples, which makes the tree's shape a
-//! function of the sample count alone: it is laid out in pre-order with skip links, built in
-//! parallel into disjoint parts of one array and traversed without a stack.
+//! alike. Leaves are fixed-size runs of the reordered samples, which makes the binary tree's
+//! shape a function of the sample count alone: it is laid out in pre-order with skip links and
+//! built in parallel into disjoint parts of one array. Queries walk a 4-wide tree collapsed
+//! from it, which tests the bounds of four children, and a leaf's eight samples, in vector
+//! lanes at once; children are visited left to right, so candidates come out in leaf order.
 //!
 //! Samples whose trajectories cannot be bounded (they pass behind or arbitrarily close to the
 //! camera during the shutter) are kept aside and offered to every query.
@@ -49,15 +51,6 @@ impl QueryBox {
             y: [y - radius, y + radius],
         }
     }
-}
-
-#[inline]
-fn product_range(a: [f32; 2], b: [f32; 2]) -> [f32; 2] {
-    let p = [a[0] * b[0], a[0] * b[1], a[1] * b[0], a[1] * b[1]];
-    [
-        p[0].min(p[1]).min(p[2].min(p[3])),
-        p[0].max(p[1]).max(p[2].max(p[3])),
-    ]
 }
 
 /// Interval bounds of the linear-model coefficients of a set of samples.
@@ -102,23 +95,6 @@ impl Bounds {
             my: join(self.my, o.my),
             err: self.err.max(o.err),
         }
-    }
-
-    /// Whether some trajectory within the bounds can reach the query's rectangle.
-    #[inline]
-    fn reaches(&self, q: &QueryBox) -> bool {
-        let ku = product_range(self.k, q.u);
-        let ms = product_range(self.mx, q.s);
-        let x_lo = self.x0[0] + ku[0] + ms[0] - self.err;
-        let x_hi = self.x0[1] + ku[1] + ms[1] + self.err;
-        if x_lo > q.x[1] || x_hi < q.x[0] {
-            return false;
-        }
-        let kv = product_range(self.k, q.v);
-        let ms = product_range(self.my, q.s);
-        let y_lo = self.y0[0] + kv[0] + ms[0] - self.err;
-        let y_hi = self.y0[1] + kv[1] + ms[1] + self.err;
-        y_lo <= q.y[1] && y_hi >= q.y[0]
     }
 }
 
@@ -192,6 +168,125 @@ impl Default for Node {
     }
 }
 
+/// Children per node of the tree that queries walk.
+const WIDTH: usize = 4;
+
+/// Marks a child reference as a leaf number rather than a node index.
+const LEAF_BIT: u32 = 1 << 31;
+
+/// A node of the tree that queries walk: up to [`WIDTH`] children of the binary tree's
+/// top-down build, their bounds lane by lane so that a query tests all of them at once.
+/// Lanes without a child have NaN bounds and reach nothing.
+#[derive(Clone, Copy, Debug)]
+struct WideNode {
+    x0: [[f32; WIDTH]; 2],
+    y0: [[f32; WIDTH]; 2],
+    k: [[f32; WIDTH]; 2],
+    mx: [[f32; WIDTH]; 2],
+    my: [[f32; WIDTH]; 2],
+    err: [f32; WIDTH],
+    /// Per lane: a node index, or a leaf number with [`LEAF_BIT`] set.
+    child: [u32; WIDTH],
+}
+
+impl WideNode {
+    const EMPTY: WideNode = WideNode {
+        x0: [[f32::NAN; WIDTH]; 2],
+        y0: [[f32::NAN; WIDTH]; 2],
+        k: [[f32::NAN; WIDTH]; 2],
+        mx: [[f32::NAN; WIDTH]; 2],
+        my: [[f32::NAN; WIDTH]; 2],
+        err: [f32::NAN; WIDTH],
+        child: [u32::MAX; WIDTH],
+    };
+
+    fn set_lane(&mut self, lane: usize, b: &Bounds, child: u32) {
+        for (to, from) in [
+            (&mut self.x0, b.x0),
+            (&mut self.y0, b.y0),
+            (&mut self.k, b.k),
+            (&mut self.mx, b.mx),
+            (&mut self.my, b.my),
+        ] {
+            to[0][lane] = from[0];
+            to[1][lane] = from[1];
+        }
+        self.err[lane] = b.err;
+        self.child[lane] = child;
+    }
+
+    /// Bit `j` set where some trajectory within child `j`'s bounds can reach the query's
+    /// rectangle, by interval arithmetic, in every lane without branches.
+    #[inline]
+    fn reach_mask(&self, q: &QueryBox) -> u32 {
+        let min = |a: f32, b: f32| if a < b { a } else { b };
+        let max = |a: f32, b: f32| if a > b { a } else { b };
+        let product = |lo: f32, hi: f32, r: [f32; 2]| {
+            let p = [lo * r[0], lo * r[1], hi * r[0], hi * r[1]];
+            [
+                min(min(p[0], p[1]), min(p[2], p[3])),
+                max(max(p[0], p[1]), max(p[2], p[3])),
+            ]
+        };
+        let mut mask = 0;
+        for j in 0..WIDTH {
+            let e = self.err[j];
+            let axis = |base: &[[f32; WIDTH]; 2],
+                        lens: [f32; 2],
+                        motion: &[[f32; WIDTH]; 2],
+                        range: [f32; 2]| {
+                let ku = product(self.k[0][j], self.k[1][j], lens);
+                let ms = product(motion[0][j], motion[1][j], q.s);
+                let lo = base[0][j] + ku[0] + ms[0] - e;
+                let hi = base[1][j] + ku[1] + ms[1] + e;
+                (lo <= range[1]) & (hi >= range[0])
+            };
+            let x = axis(&self.x0, q.u, &self.mx, q.x);
+            let y = axis(&self.y0, q.v, &self.my, q.y);
+            mask |= ((x & y) as u32) << j;
+        }
+        mask
+    }
+}
+
+/// Collapses the binary tree `nodes` (pre-order, skip links) below node `index` into
+/// `wide`, each wide node taking up to [`WIDTH`] of the binary nodes below it in left-to-right
+/// order; returns the index of the wide node.
+fn widen(nodes: &[Node], index: usize, wide: &mut Vec<WideNode>) -> u32 {
+    let mut children = vec![index];
+    if nodes[index].leaf == u32::MAX {
+        children = binary_children(nodes, index).to_vec();
+        // Expand inner children in place, largest sub-tree first, keeping their order.
+        while children.len() < WIDTH {
+            let size = |&i: &usize| nodes[i].skip as usize - i;
+            let inner = children
+                .iter()
+                .enumerate()
+                .filter(|(_, &i)| nodes[i].leaf == u32::MAX)
+                .max_by_key(|(_, i)| size(i));
+            let Some((at, &i)) = inner else { break };
+            children.splice(at..=at, binary_children(nodes, i));
+        }
+    }
+    let slot = wide.len();
+    wide.push(WideNode::EMPTY);
+    for (lane, &c) in children.iter().enumerate() {
+        let node = &nodes[c];
+        let child = if node.leaf != u32::MAX {
+            LEAF_BIT | node.leaf
+        } else {
+            widen(nodes, c, wide)
+        };
+        wide[slot].set_lane(lane, &node.bounds, child);
+    }
+    slot as u32
+}
+
+/// The two children of inner node `index` of the pre-order binary tree.
+fn binary_children(nodes: &[Node], index: usize) -> [usize; 2] {
+    [index + 1, nodes[index + 1].skip as usize]
+}
+
 #[derive(Clone, Copy)]
 struct Item {
     sample: Prepared,
@@ -215,7 +310,8 @@ impl Item {
 
 /// The hierarchy and the samples it indexes.
 pub struct Hierarchy {
-    nodes: Vec<Node>,
+    /// The tree that queries walk; the root is node 0.
+    nodes: Vec<WideNode>,
     /// Bounded samples in leaf order, then the unbounded ones.
     samples: Vec<Prepared>,
     /// Linear models of the bounded samples, leaf by leaf.
@@ -244,8 +340,12 @@ impl Hierarchy {
         let bounded = items.len();
         let mut ordered: Vec<Prepared> = items.into_iter().map(|i| i.sample).collect();
         ordered.extend(unbounded);
+        let mut wide = Vec::with_capacity(nodes.len() / (WIDTH - 1) + 1);
+        if !nodes.is_empty() {
+            widen(&nodes, 0, &mut wide);
+        }
         Hierarchy {
-            nodes,
+            nodes: wide,
             samples: ordered,
             leaves,
             bounded,
@@ -293,7 +393,7 @@ impl Hierarchy {
 
     /// Bytes held by the hierarchy and its samples.
     pub fn memory_bytes(&self) -> usize {
-        self.nodes.len() * std::mem::size_of::<Node>()
+        self.nodes.len() * std::mem::size_of::<WideNode>()
             + self.samples.len() * std::mem::size_of::<Prepared>()
             + self.leaves.len() * std::mem::size_of::<LeafModels>()
     }
@@ -302,22 +402,32 @@ impl Hierarchy {
     /// rectangle from some lens point and time in its box (conservative: never misses one),
     /// in a fixed order.
     pub fn for_each_candidate(&self, q: &QueryBox, mut found: impl FnMut(u32)) {
-        let mut i = 0;
-        while i < self.nodes.len() {
-            let node = &self.nodes[i];
-            if !node.bounds.reaches(q) {
-                i = node.skip as usize;
-                continue;
-            }
-            if node.leaf != u32::MAX {
-                let first = node.leaf * LEAF_SIZE as u32;
-                let mut mask = self.leaves[node.leaf as usize].reach_mask(q);
+        // A balanced tree of 2^32 samples is 32 levels deep, and a level leaves at most
+        // WIDTH - 1 siblings on the stack.
+        let mut stack = [0u32; 32 * (WIDTH - 1) + WIDTH];
+        let mut depth = usize::from(!self.nodes.is_empty());
+        while depth > 0 {
+            depth -= 1;
+            let reference = stack[depth];
+            if reference & LEAF_BIT != 0 {
+                let leaf = reference & !LEAF_BIT;
+                let first = leaf * LEAF_SIZE as u32;
+                let mut mask = self.leaves[leaf as usize].reach_mask(q);
                 while mask != 0 {
                     found(first + mask.trailing_zeros());
                     mask &= mask - 1;
                 }
+                continue;
             }
-            i += 1;
+            let node = &self.nodes[reference as usize];
+            // Pushed last first, so that leaves come out in order.
+            let mut mask = node.reach_mask(q);
+            while mask != 0 {
+                let lane = 31 - mask.leading_zeros();
+                stack[depth] = node.child[lane as usize];
+                depth += 1;
+                mask &= !(1 << lane);
+            }
         }
         (self.bounded..self.samples.len()).for_each(|j| found(j as u32));
     }
