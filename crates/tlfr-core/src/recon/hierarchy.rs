@@ -336,14 +336,17 @@ impl Hierarchy {
         if !items.is_empty() {
             build_subtree(&mut items, &mut nodes, 0, 0);
         }
-        let leaves = items.chunks(LEAF_SIZE).map(LeafModels::of).collect();
-        let bounded = items.len();
-        let mut ordered: Vec<Prepared> = items.into_iter().map(|i| i.sample).collect();
-        ordered.extend(unbounded);
+        // Collapsed before the per-sample arrays are made, and the binary tree freed, so that
+        // the two trees never add to the peak memory.
         let mut wide = Vec::with_capacity(nodes.len() / (WIDTH - 1) + 1);
         if !nodes.is_empty() {
             widen(&nodes, 0, &mut wide);
         }
+        drop(nodes);
+        let leaves = items.chunks(LEAF_SIZE).map(LeafModels::of).collect();
+        let bounded = items.len();
+        let mut ordered: Vec<Prepared> = items.into_iter().map(|i| i.sample).collect();
+        ordered.extend(unbounded);
         Hierarchy {
             nodes: wide,
             samples: ordered,
