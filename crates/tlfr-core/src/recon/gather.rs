@@ -140,6 +140,17 @@ fn portable_at_most_mask(group: &[f32], bound: f32) -> u32 {
         .fold(0, |mask, (j, &v)| mask | (((v <= bound) as u32) << j))
 }
 
+/// Appends to `found[*count..]` the position `first + j` of every bit `j` set in `mask`, in
+/// increasing order: the candidates that one vector comparison found.
+#[inline(always)]
+fn note_lanes(mut mask: u32, first: usize, found: &mut [u32], count: &mut usize) {
+    while mask != 0 {
+        found[*count] = (first + mask.trailing_zeros() as usize) as u32;
+        *count += 1;
+        mask &= mask - 1;
+    }
+}
+
 /// A candidate list in structure-of-arrays form: samples at constant depth, whose
 /// trajectories are linear (`x = x0 + k u + mx (t - 0.5)`), apart from the others.
 #[derive(Default)]
@@ -372,12 +383,8 @@ impl CurvedCandidates {
                 _mm256_cmp_ps::<_CMP_LE_OQ>(d2, limit),
                 _mm256_cmp_ps::<_CMP_GT_OQ>(w, near),
             );
-            let mut mask = _mm256_movemask_ps(within) as u32;
-            while mask != 0 {
-                found[count] = (i + mask.trailing_zeros() as usize) as u32;
-                count += 1;
-                mask &= mask - 1;
-            }
+            let mask = _mm256_movemask_ps(within) as u32;
+            note_lanes(mask, i, found, &mut count);
         }
         for i in 8 * groups..n {
             if self.squared_distance(i, q, coc) <= bound {
@@ -452,12 +459,8 @@ unsafe fn scan_eights(
         let dy = _mm256_add_ps(load(y0), _mm256_mul_ps(slope, v));
         let dy = _mm256_sub_ps(_mm256_add_ps(dy, _mm256_mul_ps(load(my), s)), qy);
         let d2 = _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy));
-        let mut mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(d2, bound)) as u32;
-        while mask != 0 {
-            found[count] = (i + mask.trailing_zeros() as usize) as u32;
-            count += 1;
-            mask &= mask - 1;
-        }
+        let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(d2, bound)) as u32;
+        note_lanes(mask, i, found, &mut count);
     }
     (8 * groups, count)
 }
@@ -496,12 +499,8 @@ fn scan_groups(
             let dy = _mm_add_ps(load(y0), _mm_mul_ps(slope, v));
             let dy = _mm_sub_ps(_mm_add_ps(dy, _mm_mul_ps(load(my), s)), qy);
             let d2 = _mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy));
-            let mut mask = _mm_movemask_ps(_mm_cmple_ps(d2, bound)) as u32;
-            while mask != 0 {
-                found[count] = (i + mask.trailing_zeros() as usize) as u32;
-                count += 1;
-                mask &= mask - 1;
-            }
+            let mask = _mm_movemask_ps(_mm_cmple_ps(d2, bound)) as u32;
+            note_lanes(mask, i, found, &mut count);
         }
     }
     (4 * groups, count)
