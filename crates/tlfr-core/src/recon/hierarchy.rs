@@ -557,28 +557,6 @@ mod tests {
     }
 
     #[test]
-    fn a_partial_leaf_reports_each_of_its_samples_once() {
-        let coc = CocCoefficients { c0: -20.0, c1: 5.0 };
-        let hierarchy = Hierarchy::build(samples_of_kinds(13, 2, &coc), &coc);
-        assert_eq!(hierarchy.samples().len() % LEAF_SIZE, 5);
-        let everything = QueryBox {
-            u: [-1.0, 1.0],
-            v: [-1.0, 1.0],
-            s: [-0.5, 0.5],
-            x: [-1e6, 1e6],
-            y: [-1e6, 1e6],
-        };
-        let mut found = Vec::new();
-        hierarchy.for_each_candidate(&everything, |i| found.push(i));
-        assert_eq!(found, (0..13).collect::<Vec<u32>>());
-        let nowhere = QueryBox {
-            x: [1e6, 1e6 + 1.0],
-            ..everything
-        };
-        hierarchy.for_each_candidate(&nowhere, |i| panic!("sample {i} cannot reach"));
-    }
-
-    #[test]
     fn queries_never_miss_a_sample() {
         queries_find_every_sample(5, false);
     }
@@ -659,7 +637,8 @@ mod tests {
     #[test]
     fn layout_is_complete() {
         let coc = CocCoefficients::default();
-        for count in [0, 1, 7, 8, 9, 100, 1000] {
+        // Partial last leaves included: every sample is reported once, in order.
+        for count in [0, 1, 7, 8, 9, 13, 100, 1000] {
             let h = Hierarchy::build(samples(count, &coc), &coc);
             let mut all = Vec::new();
             let everything = QueryBox {
@@ -671,6 +650,14 @@ mod tests {
             };
             h.for_each_candidate(&everything, |i| all.push(i));
             assert_eq!(all, (0..h.samples().len() as u32).collect::<Vec<_>>());
+            let nowhere = QueryBox {
+                x: [1e6, 1e6 + 1.0],
+                ..everything
+            };
+            let mut reached = Vec::new();
+            h.for_each_candidate(&nowhere, |i| reached.push(i));
+            // Only samples whose trajectories cannot be bounded are offered to every query.
+            assert_eq!(reached.len(), h.unbounded_count(), "{count} samples");
         }
     }
 }
