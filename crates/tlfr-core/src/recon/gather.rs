@@ -211,12 +211,14 @@ impl LinearCandidates {
 
     /// Writes to the front of `found`, in increasing order, every candidate `i` whose
     /// reprojection to `q` lies within a squared distance `bound` of it; returns how many.
-    /// `found` holds at least one entry per candidate.
+    /// `found` holds at least one entry per candidate. The distances are those of
+    /// [`LinearCandidates::squared_distance`] up to rounding (with fused multiply-adds where
+    /// the processor has them), which the caller's bound must allow for.
     ///
-    /// Few candidates are found, so on x86-64 eight (with AVX) or four are reprojected and
-    /// compared at a time in vector registers, a group without one costs one well-predicted
-    /// branch, and the found ones are only noted, so that the loop keeps everything in
-    /// registers.
+    /// Few candidates are found, so on x86-64 eight (with AVX and FMA) or four are
+    /// reprojected and compared at a time in vector registers, a group without one costs one
+    /// well-predicted branch, and the found ones are only noted, so that the loop keeps
+    /// everything in registers.
     #[inline]
     fn scan(&self, q: &Location, bound: f32, found: &mut [u32]) -> usize {
         let n = self.index.len();
@@ -269,8 +271,8 @@ impl CurvedCandidates {
 
     /// [`LinearCandidates::scan`] for trajectories that change depth: writes to the front of
     /// `found` every candidate whose reprojection to `q` lies within a squared distance
-    /// `bound` of it and in front of the camera; returns how many. `d2` is scratch; both hold
-    /// at least one entry per candidate.
+    /// `bound` of it and in front of the camera, up to rounding as there; returns how many.
+    /// `d2` is scratch; both hold at least one entry per candidate.
     #[inline]
     fn scan(
         &self,
@@ -281,8 +283,8 @@ impl CurvedCandidates {
         found: &mut [u32],
     ) -> usize {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx") {
-            // SAFETY: the processor has AVX.
+        if has_avx_fma() {
+            // SAFETY: the processor has AVX and FMA.
             return unsafe { self.scan_eights(q, coc, bound, found) };
         }
         self.scan_portable(q, coc, bound, d2, found)
@@ -327,13 +329,14 @@ impl CurvedCandidates {
         }
     }
 
-    /// [`CurvedCandidates::scan`] eight candidates at a time in AVX registers (with the
-    /// arithmetic of [`CurvedCandidates::squared_distance`] in each lane), the rest one by one.
+    /// [`CurvedCandidates::scan`] eight candidates at a time in AVX registers (the
+    /// arithmetic of [`CurvedCandidates::squared_distance`] with fused multiply-adds), the
+    /// rest one by one.
     ///
     /// # Safety
-    /// The processor must have AVX.
+    /// The processor must have AVX and FMA.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx")]
+    #[target_feature(enable = "avx,fma")]
     unsafe fn scan_eights(
         &self,
         q: &Location,
@@ -342,8 +345,9 @@ impl CurvedCandidates {
         found: &mut [u32],
     ) -> usize {
         use std::arch::x86_64::{
-            _mm256_add_ps, _mm256_and_ps, _mm256_cmp_ps, _mm256_div_ps, _mm256_loadu_ps,
-            _mm256_movemask_ps, _mm256_mul_ps, _mm256_set1_ps, _CMP_GT_OQ, _CMP_LE_OQ,
+            _mm256_add_ps, _mm256_and_ps, _mm256_cmp_ps, _mm256_div_ps, _mm256_fmadd_ps,
+            _mm256_loadu_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_set1_ps, _CMP_GT_OQ,
+            _CMP_LE_OQ,
         };
         let n = self.index.len();
         let groups = n / 8;
@@ -366,19 +370,13 @@ impl CurvedCandidates {
             let i = 8 * g;
             // SAFETY: eight values from 8 g of a slice of length n, with 8 g + 8 <= n.
             let load = |values: &[f32]| unsafe { _mm256_loadu_ps(values.as_ptr().add(i)) };
-            let w = _mm256_add_ps(load(hw), _mm256_mul_ps(time, load(vw)));
+            let w = _mm256_fmadd_ps(time, load(vw), load(hw));
             let inv = _mm256_div_ps(one, w);
-            let x = _mm256_add_ps(
-                _mm256_add_ps(load(hx), _mm256_mul_ps(time, load(vx))),
-                lens_x,
-            );
-            let dx = _mm256_add_ps(_mm256_mul_ps(x, inv), off_x);
-            let y = _mm256_add_ps(
-                _mm256_add_ps(load(hy), _mm256_mul_ps(time, load(vy))),
-                lens_y,
-            );
-            let dy = _mm256_add_ps(_mm256_mul_ps(y, inv), off_y);
-            let d2 = _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy));
+            let x = _mm256_add_ps(_mm256_fmadd_ps(time, load(vx), load(hx)), lens_x);
+            let dx = _mm256_fmadd_ps(x, inv, off_x);
+            let y = _mm256_add_ps(_mm256_fmadd_ps(time, load(vy), load(hy)), lens_y);
+            let dy = _mm256_fmadd_ps(y, inv, off_y);
+            let d2 = _mm256_fmadd_ps(dx, dx, _mm256_mul_ps(dy, dy));
             let within = _mm256_and_ps(
                 _mm256_cmp_ps::<_CMP_LE_OQ>(d2, limit),
                 _mm256_cmp_ps::<_CMP_GT_OQ>(w, near),
@@ -396,9 +394,16 @@ impl CurvedCandidates {
     }
 }
 
+/// Whether the processor has the AVX and FMA instructions of the eight-wide scans.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn has_avx_fma() -> bool {
+    std::arch::is_x86_feature_detected!("avx") && std::arch::is_x86_feature_detected!("fma")
+}
+
 /// [`LinearCandidates::scan`] over the candidates that fill vector registers: groups of
-/// eight where the processor has AVX, else of four; returns where the remainder starts and
-/// how many were found.
+/// eight where the processor has AVX and FMA, else of four; returns where the remainder
+/// starts and how many were found.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn scan_vectors(
@@ -407,8 +412,8 @@ fn scan_vectors(
     bound: f32,
     found: &mut [u32],
 ) -> (usize, usize) {
-    if std::arch::is_x86_feature_detected!("avx") {
-        // SAFETY: the processor has AVX.
+    if has_avx_fma() {
+        // SAFETY: the processor has AVX and FMA.
         unsafe { scan_eights(l, q, bound, found) }
     } else {
         scan_groups(l, q, bound, found)
@@ -418,12 +423,14 @@ fn scan_vectors(
 #[cfg(not(target_arch = "x86_64"))]
 use scan_groups as scan_vectors;
 
-/// [`scan_groups`] eight candidates at a time, in AVX registers.
+/// [`scan_groups`] eight candidates at a time, in AVX registers, with fused multiply-adds
+/// and the query's position subtracted first (the difference of two nearby positions is
+/// exact, so this rounds less than the scalar order of operations).
 ///
 /// # Safety
-/// The processor must have AVX.
+/// The processor must have AVX and FMA.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx")]
+#[target_feature(enable = "avx,fma")]
 unsafe fn scan_eights(
     l: &LinearCandidates,
     q: &Location,
@@ -431,7 +438,7 @@ unsafe fn scan_eights(
     found: &mut [u32],
 ) -> (usize, usize) {
     use std::arch::x86_64::{
-        _mm256_add_ps, _mm256_cmp_ps, _mm256_loadu_ps, _mm256_movemask_ps, _mm256_mul_ps,
+        _mm256_cmp_ps, _mm256_fmadd_ps, _mm256_loadu_ps, _mm256_movemask_ps, _mm256_mul_ps,
         _mm256_set1_ps, _mm256_sub_ps, _CMP_LE_OQ,
     };
     let n = l.index.len();
@@ -454,11 +461,11 @@ unsafe fn scan_eights(
         // SAFETY: eight values from 8 g of a slice of length n, with 8 g + 8 <= n.
         let load = |values: &[f32]| unsafe { _mm256_loadu_ps(values.as_ptr().add(i)) };
         let slope = load(k);
-        let dx = _mm256_add_ps(load(x0), _mm256_mul_ps(slope, u));
-        let dx = _mm256_sub_ps(_mm256_add_ps(dx, _mm256_mul_ps(load(mx), s)), qx);
-        let dy = _mm256_add_ps(load(y0), _mm256_mul_ps(slope, v));
-        let dy = _mm256_sub_ps(_mm256_add_ps(dy, _mm256_mul_ps(load(my), s)), qy);
-        let d2 = _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy));
+        let dx = _mm256_fmadd_ps(slope, u, _mm256_sub_ps(load(x0), qx));
+        let dx = _mm256_fmadd_ps(load(mx), s, dx);
+        let dy = _mm256_fmadd_ps(slope, v, _mm256_sub_ps(load(y0), qy));
+        let dy = _mm256_fmadd_ps(load(my), s, dy);
+        let d2 = _mm256_fmadd_ps(dx, dx, _mm256_mul_ps(dy, dy));
         let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(d2, bound)) as u32;
         note_lanes(mask, i, found, &mut count);
     }
@@ -618,6 +625,28 @@ mod tests {
         }
     }
 
+    /// Rounding allowed between a vector scan's squared distances and the scalar ones, for
+    /// the test lists' coordinates of about 10 px.
+    const SCAN_ROUNDING: f32 = 1e-4;
+
+    /// Checks that `found` lists, in increasing order, every one of `n` candidates whose
+    /// squared `distance` is within `bound` and none outside it, up to [`SCAN_ROUNDING`].
+    fn assert_agrees(found: &[u32], distance: impl Fn(usize) -> f32, n: usize, bound: f32) {
+        assert!(found.windows(2).all(|p| p[0] < p[1]), "increasing");
+        for i in 0..n {
+            let listed = found.contains(&(i as u32));
+            let d = distance(i);
+            assert!(
+                !listed || d <= bound + SCAN_ROUNDING,
+                "{i} of {n} found at {d}, bound {bound}"
+            );
+            assert!(
+                listed || d > bound - SCAN_ROUNDING,
+                "{i} of {n} missed at {d}, bound {bound}"
+            );
+        }
+    }
+
     /// Linear candidates spread over a few pixels around (8, 8), with blur and motion.
     fn linear_candidates(count: u32) -> LinearCandidates {
         let mut list = LinearCandidates::default();
@@ -636,7 +665,7 @@ mod tests {
     }
 
     #[test]
-    fn curved_scans_find_exactly_what_the_scalar_distance_finds() {
+    fn curved_scans_agree_with_the_scalar_distance() {
         let q = Location {
             x: 9.6,
             y: 10.1,
@@ -667,11 +696,8 @@ mod tests {
                     .collect();
                 let (mut d2, mut found) = (vec![0.0; n], vec![0; n]);
                 let found_count = list.scan(&q, coc, bound, &mut d2, &mut found);
-                assert_eq!(
-                    found[..found_count],
-                    expected[..],
-                    "{n} candidates, bound {bound}"
-                );
+                let distance = |i: usize| list.squared_distance(i, &q, coc);
+                assert_agrees(&found[..found_count], distance, n, bound);
                 let found_count = list.scan_portable(&q, coc, bound, &mut d2, &mut found);
                 assert_eq!(
                     found[..found_count],
@@ -684,7 +710,7 @@ mod tests {
     }
 
     #[test]
-    fn vector_scans_find_exactly_what_the_scalar_distance_finds() {
+    fn vector_scans_agree_with_the_scalar_distance() {
         let q = Location {
             x: 9.6,
             y: 10.1,
@@ -702,11 +728,9 @@ mod tests {
                     .collect();
                 let mut found = vec![0; n];
                 let count = list.scan(&q, bound, &mut found);
-                assert_eq!(
-                    found[..count],
-                    expected[..],
-                    "{n} candidates, bound {bound}"
-                );
+                let distance = |i: usize| list.squared_distance(i, &q);
+                assert_agrees(&found[..count], distance, n, bound);
+                // Four at a time, the arithmetic is the scalar one.
                 let (start, count) = scan_groups(&list, &q, bound, &mut found);
                 let groups: Vec<u32> = expected
                     .iter()

@@ -156,16 +156,16 @@ pub fn cover(ctx: &Context, q: &Location, scratch: &mut Scratch) -> Option<Cover
             nearest,
             counters,
         } = scratch;
-        separate(hits, &params.neighbourhood, starts);
-        if round > 0 {
-            merge_small(starts, MIN_SURFACE_SAMPLES);
-        }
-        let outside = outside_quadrants(q.x, q.y, radius, params.size.0, params.size.1);
         // At the base radius only the front-most surface may claim the location. A front
         // surface that other geometry hides from much of the lens has sparse samples and
         // often no small triangle around the query; judged at once, the dense surface behind
         // it would show through. After a regather, every surface is tried front to back.
-        let judged = if round == 0 { 1 } else { starts.len() };
+        let judged = if round == 0 { 1 } else { usize::MAX };
+        separate(hits, &params.neighbourhood, starts, judged);
+        if round > 0 {
+            merge_small(starts, MIN_SURFACE_SAMPLES);
+        }
+        let outside = outside_quadrants(q.x, q.y, radius, params.size.0, params.size.1);
         for (i, &start) in starts.iter().enumerate().take(judged) {
             let end = starts.get(i + 1).map_or(hits.len(), |&e| e as usize);
             let surface = &hits[start as usize..end];

@@ -54,30 +54,37 @@ impl Default for Neighbourhood {
 /// separation, projected on its direction at the query, changes sign somewhere in the box.
 ///
 /// The separation is linear in the lens and time offsets, so its extremes lie at the box's
-/// corners and follow in closed form.
+/// corners and follow in closed form. Both cases are evaluated and combined without
+/// branches, so that a loop over many pairs runs without mispredictions.
 #[inline]
 pub fn crosses(a: &Hit, b: &Hit, n: &Neighbourhood) -> bool {
     let (sx, sy) = (b.dx - a.dx, b.dy - a.dy);
     let length2 = sx * sx + sy * sy;
+    let coc = (b.coc - a.coc).abs();
     // With the separation's length L and direction s / L, the test
     // L - (lens + time) / L < -tolerance reads L^2 + tolerance L < lens + time.
-    let (lens, time) = if length2 > 1e-12 {
-        (
-            (b.coc - a.coc).abs() * n.lens * (sx.abs() + sy.abs()),
-            (sx * (b.mx - a.mx) + sy * (b.my - a.my)).abs() * n.time,
-        )
-    } else {
-        // Coincident samples: any direction; take x.
-        return (b.coc - a.coc).abs() * n.lens + (b.mx - a.mx).abs() * n.time > n.tolerance;
-    };
+    let lens = coc * n.lens * (sx.abs() + sy.abs());
+    let time = (sx * (b.mx - a.mx) + sy * (b.my - a.my)).abs() * n.time;
     let reach = lens + time;
-    reach > length2 && length2 + n.tolerance * length2.sqrt() < reach
+    let parted = (reach > length2) & (length2 + n.tolerance * length2.sqrt() < reach);
+    // Coincident samples: any direction; take x.
+    let coincident = coc * n.lens + (b.mx - a.mx).abs() * n.time > n.tolerance;
+    let apart = length2 > 1e-12;
+    (apart & parted) | (!apart & coincident)
+}
+
+/// Whether `b` crosses any of `members` (see [`crosses`]), every pair tested.
+#[inline]
+fn crosses_any(members: &[Hit], b: &Hit, n: &Neighbourhood) -> bool {
+    members.iter().fold(false, |any, a| any | crosses(a, b, n))
 }
 
 /// Sorts `hits` front to back (depth at the query time, ties by sample index) and writes the
 /// start of every surface into `starts` (the first is 0); surface `i` is
-/// `hits[starts[i]..starts[i + 1]]`, the last ends at `hits.len()`.
-pub fn separate(hits: &mut [Hit], n: &Neighbourhood, starts: &mut Vec<u32>) {
+/// `hits[starts[i]..starts[i + 1]]`, the last ends at `hits.len()`. Separation stops once the
+/// first `wanted` surfaces are delimited: the hits after them, still sorted, then form the
+/// last entry of `starts` whether or not they are one surface.
+pub fn separate(hits: &mut [Hit], n: &Neighbourhood, starts: &mut Vec<u32>, wanted: usize) {
     starts.clear();
     if hits.is_empty() {
         return;
@@ -91,9 +98,12 @@ pub fn separate(hits: &mut [Hit], n: &Neighbourhood, starts: &mut Vec<u32>) {
         let b = &rest[0];
         // Trajectories cross only if their slopes differ enough to move them past each other
         // within the neighbourhood: when no member's slopes differ that much, none crosses.
-        let may_cross = slopes.reach(b, n) > n.tolerance;
-        if may_cross && surface[current..].iter().any(|a| crosses(a, b, n)) {
+        let may_cross = slopes.reaches_beyond(b, n, n.tolerance);
+        if may_cross && crosses_any(&surface[current..], b, n) {
             starts.push(j as u32);
+            if starts.len() > wanted {
+                return;
+            }
             current = j;
             slopes = SlopeRange::of(b);
         } else {
@@ -125,14 +135,23 @@ impl SlopeRange {
         grow(&mut self.my, h.my);
     }
 
-    /// An upper bound of how far `h` can move relative to any member over the
-    /// neighbourhood, from the slope differences alone.
-    fn reach(&self, h: &Hit, n: &Neighbourhood) -> f32 {
-        let spread = |r: &[f32; 2], v: f32| (v - r[0]).abs().max((v - r[1]).abs());
+    /// Whether `h` may move by more than `distance` relative to some member over the
+    /// neighbourhood, judged from the slope differences alone: an upper bound of that move,
+    /// its lens part plus its motion part, compared without a square root.
+    fn reaches_beyond(&self, h: &Hit, n: &Neighbourhood, distance: f32) -> bool {
+        let spread = |r: &[f32; 2], v: f32| {
+            let (a, b) = ((v - r[0]).abs(), (v - r[1]).abs());
+            if a > b {
+                a
+            } else {
+                b
+            }
+        };
         let lens = spread(&self.coc, h.coc) * n.lens * std::f32::consts::SQRT_2;
         let mx = spread(&self.mx, h.mx);
         let my = spread(&self.my, h.my);
-        lens + (mx * mx + my * my).sqrt() * n.time
+        let left = distance - lens;
+        (left < 0.0) | ((mx * mx + my * my) * (n.time * n.time) > left * left)
     }
 }
 
@@ -150,43 +169,99 @@ pub fn merge_small(starts: &mut Vec<u32>, min_samples: usize) {
     }
 }
 
-/// Lists up to this long are insertion-sorted; longer ones (after regathers) use the
-/// library sort. Both give the same order, by depth then sample index, a strict total order
-/// (a gather holds each sample once).
-const INSERTION_SORT_MAX: usize = 32;
+/// Lists up to this long are sorted by counting ranks; longer ones (after regathers) use
+/// the library sort. Both give the same order, by depth then sample index, a strict total
+/// order (a gather holds each sample once).
+const SHORT_LIST_MAX: usize = 32;
 
-/// Sorts `hits` front to back (gathered depths exceed `MIN_DEPTH > 0`): insertion sort for
-/// the short lists of most gathers.
+/// Sorts `hits` front to back (gathered depths exceed `MIN_DEPTH > 0`): by ranks for the
+/// short lists of most gathers.
 fn sort_front_to_back(hits: &mut [Hit]) {
     let n = hits.len();
-    if n > INSERTION_SORT_MAX {
+    if n > SHORT_LIST_MAX {
         hits.sort_unstable_by(|a, b| a.w.total_cmp(&b.w).then(a.index.cmp(&b.index)));
         return;
     }
     if n < 2 {
         return;
     }
-    // Short lists: an insertion sort of 16-byte keys, (depth, index, position), whose integer
-    // order is the order wanted (depths are positive, so their bits order them), then one
-    // permutation of the 32-byte hits.
-    let mut keys = [0u128; INSERTION_SORT_MAX];
-    for (position, (key, h)) in keys.iter_mut().zip(hits.iter()).enumerate() {
-        *key = (h.w.to_bits() as u128) << 64 | (h.index as u128) << 32 | position as u128;
+    // Short lists: each hit moves once, to its rank, the number of hits before it in the
+    // order wanted. Counting it compares every pair, four at a time and without a branch to
+    // mispredict.
+    let mut keys = RankKeys::PADDING;
+    for (j, h) in hits.iter().enumerate() {
+        keys.depth[j] = h.w.to_bits() as i32;
+        keys.index[j] = (h.index ^ SIGN_BIT) as i32;
     }
-    let keys = &mut keys[..n];
-    for i in 1..n {
-        let key = keys[i];
-        let mut j = i;
-        while j > 0 && keys[j - 1] > key {
-            keys[j] = keys[j - 1];
-            j -= 1;
-        }
-        keys[j] = key;
-    }
-    let mut unsorted = [hits[0]; INSERTION_SORT_MAX];
+    let mut unsorted = [hits[0]; SHORT_LIST_MAX];
     unsorted[..n].copy_from_slice(hits);
-    for (h, key) in hits.iter_mut().zip(keys.iter()) {
-        *h = unsorted[*key as u32 as usize];
+    let groups = n.div_ceil(4);
+    for (j, h) in unsorted[..n].iter().enumerate() {
+        hits[keys.rank(keys.depth[j], keys.index[j], groups)] = *h;
+    }
+}
+
+/// Flips the order of unsigned integers into that of signed ones.
+const SIGN_BIT: u32 = 1 << 31;
+
+/// Sort keys of a short list as signed integers in two lanes, whose order (depth first, then
+/// index) is the order wanted: depths are positive, so their bits order them, and the index
+/// with its sign bit flipped orders as the unsigned index. Keys are distinct (a gather holds
+/// each sample once); the unused entries hold the largest key, which no hit's exceeds.
+struct RankKeys {
+    depth: [i32; SHORT_LIST_MAX],
+    index: [i32; SHORT_LIST_MAX],
+}
+
+impl RankKeys {
+    const PADDING: RankKeys = RankKeys {
+        depth: [i32::MAX; SHORT_LIST_MAX],
+        index: [i32::MAX; SHORT_LIST_MAX],
+    };
+
+    /// How many of the first `4 groups` keys are below `(depth, index)`.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn rank(&self, depth: i32, index: i32, groups: usize) -> usize {
+        use std::arch::x86_64::{
+            _mm_add_epi32, _mm_and_si128, _mm_cmpeq_epi32, _mm_cmplt_epi32, _mm_cvtsi128_si32,
+            _mm_loadu_si128, _mm_or_si128, _mm_set1_epi32, _mm_setzero_si128, _mm_shuffle_epi32,
+            _mm_sub_epi32,
+        };
+        assert!(groups * 4 <= SHORT_LIST_MAX);
+        // SAFETY: SSE2 is part of every x86_64 target, and every load reads four entries
+        // below 4 groups <= SHORT_LIST_MAX.
+        unsafe {
+            let (d, i) = (_mm_set1_epi32(depth), _mm_set1_epi32(index));
+            let mut below = _mm_setzero_si128();
+            for g in 0..groups {
+                let load =
+                    |keys: &[i32; SHORT_LIST_MAX]| _mm_loadu_si128(keys.as_ptr().add(4 * g).cast());
+                let (other_depth, other_index) = (load(&self.depth), load(&self.index));
+                let before = _mm_or_si128(
+                    _mm_cmplt_epi32(other_depth, d),
+                    _mm_and_si128(
+                        _mm_cmpeq_epi32(other_depth, d),
+                        _mm_cmplt_epi32(other_index, i),
+                    ),
+                );
+                // A comparison that holds is -1 in its lane.
+                below = _mm_sub_epi32(below, before);
+            }
+            let pairs = _mm_add_epi32(below, _mm_shuffle_epi32::<0b01_00_11_10>(below));
+            let total = _mm_add_epi32(pairs, _mm_shuffle_epi32::<0b10_11_00_01>(pairs));
+            _mm_cvtsi128_si32(total) as usize
+        }
+    }
+
+    /// How many of the first `4 groups` keys are below `(depth, index)`.
+    #[cfg(not(target_arch = "x86_64"))]
+    #[inline(always)]
+    fn rank(&self, depth: i32, index: i32, groups: usize) -> usize {
+        let others = self.depth.iter().zip(&self.index).take(4 * groups);
+        others
+            .filter(|&(&d, &i)| d < depth || (d == depth && i < index))
+            .count()
     }
 }
 
@@ -216,7 +291,7 @@ mod tests {
             hit(2, 0.1, 1.9, 5.1),
         ];
         let mut starts = Vec::new();
-        separate(&mut hits, &n, &mut starts);
+        separate(&mut hits, &n, &mut starts, usize::MAX);
         assert_eq!(starts, vec![0]);
         assert_eq!(hits[0].index, 2);
     }
@@ -232,11 +307,34 @@ mod tests {
             hit(3, 0.25, 1.0, 30.0),
         ];
         let mut starts = Vec::new();
-        separate(&mut hits, &n, &mut starts);
+        separate(&mut hits, &n, &mut starts, usize::MAX);
         assert_eq!(starts, vec![0, 2]);
         assert!(hits[..2].iter().all(|h| h.w == 1.0));
         merge_small(&mut starts, 4);
         assert_eq!(starts, vec![0]);
+    }
+
+    #[test]
+    fn separation_can_stop_after_the_front_surfaces() {
+        let n = Neighbourhood::default();
+        // Three layers: near and blurry, middle, far and sharp, each of two samples.
+        let layers = [(1.0, 30.0), (3.0, 12.0), (10.0, 0.0)];
+        let original: Vec<Hit> = (0..6)
+            .map(|i| {
+                let (w, coc) = layers[i % 3];
+                hit(i as u32, if i < 3 { 0.2 } else { -0.25 }, w, coc)
+            })
+            .collect();
+        let mut starts = Vec::new();
+        let mut all = original.clone();
+        separate(&mut all, &n, &mut starts, usize::MAX);
+        assert_eq!(starts, vec![0, 2, 4]);
+        for wanted in [1, 2] {
+            let mut front = original.clone();
+            separate(&mut front, &n, &mut starts, wanted);
+            assert_eq!(starts, vec![0, 2, 4][..=wanted]);
+            assert_eq!(front, all);
+        }
     }
 
     #[test]
@@ -255,12 +353,7 @@ mod tests {
                 })
                 .collect()
         };
-        for count in [
-            2,
-            7,
-            INSERTION_SORT_MAX as u32,
-            3 * INSERTION_SORT_MAX as u32,
-        ] {
+        for count in [2, 7, SHORT_LIST_MAX as u32, 3 * SHORT_LIST_MAX as u32] {
             let original = make(count);
             let mut hits = original.clone();
             sort_front_to_back(&mut hits);
@@ -273,6 +366,14 @@ mod tests {
             assert_eq!(indices, (0..count).collect::<Vec<_>>());
             assert!(hits.iter().all(|h| original.contains(h)));
         }
+        // Ties between indices on both sides of 2^31 order as unsigned integers.
+        let mut hits: Vec<Hit> = [u32::MAX, 5, 1 << 31, (1 << 31) - 1, 0]
+            .iter()
+            .map(|&index| hit(index, 0.0, 2.0, 1.0))
+            .collect();
+        sort_front_to_back(&mut hits);
+        let order: Vec<u32> = hits.iter().map(|h| h.index).collect();
+        assert_eq!(order, vec![0, 5, (1 << 31) - 1, 1 << 31, u32::MAX]);
     }
 
     #[test]
