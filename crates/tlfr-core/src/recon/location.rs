@@ -6,7 +6,7 @@ use super::filter;
 use super::gather::{gather_point, Hit, Location};
 use super::hierarchy::Hierarchy;
 use super::sharp::SharpIndex;
-use super::surfaces::{merge_small, separate, Neighbourhood};
+use super::surfaces::{Neighbourhood, Surfaces};
 
 /// How many times the gather radius may double when no surface covers the location.
 pub const MAX_DOUBLINGS: u32 = 3;
@@ -73,7 +73,6 @@ impl Counters {
 pub struct Scratch {
     /// Gathered samples.
     pub hits: Vec<Hit>,
-    starts: Vec<u32>,
     nearest: Vec<u16>,
     /// What this scratch's locations did.
     pub counters: Counters,
@@ -152,40 +151,43 @@ pub fn cover(ctx: &Context, q: &Location, scratch: &mut Scratch) -> Option<Cover
         }
         let Scratch {
             hits,
-            starts,
             nearest,
             counters,
         } = scratch;
-        // At the base radius only the front-most surface may claim the location. A front
-        // surface that other geometry hides from much of the lens has sparse samples and
-        // often no small triangle around the query; judged at once, the dense surface behind
-        // it would show through. After a regather, every surface is tried front to back.
-        let judged = if round == 0 { 1 } else { usize::MAX };
-        separate(hits, &params.neighbourhood, starts, judged);
-        if round > 0 {
-            merge_small(starts, MIN_SURFACE_SAMPLES);
-        }
+        let mut surfaces = Surfaces::new(hits, &params.neighbourhood);
         let outside = outside_quadrants(q.x, q.y, radius, params.size.0, params.size.1);
-        for (i, &start) in starts.iter().enumerate().take(judged) {
-            let end = starts.get(i + 1).map_or(hits.len(), |&e| e as usize);
-            let surface = &hits[start as usize..end];
-            let covered = fills_quadrants(surface, outside)
-                || covering_triangle(surface, 2.0 * radius, params.radius, nearest).is_some();
-            if covered {
-                return Some(Covering {
-                    start: start as usize,
-                    end,
-                    radius,
-                });
+        let covers = |surface: &[Hit], nearest: &mut Vec<u16>| {
+            fills_quadrants(surface, outside)
+                || covering_triangle(surface, 2.0 * radius, params.radius, nearest).is_some()
+        };
+        let covering = |range: std::ops::Range<usize>| Covering {
+            start: range.start,
+            end: range.end,
+            radius,
+        };
+        if round == 0 {
+            // At the base radius only the front-most surface may claim the location. A front
+            // surface that other geometry hides from much of the lens has sparse samples and
+            // often no small triangle around the query; judged at once, the dense surface
+            // behind it would show through.
+            let front = surfaces.next().expect("the hits are not empty");
+            if covers(&surfaces.hits()[front.clone()], nearest) {
+                return Some(covering(front));
             }
+            continue;
+        }
+        // After a regather, every surface is tried front to back, small ones merged into the
+        // next one back; where none covers, the back-most is taken at the largest radius.
+        let mut last = 0..0;
+        while let Some(surface) = surfaces.next_merged(MIN_SURFACE_SAMPLES) {
+            if covers(&surfaces.hits()[surface.clone()], nearest) {
+                return Some(covering(surface));
+            }
+            last = surface;
         }
         if round == MAX_DOUBLINGS {
             counters.uncovered += 1;
-            return Some(Covering {
-                start: *starts.last().unwrap_or(&0) as usize,
-                end: hits.len(),
-                radius,
-            });
+            return Some(covering(last));
         }
     }
     scratch.counters.empty += 1;

@@ -79,36 +79,63 @@ fn crosses_any(members: &[Hit], b: &Hit, n: &Neighbourhood) -> bool {
     members.iter().fold(false, |any, a| any | crosses(a, b, n))
 }
 
-/// Sorts `hits` front to back (depth at the query time, ties by sample index) and writes the
-/// start of every surface into `starts` (the first is 0); surface `i` is
-/// `hits[starts[i]..starts[i + 1]]`, the last ends at `hits.len()`. Separation stops once the
-/// first `wanted` surfaces are delimited: the hits after them, still sorted, then form the
-/// last entry of `starts` whether or not they are one surface.
-pub fn separate(hits: &mut [Hit], n: &Neighbourhood, starts: &mut Vec<u32>, wanted: usize) {
-    starts.clear();
-    if hits.is_empty() {
-        return;
+/// The apparent surfaces of gathered hits, front to back, found one at a time: each is a
+/// range of the hits, which [`Surfaces::new`] sorts front to back (depth at the query time,
+/// ties by sample index). A surface ends at the first hit that crosses one of its members;
+/// the rest of the hits are not examined until the next surface is asked for.
+pub struct Surfaces<'a> {
+    hits: &'a [Hit],
+    n: &'a Neighbourhood,
+    next: usize,
+}
+
+impl<'a> Surfaces<'a> {
+    /// Sorts `hits` front to back and starts at the front-most surface.
+    pub fn new(hits: &'a mut [Hit], n: &'a Neighbourhood) -> Surfaces<'a> {
+        sort_front_to_back(hits);
+        Surfaces { hits, n, next: 0 }
     }
-    sort_front_to_back(hits);
-    starts.push(0);
-    let mut current = 0;
-    let mut slopes = SlopeRange::of(&hits[0]);
-    for j in 1..hits.len() {
-        let (surface, rest) = hits.split_at(j);
-        let b = &rest[0];
-        // Trajectories cross only if their slopes differ enough to move them past each other
-        // within the neighbourhood: when no member's slopes differ that much, none crosses.
-        let may_cross = slopes.reaches_beyond(b, n, n.tolerance);
-        if may_cross && crosses_any(&surface[current..], b, n) {
-            starts.push(j as u32);
-            if starts.len() > wanted {
-                return;
+
+    /// The hits, front to back.
+    pub fn hits(&self) -> &'a [Hit] {
+        self.hits
+    }
+
+    /// The next surface of at least `min_samples` samples: surfaces of fewer samples are
+    /// merged into the next one back (the last one stays as it is).
+    pub fn next_merged(&mut self, min_samples: usize) -> Option<std::ops::Range<usize>> {
+        let first = self.next()?;
+        let mut end = first.end;
+        while end - first.start < min_samples {
+            match self.next() {
+                Some(surface) => end = surface.end,
+                None => break,
             }
-            current = j;
-            slopes = SlopeRange::of(b);
-        } else {
-            slopes.include(b);
         }
+        Some(first.start..end)
+    }
+}
+
+impl Iterator for Surfaces<'_> {
+    type Item = std::ops::Range<usize>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        let (hits, n, start) = (self.hits, self.n, self.next);
+        let first = hits.get(start)?;
+        let mut slopes = SlopeRange::of(first);
+        let mut end = start + 1;
+        while let Some(b) = hits.get(end) {
+            // Trajectories cross only if their slopes differ enough to move them past each
+            // other within the neighbourhood: when no member's slopes differ that much, none
+            // crosses.
+            if slopes.reaches_beyond(b, n, n.tolerance) && crosses_any(&hits[start..end], b, n) {
+                break;
+            }
+            slopes.include(b);
+            end += 1;
+        }
+        self.next = end;
+        Some(start..end)
     }
 }
 
@@ -152,20 +179,6 @@ impl SlopeRange {
         let my = spread(&self.my, h.my);
         let left = distance - lens;
         (left < 0.0) | ((mx * mx + my * my) * (n.time * n.time) > left * left)
-    }
-}
-
-/// Merges every surface of fewer than `min_samples` samples into the next one back (the last
-/// surface stays as it is).
-pub fn merge_small(starts: &mut Vec<u32>, min_samples: usize) {
-    let mut i = 0;
-    while i + 1 < starts.len() {
-        let size = starts[i + 1] as usize - starts[i] as usize;
-        if size < min_samples {
-            starts.remove(i + 1);
-        } else {
-            i += 1;
-        }
     }
 }
 
@@ -290,9 +303,8 @@ mod tests {
             hit(1, -0.2, 2.1, 5.0),
             hit(2, 0.1, 1.9, 5.1),
         ];
-        let mut starts = Vec::new();
-        separate(&mut hits, &n, &mut starts, usize::MAX);
-        assert_eq!(starts, vec![0]);
+        let mut surfaces = Surfaces::new(&mut hits, &n);
+        assert_eq!((surfaces.next(), surfaces.next()), (Some(0..3), None));
         assert_eq!(hits[0].index, 2);
     }
 
@@ -300,22 +312,24 @@ mod tests {
     fn crossing_trajectories_split_front_to_back() {
         let n = Neighbourhood::default();
         // Two sharp samples of a far wall and two blurry ones of a near object, interleaved.
-        let mut hits = vec![
+        let original = vec![
             hit(0, 0.3, 10.0, 0.0),
             hit(1, -0.2, 1.0, 30.0),
             hit(2, -0.3, 10.0, 0.0),
             hit(3, 0.25, 1.0, 30.0),
         ];
-        let mut starts = Vec::new();
-        separate(&mut hits, &n, &mut starts, usize::MAX);
-        assert_eq!(starts, vec![0, 2]);
+        let mut hits = original.clone();
+        let surfaces: Vec<_> = Surfaces::new(&mut hits, &n).collect();
+        assert_eq!(surfaces, vec![0..2, 2..4]);
         assert!(hits[..2].iter().all(|h| h.w == 1.0));
-        merge_small(&mut starts, 4);
-        assert_eq!(starts, vec![0]);
+        let mut hits = original;
+        let mut merged = Surfaces::new(&mut hits, &n);
+        assert_eq!(merged.next_merged(4), Some(0..4));
+        assert_eq!(merged.next_merged(4), None);
     }
 
     #[test]
-    fn separation_can_stop_after_the_front_surfaces() {
+    fn small_surfaces_merge_into_the_next_one_back() {
         let n = Neighbourhood::default();
         // Three layers: near and blurry, middle, far and sharp, each of two samples.
         let layers = [(1.0, 30.0), (3.0, 12.0), (10.0, 0.0)];
@@ -325,15 +339,19 @@ mod tests {
                 hit(i as u32, if i < 3 { 0.2 } else { -0.25 }, w, coc)
             })
             .collect();
-        let mut starts = Vec::new();
-        let mut all = original.clone();
-        separate(&mut all, &n, &mut starts, usize::MAX);
-        assert_eq!(starts, vec![0, 2, 4]);
-        for wanted in [1, 2] {
-            let mut front = original.clone();
-            separate(&mut front, &n, &mut starts, wanted);
-            assert_eq!(starts, vec![0, 2, 4][..=wanted]);
-            assert_eq!(front, all);
+        let mut hits = original.clone();
+        let surfaces: Vec<_> = Surfaces::new(&mut hits, &n).collect();
+        assert_eq!(surfaces, vec![0..2, 2..4, 4..6]);
+        for (min_samples, ends) in [(2, vec![2, 4, 6]), (3, vec![4, 6]), (5, vec![6])] {
+            let mut hits = original.clone();
+            let mut merged = Surfaces::new(&mut hits, &n);
+            let found: Vec<_> = std::iter::from_fn(|| merged.next_merged(min_samples)).collect();
+            let starts = std::iter::once(0).chain(ends.iter().copied());
+            let expected: Vec<_> = starts
+                .zip(ends.iter().copied())
+                .map(|(a, b)| a..b)
+                .collect();
+            assert_eq!(found, expected, "at least {min_samples} samples");
         }
     }
 
