@@ -128,7 +128,7 @@ impl Iterator for Surfaces<'_> {
             // Trajectories cross only if their slopes differ enough to move them past each
             // other within the neighbourhood: when no member's slopes differ that much, none
             // crosses.
-            if slopes.reaches_beyond(b, n, n.tolerance) && crosses_any(&hits[start..end], b, n) {
+            if slopes.may_cross(b, n) && crosses_any(&hits[start..end], b, n) {
                 break;
             }
             slopes.include(b);
@@ -162,10 +162,10 @@ impl SlopeRange {
         grow(&mut self.my, h.my);
     }
 
-    /// Whether `h` may move by more than `distance` relative to some member over the
-    /// neighbourhood, judged from the slope differences alone: an upper bound of that move,
-    /// its lens part plus its motion part, compared without a square root.
-    fn reaches_beyond(&self, h: &Hit, n: &Neighbourhood, distance: f32) -> bool {
+    /// Whether `h` may move by more than the crossing tolerance relative to some member over
+    /// the neighbourhood, judged from the slope differences alone: an upper bound of that
+    /// move, its lens part plus its motion part, compared without a square root.
+    fn may_cross(&self, h: &Hit, n: &Neighbourhood) -> bool {
         let spread = |r: &[f32; 2], v: f32| {
             let (a, b) = ((v - r[0]).abs(), (v - r[1]).abs());
             if a > b {
@@ -177,7 +177,7 @@ impl SlopeRange {
         let lens = spread(&self.coc, h.coc) * n.lens * std::f32::consts::SQRT_2;
         let mx = spread(&self.mx, h.mx);
         let my = spread(&self.my, h.my);
-        let left = distance - lens;
+        let left = n.tolerance - lens;
         (left < 0.0) | ((mx * mx + my * my) * (n.time * n.time) > left * left)
     }
 }
