@@ -9,7 +9,7 @@ use tlfr_core::box_filter::box_integrate;
 use tlfr_core::camera::CocCoefficients;
 use tlfr_core::image::Image;
 use tlfr_core::metrics::{mse, psnr};
-use tlfr_core::recon::gather::{gather_point, Candidates, Hit, Location};
+use tlfr_core::recon::gather::{gather_point, Candidates, Hit, Location, ModelList};
 use tlfr_core::recon::hierarchy::QueryBox;
 use tlfr_core::recon::location::Scratch;
 use tlfr_core::recon::{reconstruct, ReconstructOptions, Reconstructor};
@@ -92,13 +92,13 @@ fn display_window_reconstructs_only_its_pixels_and_the_same_values() {
 }
 
 #[test]
-fn candidate_lists_gather_exactly_what_the_hierarchy_gathers() {
+fn split_candidate_lists_gather_exactly_what_the_hierarchy_gathers() {
     let scene = mixed_scene(48, 32);
     let buffer = scene.buffer(8, 5);
     let rec = Reconstructor::new(&buffer).unwrap();
     let coc = (buffer.camera.coc.c0 as f32, buffer.camera.coc.c1 as f32);
     let radius = rec.radius();
-    let mut candidates = Candidates::default();
+    let (mut models, mut candidates) = (ModelList::default(), Candidates::default());
     let (mut direct, mut listed) = (Vec::<Hit>::new(), Vec::<Hit>::new());
     let mut total = 0;
     for box_index in 0..50u32 {
@@ -112,7 +112,15 @@ fn candidate_lists_gather_exactly_what_the_hierarchy_gathers() {
             x: [x0 - radius - 2e-3, x0 + 2.0 + radius + 2e-3],
             y: [y0 - radius - 2e-3, y0 + 2.0 + radius + 2e-3],
         };
-        candidates.fill(rec.hierarchy(), coc, &query);
+        // The list is split from the walk of a larger box, as dense reconstruction does.
+        let larger = QueryBox {
+            u: [query.u[0] - 0.25, query.u[1]],
+            s: [query.s[0], query.s[1] + 0.25],
+            x: [query.x[0] - 3.0, query.x[1]],
+            ..query
+        };
+        models.fill(rec.hierarchy(), &larger);
+        candidates.fill(&models, rec.hierarchy(), coc, &query);
         for j in 0..40u32 {
             let r = |d: usize| sample(j, d, hash_words(&[box_index, 12]));
             let q = Location {

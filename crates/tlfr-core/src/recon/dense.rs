@@ -2,11 +2,12 @@
 //!
 //! Work is split into square blocks of pixels, reconstructed in parallel and independently
 //! (so the image does not depend on the thread count). Inside a block, pixels are grouped in
-//! small tiles; the tile's locations are bucketed by cells of (u, v, t), and the hierarchy is
-//! asked once per (tile, cell) for a conservative candidate list, which each location of the
-//! bucket then scans with a few vector operations per candidate.
+//! small tiles; the tile's locations are bucketed by cells of (u, v, t), each (tile, cell)
+//! gets a conservative candidate list, which each location of the bucket then scans with a
+//! few vector operations per candidate. The lists are split from one hierarchy walk per
+//! coarse cell of 2x2 tiles and 2x2 lens cells.
 
-use super::gather::{Candidates, Location};
+use super::gather::{Candidates, Location, ModelList};
 use super::hierarchy::QueryBox;
 use super::location::{resolve, Context, Scratch};
 use super::preprocess::Prepared;
@@ -195,17 +196,130 @@ impl Pattern {
     }
 }
 
+/// Tiles per side of a coarse tile, and lens cells per axis of a coarse cell: the hierarchy
+/// is walked once per coarse cell of a coarse tile, and the candidate lists of the (tile,
+/// cell) groups inside it are split from that walk's list, which tests a candidate's model in
+/// a few vector instructions where the walk spends several nanoseconds.
+const SPLIT: u32 = 2;
+
 /// Per-thread working memory of dense reconstruction.
 #[derive(Default)]
 pub struct DenseScratch {
     /// Location reconstruction scratch.
     pub location: Scratch,
+    models: ModelList,
     candidates: Candidates,
+    tiles: Vec<TileLocations>,
+}
+
+/// The locations of one tile, bucketed by cell.
+#[derive(Default)]
+struct TileLocations {
+    /// Left column, top row, width and height in pixels.
+    rect: (u32, u32, u32, u32),
+    /// Each location and its pixel (row-major over the tile).
     queries: Vec<(Location, u16)>,
+    /// Location indices, cell by cell, in index order within a cell.
     order: Vec<u32>,
+    /// Start of each cell's run in `order`, and the end of the last.
     cell_start: Vec<u32>,
+    /// Where the next location of each cell goes in `order` while sorting.
     cursor: Vec<u32>,
+    /// Each location's reconstructed value.
+    values: Vec<[f32; 3]>,
+    /// Sum of each pixel's values.
     sums: Vec<[f32; 3]>,
+}
+
+/// How a tile's locations are bucketed: cells of (u, v, t).
+#[derive(Clone, Copy)]
+struct Cells {
+    lens: u32,
+    time: u32,
+}
+
+impl Cells {
+    fn new(pattern: &Pattern, grouping: &Grouping) -> Cells {
+        match pattern.at {
+            Some(_) => Cells { lens: 1, time: 1 },
+            None => Cells {
+                lens: grouping.lens_cells,
+                time: grouping.time_cells,
+            },
+        }
+    }
+
+    fn count(&self) -> usize {
+        (self.lens * self.lens * self.time) as usize
+    }
+
+    fn index(&self, cu: u32, cv: u32, ct: u32) -> usize {
+        (cu + self.lens * (cv + self.lens * ct)) as usize
+    }
+
+    fn of(&self, q: &Location) -> usize {
+        let axis = |value: f32, cells: u32| ((value * cells as f32) as u32).min(cells - 1);
+        let cu = axis(0.5 * (q.u + 1.0), self.lens);
+        let cv = axis(0.5 * (q.v + 1.0), self.lens);
+        self.index(cu, cv, axis(q.t, self.time))
+    }
+}
+
+impl TileLocations {
+    /// Generates the locations of the tile `rect` and buckets them by cell.
+    fn fill(&mut self, pattern: &Pattern, cells: &Cells, rect: (u32, u32, u32, u32)) {
+        let (x0, y0, width, height) = rect;
+        self.rect = rect;
+        self.queries.clear();
+        for py in y0..y0 + height {
+            for px in x0..x0 + width {
+                let pixel = ((py - y0) * width + px - x0) as u16;
+                let scrambling = pattern.pixel(px, py);
+                self.queries
+                    .extend((0..pattern.rps).map(|i| (pattern.location(&scrambling, i), pixel)));
+            }
+        }
+        // Counting sort of the locations by cell, stable, so the order is fixed.
+        let count = cells.count();
+        self.cell_start.clear();
+        self.cell_start.resize(count + 1, 0);
+        for (q, _) in &self.queries {
+            self.cell_start[cells.of(q) + 1] += 1;
+        }
+        for c in 0..count {
+            self.cell_start[c + 1] += self.cell_start[c];
+        }
+        self.order.clear();
+        self.order.resize(self.queries.len(), 0);
+        self.cursor.clear();
+        self.cursor.extend_from_slice(&self.cell_start[..count]);
+        for (i, (q, _)) in self.queries.iter().enumerate() {
+            let c = cells.of(q);
+            self.order[self.cursor[c] as usize] = i as u32;
+            self.cursor[c] += 1;
+        }
+        self.values.clear();
+        self.values.resize(self.queries.len(), [0.0; 3]);
+    }
+
+    fn members(&self, cell: usize) -> &[u32] {
+        &self.order[self.cell_start[cell] as usize..self.cell_start[cell + 1] as usize]
+    }
+
+    /// Sums each pixel's values into `sums`, cell by cell, so that the sums do not depend on
+    /// the order in which the cells were reconstructed.
+    fn sum(&mut self) {
+        let (_, _, width, height) = self.rect;
+        self.sums.clear();
+        self.sums.resize((width * height) as usize, [0.0; 3]);
+        for &m in &self.order {
+            let (value, pixel) = (self.values[m as usize], self.queries[m as usize].1);
+            let sum = &mut self.sums[pixel as usize];
+            for k in 0..3 {
+                sum[k] += value[k];
+            }
+        }
+    }
 }
 
 /// Reconstructs the block whose top-left pixel is `(bx, by)`, clipped to the columns and rows
@@ -225,113 +339,105 @@ pub fn reconstruct_block(
     out.clear();
     out.resize((bw * bh) as usize, [0.0; 3]);
     let t = grouping.tile;
-    for ty in (0..bh).step_by(t as usize) {
-        for tx in (0..bw).step_by(t as usize) {
-            let tw = t.min(bw - tx);
-            let th = t.min(bh - ty);
-            reconstruct_tile(ctx, pattern, grouping, (bx + tx, by + ty, tw, th), scratch);
-            for j in 0..th {
-                for i in 0..tw {
-                    let sum = scratch.sums[(j * tw + i) as usize];
-                    out[((ty + j) * bw + tx + i) as usize] = sum.map(|s| s / pattern.rps as f32);
+    let span = t * SPLIT;
+    let cells = Cells::new(pattern, grouping);
+    for cy in (0..bh).step_by(span as usize) {
+        for cx in (0..bw).step_by(span as usize) {
+            let mut used = 0;
+            for ty in (cy..bh.min(cy + span)).step_by(t as usize) {
+                for tx in (cx..bw.min(cx + span)).step_by(t as usize) {
+                    if scratch.tiles.len() == used {
+                        scratch.tiles.push(TileLocations::default());
+                    }
+                    let rect = (bx + tx, by + ty, t.min(bw - tx), t.min(bh - ty));
+                    scratch.tiles[used].fill(pattern, &cells, rect);
+                    used += 1;
+                }
+            }
+            reconstruct_tiles(ctx, &cells, used, scratch);
+            for tile in &mut scratch.tiles[..used] {
+                tile.sum();
+                let (x0, y0, tw, th) = tile.rect;
+                for j in 0..th {
+                    for i in 0..tw {
+                        let sum = tile.sums[(j * tw + i) as usize];
+                        let at = ((y0 - by + j) * bw + x0 - bx + i) as usize;
+                        out[at] = sum.map(|s| s / pattern.rps as f32);
+                    }
                 }
             }
         }
     }
 }
 
-/// Reconstructs every location of the tile `(x0, y0, width, height)`, summing each pixel's
-/// values into `scratch.sums` (row-major over the tile).
-fn reconstruct_tile(
-    ctx: &Context,
-    pattern: &Pattern,
-    grouping: &Grouping,
-    (x0, y0, width, height): (u32, u32, u32, u32),
-    scratch: &mut DenseScratch,
-) {
+/// Reconstructs every location of the first `used` tiles of the scratch, which make one
+/// coarse tile: one hierarchy walk per coarse cell, one candidate list per tile and cell.
+fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut DenseScratch) {
     let (hierarchy, params) = (ctx.hierarchy, ctx.params);
-    let cells_per_lens_axis = if pattern.at.is_some() {
-        1
-    } else {
-        grouping.lens_cells
-    };
-    let time_cells = if pattern.at.is_some() {
-        1
-    } else {
-        grouping.time_cells
-    };
-    let cell_count = (cells_per_lens_axis * cells_per_lens_axis * time_cells) as usize;
-    let cell_of = |q: &Location| {
-        let axis = |value: f32, cells: u32| ((value * cells as f32) as u32).min(cells - 1);
-        let cu = axis(0.5 * (q.u + 1.0), cells_per_lens_axis);
-        let cv = axis(0.5 * (q.v + 1.0), cells_per_lens_axis);
-        let ct = axis(q.t, time_cells);
-        (cu + cells_per_lens_axis * (cv + cells_per_lens_axis * ct)) as usize
-    };
-
     let DenseScratch {
         location,
+        models,
         candidates,
-        queries,
-        order,
-        cell_start,
-        cursor,
-        sums,
+        tiles,
     } = scratch;
-    queries.clear();
-    for py in y0..y0 + height {
-        for px in x0..x0 + width {
-            let pixel = ((py - y0) * width + px - x0) as u16;
-            let scrambling = pattern.pixel(px, py);
-            queries.extend((0..pattern.rps).map(|i| (pattern.location(&scrambling, i), pixel)));
-        }
-    }
-    // Counting sort of the locations by cell, stable, so the order is fixed.
-    cell_start.clear();
-    cell_start.resize(cell_count + 1, 0);
-    for (q, _) in queries.iter() {
-        cell_start[cell_of(q) + 1] += 1;
-    }
-    for c in 0..cell_count {
-        cell_start[c + 1] += cell_start[c];
-    }
-    order.clear();
-    order.resize(queries.len(), 0);
-    cursor.clear();
-    cursor.extend_from_slice(&cell_start[..cell_count]);
-    for (i, (q, _)) in queries.iter().enumerate() {
-        let c = cell_of(q);
-        order[cursor[c] as usize] = i as u32;
-        cursor[c] += 1;
-    }
-
-    sums.clear();
-    sums.resize((width * height) as usize, [0.0; 3]);
-    for c in 0..cell_count {
-        let members = &order[cell_start[c] as usize..cell_start[c + 1] as usize];
-        if members.is_empty() {
-            continue;
-        }
-        candidates.fill(
-            hierarchy,
-            params.coc,
-            &bounding_query(queries, members, params.radius),
-        );
-        location.counters.candidates += (candidates.len() * members.len()) as u64;
-        for &m in members {
-            let (q, pixel) = queries[m as usize];
-            candidates.gather(hierarchy, params.coc, &q, params.radius, &mut location.hits);
-            let value = resolve(ctx, &q, location);
-            let sum = &mut sums[pixel as usize];
-            for k in 0..3 {
-                sum[k] += value[k];
+    let tiles = &mut tiles[..used];
+    let coarse_lens = cells.lens.div_ceil(SPLIT);
+    for ct in 0..cells.time {
+        for kv in 0..coarse_lens {
+            for ku in 0..coarse_lens {
+                let fine = |axis: u32| axis * SPLIT..cells.lens.min((axis + 1) * SPLIT);
+                let group = fine(kv).flat_map(|cv| fine(ku).map(move |cu| cells.index(cu, cv, ct)));
+                let locations = tiles.iter().flat_map(|tile| {
+                    group
+                        .clone()
+                        .flat_map(|c| tile.members(c).iter().map(|&m| &tile.queries[m as usize].0))
+                });
+                let Some(reach) = bounding_query(locations, params.radius) else {
+                    continue;
+                };
+                models.fill(hierarchy, &reach);
+                for tile in tiles.iter_mut() {
+                    for c in group.clone() {
+                        reconstruct_cell(ctx, tile, c, models, candidates, location);
+                    }
+                }
             }
         }
     }
 }
 
-/// The hierarchy query covering every location of `members` with the given gather radius.
-fn bounding_query(queries: &[(Location, u16)], members: &[u32], radius: f32) -> QueryBox {
+/// Reconstructs the locations of `tile` in `cell`, with candidates split from `models`.
+fn reconstruct_cell(
+    ctx: &Context,
+    tile: &mut TileLocations,
+    cell: usize,
+    models: &ModelList,
+    candidates: &mut Candidates,
+    location: &mut Scratch,
+) {
+    let (hierarchy, params) = (ctx.hierarchy, ctx.params);
+    let range = tile.cell_start[cell] as usize..tile.cell_start[cell + 1] as usize;
+    if range.is_empty() {
+        return;
+    }
+    let members = &tile.order[range];
+    let locations = members.iter().map(|&m| &tile.queries[m as usize].0);
+    let reach = bounding_query(locations, params.radius).expect("the cell has locations");
+    candidates.fill(models, hierarchy, params.coc, &reach);
+    location.counters.candidates += (candidates.len() * members.len()) as u64;
+    for &m in members {
+        let q = tile.queries[m as usize].0;
+        candidates.gather(hierarchy, params.coc, &q, params.radius, &mut location.hits);
+        tile.values[m as usize] = resolve(ctx, &q, location);
+    }
+}
+
+/// The hierarchy query covering every one of `locations` with the given gather radius, or
+/// `None` when there is none.
+fn bounding_query<'a>(
+    locations: impl Iterator<Item = &'a Location>,
+    radius: f32,
+) -> Option<QueryBox> {
     let mut b = QueryBox {
         u: [f32::INFINITY, f32::NEG_INFINITY],
         v: [f32::INFINITY, f32::NEG_INFINITY],
@@ -343,19 +449,20 @@ fn bounding_query(queries: &[(Location, u16)], members: &[u32], radius: f32) -> 
         r[0] = r[0].min(value);
         r[1] = r[1].max(value);
     };
-    for &m in members {
-        let q = &queries[m as usize].0;
+    let mut any = false;
+    for q in locations {
         grow(&mut b.u, q.u);
         grow(&mut b.v, q.v);
         grow(&mut b.s, q.t - 0.5);
         grow(&mut b.x, q.x);
         grow(&mut b.y, q.y);
+        any = true;
     }
     // The margin covers the candidate scan's own rounding.
     let reach = radius + 2e-3;
     b.x = [b.x[0] - reach, b.x[1] + reach];
     b.y = [b.y[0] - reach, b.y[1] + reach];
-    b
+    any.then_some(b)
 }
 
 #[cfg(test)]

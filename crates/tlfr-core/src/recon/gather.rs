@@ -5,7 +5,7 @@
 //! positions and times). Candidate lists are stored as structure-of-arrays so the
 //! reprojection of every candidate compiles to a few vector instructions.
 
-use super::hierarchy::{Hierarchy, QueryBox};
+use super::hierarchy::{Hierarchy, ModelLanes, QueryBox, LEAF_SIZE};
 use super::preprocess::{Prepared, MIN_DEPTH};
 
 /// A reconstruction location in the 5D light field.
@@ -90,6 +90,15 @@ pub fn gather_point(
     });
 }
 
+/// Calls `found(j)` for every set bit `j` of `mask`, lowest first.
+#[inline]
+fn for_each_bit(mut mask: u32, mut found: impl FnMut(u32)) {
+    while mask != 0 {
+        found(mask.trailing_zeros());
+        mask &= mask - 1;
+    }
+}
+
 /// Calls `found(i)`, in increasing order, for every `i` with `values[i] <= bound`.
 ///
 /// Few candidates of a scan are hits, so the values are compared four at a time and a group
@@ -148,6 +157,48 @@ fn note_lanes(mut mask: u32, first: usize, found: &mut [u32], count: &mut usize)
         found[*count] = (first + mask.trailing_zeros() as usize) as u32;
         *count += 1;
         mask &= mask - 1;
+    }
+}
+
+/// The bounded samples that one hierarchy query may reach, with their linear models packed
+/// eight to a group: walked once for a large box, split into the candidate lists of smaller
+/// boxes inside it ([`Candidates::fill`]) without walking the hierarchy again.
+#[derive(Default)]
+pub struct ModelList {
+    /// Sample indices, padded to whole groups.
+    index: Vec<u32>,
+    lanes: Vec<ModelLanes>,
+    count: usize,
+}
+
+impl ModelList {
+    /// Replaces the list with the hierarchy's bounded candidates for `query`, in leaf order.
+    pub fn fill(&mut self, hierarchy: &Hierarchy, query: &QueryBox) {
+        self.index.clear();
+        self.lanes.clear();
+        hierarchy.for_each_leaf(query, |first, mask, models| {
+            for_each_bit(mask, |j| {
+                let n = self.index.len();
+                if n % LEAF_SIZE == 0 {
+                    self.lanes.push(ModelLanes::EMPTY);
+                }
+                self.lanes[n / LEAF_SIZE].set_lane(n % LEAF_SIZE, models, j as usize);
+                self.index.push(first + j);
+            });
+        });
+        self.count = self.index.len();
+        // Whole groups of indices; the lanes of the padding are NaN and reach nothing.
+        self.index.resize(self.lanes.len() * LEAF_SIZE, 0);
+    }
+
+    /// Number of candidates.
+    pub fn len(&self) -> usize {
+        self.count
+    }
+
+    /// Whether the list is empty.
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
     }
 }
 
@@ -257,9 +308,11 @@ impl CurvedCandidates {
         }
     }
 
-    /// Appends candidate `index` with its homogeneous position and motion.
+    /// Appends candidate `index`, sample `p`, with its homogeneous position and motion.
     #[inline]
-    fn push(&mut self, index: u32, [hx, hy, hw, vx, vy, vw]: [f32; 6]) {
+    fn push_sample(&mut self, index: u32, p: &Prepared) {
+        let [vx, vy, vw] = p.motion;
+        let (hx, hy, hw) = (p.hx, p.hy, p.hw);
         self.index.push(index);
         self.hx.push(hx);
         self.hy.push(hy);
@@ -394,6 +447,34 @@ impl CurvedCandidates {
     }
 }
 
+/// Whether the processor has the AVX2 instructions of the packed split.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn has_avx2() -> bool {
+    std::arch::is_x86_feature_detected!("avx2")
+}
+
+/// For each 8-bit mask, the lanes whose bits are set, in increasing order (zeros after them):
+/// the permutation that moves the selected lanes of a vector to its front.
+#[cfg(target_arch = "x86_64")]
+static LEFT_PACK: [[u8; 8]; 256] = {
+    let mut table = [[0u8; 8]; 256];
+    let mut mask = 0;
+    while mask < 256 {
+        let mut next = 0;
+        let mut lane = 0;
+        while lane < 8 {
+            if mask & (1 << lane) != 0 {
+                table[mask][next] = lane as u8;
+                next += 1;
+            }
+            lane += 1;
+        }
+        mask += 1;
+    }
+    table
+};
+
 /// Whether the processor has the AVX and FMA instructions of the eight-wide scans.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
@@ -521,14 +602,32 @@ fn scan_groups(_: &LinearCandidates, _: &Location, _: f32, _: &mut [u32]) -> (us
 }
 
 impl Candidates {
-    /// Replaces the list with the hierarchy's candidates for `query`, in the hierarchy's
-    /// order (the surface separation sorts the few hits of each scan itself).
-    pub fn fill(&mut self, hierarchy: &Hierarchy, coc: (f32, f32), query: &QueryBox) {
+    /// Replaces the list with the candidates of `list` whose trajectories may reach `query`,
+    /// in `list`'s order, followed by the hierarchy's unbounded samples (the surface
+    /// separation sorts the few hits of each scan itself). With `list` filled for a box
+    /// containing `query`, these are exactly the hierarchy's candidates for `query`: the
+    /// same lane test decides both.
+    pub fn fill(
+        &mut self,
+        list: &ModelList,
+        hierarchy: &Hierarchy,
+        coc: (f32, f32),
+        query: &QueryBox,
+    ) {
         let samples = hierarchy.samples();
+        self.linear.clear();
+        self.curved.clear();
+        #[cfg(target_arch = "x86_64")]
+        if has_avx2() {
+            // SAFETY: the processor has AVX2.
+            unsafe { self.split_packed(list, samples, query) };
+        } else {
+            self.split(list, samples, query);
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        self.split(list, samples, query);
         let (l, c) = (&mut self.linear, &mut self.curved);
-        l.clear();
-        c.clear();
-        hierarchy.for_each_candidate(query, |i| {
+        for i in hierarchy.unbounded() {
             let p = &samples[i as usize];
             if p.motion[2] == 0.0 && p.hw > MIN_DEPTH {
                 let inv = 1.0 / p.hw;
@@ -544,12 +643,121 @@ impl Candidates {
                     ],
                 );
             } else {
-                c.push(i, [p.hx, p.hy, p.hw, p.motion[0], p.motion[1], p.motion[2]]);
+                c.push_sample(i, p);
             }
-        });
+        }
         self.d2.resize(self.curved.index.len(), 0.0);
         self.found
             .resize(self.linear.index.len().max(self.curved.index.len()), 0);
+    }
+
+    /// Appends the candidates of `list` that may reach `query`: those of constant depth with
+    /// the model of `list`, the others with their sample from `samples`.
+    fn split(&mut self, list: &ModelList, samples: &[Prepared], query: &QueryBox) {
+        let (l, c) = (&mut self.linear, &mut self.curved);
+        for (lanes, indices) in list.lanes.iter().zip(list.index.chunks(LEAF_SIZE)) {
+            let reach = lanes.reach_mask(query);
+            let straight = reach & lanes.straight_mask();
+            for_each_bit(straight, |j| {
+                l.push(indices[j as usize], lanes.model(j as usize))
+            });
+            for_each_bit(reach & !straight, |j| {
+                let i = indices[j as usize];
+                c.push_sample(i, &samples[i as usize])
+            });
+        }
+    }
+
+    /// [`Candidates::split`] eight lanes at a time: the lane test of
+    /// [`ModelLanes::reach_mask`] in one vector register per quantity (the same operations in
+    /// the same order, so the same result), and the models of the lanes found moved to the
+    /// front of a register by one permutation ([`LEFT_PACK`]) and stored at once.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx,avx2")]
+    unsafe fn split_packed(&mut self, list: &ModelList, samples: &[Prepared], q: &QueryBox) {
+        use std::arch::x86_64::{
+            __m256, __m256i, _mm256_add_ps, _mm256_and_ps, _mm256_castsi256_ps, _mm256_cmp_ps,
+            _mm256_cvtepu8_epi32, _mm256_loadu_ps, _mm256_loadu_si256, _mm256_max_ps,
+            _mm256_min_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_permutevar8x32_epi32,
+            _mm256_permutevar8x32_ps, _mm256_set1_epi32, _mm256_set1_ps, _mm256_storeu_ps,
+            _mm256_storeu_si256, _mm256_sub_ps, _mm_loadl_epi64, _CMP_GE_OQ, _CMP_LE_OQ,
+        };
+        let (l, c) = (&mut self.linear, &mut self.curved);
+        // Every store writes eight lanes past the current end.
+        let room = list.index.len() + LEAF_SIZE;
+        l.index.reserve(room);
+        for v in [&mut l.x0, &mut l.y0, &mut l.k, &mut l.mx, &mut l.my] {
+            v.reserve(room);
+        }
+        let set = |range: [f32; 2]| (_mm256_set1_ps(range[0]), _mm256_set1_ps(range[1]));
+        let (u, v, s) = (set(q.u), set(q.v), set(q.s));
+        let (x_range, y_range) = (set(q.x), set(q.y));
+        let magnitude = _mm256_castsi256_ps(_mm256_set1_epi32(i32::MAX));
+        let mut len = l.index.len();
+        for (lanes, indices) in list.lanes.iter().zip(list.index.chunks_exact(LEAF_SIZE)) {
+            // SAFETY: eight values of an array of eight.
+            let load = |values: &[f32; LEAF_SIZE]| unsafe { _mm256_loadu_ps(values.as_ptr()) };
+            let (k, err) = (load(&lanes.k), load(&lanes.err));
+            let e = _mm256_and_ps(err, magnitude);
+            let axis =
+                |base: __m256, lens: (__m256, __m256), motion: __m256, range: (__m256, __m256)| {
+                    let (ku0, ku1) = (_mm256_mul_ps(k, lens.0), _mm256_mul_ps(k, lens.1));
+                    let (ms0, ms1) = (_mm256_mul_ps(motion, s.0), _mm256_mul_ps(motion, s.1));
+                    let lo = _mm256_add_ps(base, _mm256_min_ps(ku0, ku1));
+                    let lo = _mm256_sub_ps(_mm256_add_ps(lo, _mm256_min_ps(ms0, ms1)), e);
+                    let hi = _mm256_add_ps(base, _mm256_max_ps(ku0, ku1));
+                    let hi = _mm256_add_ps(_mm256_add_ps(hi, _mm256_max_ps(ms0, ms1)), e);
+                    _mm256_and_ps(
+                        _mm256_cmp_ps::<_CMP_LE_OQ>(lo, range.1),
+                        _mm256_cmp_ps::<_CMP_GE_OQ>(hi, range.0),
+                    )
+                };
+            let (x0, y0) = (load(&lanes.x0), load(&lanes.y0));
+            let (mx, my) = (load(&lanes.mx), load(&lanes.my));
+            let within = _mm256_and_ps(axis(x0, u, mx, x_range), axis(y0, v, my, y_range));
+            let reach = _mm256_movemask_ps(within) as u32;
+            if reach == 0 {
+                continue;
+            }
+            let straight = reach & !(_mm256_movemask_ps(err) as u32);
+            // SAFETY: the table has an entry for every 8-bit mask; `len + 8` stays within
+            // the capacity reserved above, since at most `list.index.len()` candidates are
+            // appended.
+            unsafe {
+                let order: __m256i = _mm256_cvtepu8_epi32(_mm_loadl_epi64(
+                    LEFT_PACK[straight as usize].as_ptr().cast(),
+                ));
+                let index = _mm256_loadu_si256(indices.as_ptr().cast());
+                _mm256_storeu_si256(
+                    l.index.as_mut_ptr().add(len).cast(),
+                    _mm256_permutevar8x32_epi32(index, order),
+                );
+                for (values, to) in [
+                    (x0, &mut l.x0),
+                    (y0, &mut l.y0),
+                    (k, &mut l.k),
+                    (mx, &mut l.mx),
+                    (my, &mut l.my),
+                ] {
+                    _mm256_storeu_ps(
+                        to.as_mut_ptr().add(len),
+                        _mm256_permutevar8x32_ps(values, order),
+                    );
+                }
+            }
+            len += straight.count_ones() as usize;
+            for_each_bit(reach & !straight, |j| {
+                let i = indices[j as usize];
+                c.push_sample(i, &samples[i as usize])
+            });
+        }
+        // SAFETY: the first `len` entries of each vector are written.
+        unsafe {
+            l.index.set_len(len);
+            for v in [&mut l.x0, &mut l.y0, &mut l.k, &mut l.mx, &mut l.my] {
+                v.set_len(len);
+            }
+        }
     }
 
     /// Number of candidates.
@@ -603,6 +811,7 @@ impl Candidates {
 
 #[cfg(test)]
 mod tests {
+    use super::super::hierarchy::tests::samples_of_kinds;
     use super::*;
 
     #[test]
@@ -686,7 +895,14 @@ mod tests {
                     w * (r(i, 1) - 0.5)
                 };
                 let (x, y) = (8.0 + 4.0 * r(i, 2), 8.0 + 4.0 * r(i, 3));
-                list.push(i, [x * w, y * w, w, 3.0 * r(i, 4), 3.0 * r(i, 5), vw]);
+                let sample = Prepared {
+                    hx: x * w,
+                    hy: y * w,
+                    hw: w,
+                    motion: [3.0 * r(i, 4), 3.0 * r(i, 5), vw],
+                    rgb: [0.0; 3],
+                };
+                list.push_sample(i, &sample);
             }
             let n = count as usize;
             for bound in [0.25, 2.0, 1e9] {
@@ -707,6 +923,90 @@ mod tests {
             }
             assert!(count < 8 || (0..n).any(|i| list.squared_distance(i, &q, coc).is_infinite()));
         }
+    }
+
+    #[test]
+    fn split_lists_hold_every_candidate_of_the_smaller_boxes() {
+        use crate::camera::CocCoefficients;
+        let coc = CocCoefficients { c0: -20.0, c1: 5.0 };
+        let hierarchy = Hierarchy::build(samples_of_kinds(6000, 5, &coc), &coc);
+        assert!(hierarchy.unbounded_count() > 0);
+        let samples = hierarchy.samples();
+        let r = |i: u32, d: u32| crate::sampling::hash_words(&[i, d, 5]) as f32 / u32::MAX as f32;
+        let (mut models, mut split) = (ModelList::default(), Candidates::default());
+        let mut listed_in_all = 0;
+        for b in 0..40 {
+            let (u, v, s) = (
+                1.5 * r(b, 0) - 1.0,
+                1.5 * r(b, 1) - 1.0,
+                0.5 * r(b, 2) - 0.5,
+            );
+            let (x, y) = (60.0 * r(b, 3), 44.0 * r(b, 4));
+            let coarse = QueryBox {
+                u: [u, u + 0.5],
+                v: [v, v + 0.5],
+                s: [s, s + 0.5],
+                x: [x, x + 8.0],
+                y: [y, y + 8.0],
+            };
+            models.fill(&hierarchy, &coarse);
+            for part in 0..4 {
+                let half = |range: [f32; 2], upper: bool| {
+                    let mid = 0.5 * (range[0] + range[1]);
+                    if upper {
+                        [mid, range[1]]
+                    } else {
+                        [range[0], mid]
+                    }
+                };
+                let fine = QueryBox {
+                    u: half(coarse.u, part & 1 != 0),
+                    x: half(coarse.x, part & 2 != 0),
+                    ..coarse
+                };
+                split.fill(&models, &hierarchy, (-20.0, 5.0), &fine);
+                let mut listed: Vec<u32> = split
+                    .linear
+                    .index
+                    .iter()
+                    .chain(&split.curved.index)
+                    .copied()
+                    .collect();
+                listed.sort_unstable();
+                let mut direct = Vec::new();
+                hierarchy.for_each_candidate(&fine, |i| direct.push(i));
+                assert!(
+                    direct.iter().all(|i| listed.binary_search(i).is_ok()),
+                    "box {b}"
+                );
+                assert!(listed.len() < hierarchy.samples().len());
+                listed_in_all += listed.len();
+                // Samples of constant depth are listed with their models, the others apart.
+                for &i in &split.linear.index {
+                    assert!(
+                        samples[i as usize].motion[2] == 0.0 || i >= hierarchy.unbounded().start
+                    );
+                }
+                for &i in &split.curved.index {
+                    assert!(
+                        samples[i as usize].motion[2] != 0.0 || i >= hierarchy.unbounded().start
+                    );
+                }
+                #[cfg(target_arch = "x86_64")]
+                if has_avx2() {
+                    let mut portable = Candidates::default();
+                    portable.split(&models, samples, &fine);
+                    let mut packed = Candidates::default();
+                    // SAFETY: the processor has AVX2.
+                    unsafe { packed.split_packed(&models, samples, &fine) };
+                    let (a, b) = (&portable.linear, &packed.linear);
+                    assert_eq!((&a.index, &a.x0, &a.y0), (&b.index, &b.x0, &b.y0));
+                    assert_eq!((&a.k, &a.mx, &a.my), (&b.k, &b.mx, &b.my));
+                    assert_eq!(portable.curved.index, packed.curved.index);
+                }
+            }
+        }
+        assert!(listed_in_all > 1000, "{listed_in_all} candidates in all");
     }
 
     #[test]

@@ -98,42 +98,98 @@ impl Bounds {
     }
 }
 
-/// The linear models of one leaf's samples, lane by lane, so that a query tests all of them
-/// at once; lanes past the last sample are NaN and reach nothing.
+/// The linear models of up to [`LEAF_SIZE`] samples (a leaf's, or a packed run of a
+/// candidate list), lane by lane, so that a query tests all of them at once; unused lanes are
+/// NaN and reach nothing. The sign of a lane's `err` tells whether the sample keeps its depth
+/// over the shutter (positive: its trajectory is the model itself, up to rounding) or not
+/// (negative: the model only bounds a curve).
 #[derive(Clone, Copy, Debug)]
-struct LeafModels {
-    x0: [f32; LEAF_SIZE],
-    y0: [f32; LEAF_SIZE],
-    k: [f32; LEAF_SIZE],
-    mx: [f32; LEAF_SIZE],
-    my: [f32; LEAF_SIZE],
-    err: [f32; LEAF_SIZE],
+pub struct ModelLanes {
+    /// Pinhole x at mid-shutter.
+    pub(super) x0: [f32; LEAF_SIZE],
+    /// Pinhole y at mid-shutter.
+    pub(super) y0: [f32; LEAF_SIZE],
+    /// Defocus slope.
+    pub(super) k: [f32; LEAF_SIZE],
+    /// Motion slope dx/dt.
+    pub(super) mx: [f32; LEAF_SIZE],
+    /// Motion slope dy/dt.
+    pub(super) my: [f32; LEAF_SIZE],
+    /// Bound on the model's error, negative where the depth changes.
+    pub(super) err: [f32; LEAF_SIZE],
 }
 
-impl LeafModels {
-    fn of(items: &[Item]) -> LeafModels {
+impl ModelLanes {
+    /// No model in any lane.
+    pub const EMPTY: ModelLanes = ModelLanes {
+        x0: [f32::NAN; LEAF_SIZE],
+        y0: [f32::NAN; LEAF_SIZE],
+        k: [f32::NAN; LEAF_SIZE],
+        mx: [f32::NAN; LEAF_SIZE],
+        my: [f32::NAN; LEAF_SIZE],
+        err: [f32::NAN; LEAF_SIZE],
+    };
+
+    /// Copies lane `from_lane` of `from` into lane `lane`.
+    #[inline]
+    pub fn set_lane(&mut self, lane: usize, from: &ModelLanes, from_lane: usize) {
+        self.x0[lane] = from.x0[from_lane];
+        self.y0[lane] = from.y0[from_lane];
+        self.k[lane] = from.k[from_lane];
+        self.mx[lane] = from.mx[from_lane];
+        self.my[lane] = from.my[from_lane];
+        self.err[lane] = from.err[from_lane];
+    }
+
+    fn of(items: &[Item]) -> ModelLanes {
         let lane = |field: fn(&LinearTrajectory) -> f32| {
             std::array::from_fn(|j| items.get(j).map_or(f32::NAN, |item| field(&item.lin)))
         };
-        LeafModels {
+        ModelLanes {
             x0: lane(|l| l.x0),
             y0: lane(|l| l.y0),
             k: lane(|l| l.k),
             mx: lane(|l| l.mx),
             my: lane(|l| l.my),
-            err: lane(|l| l.err),
+            err: std::array::from_fn(|j| {
+                items.get(j).map_or(f32::NAN, |item| {
+                    let constant_depth = item.sample.motion[2] == 0.0;
+                    if constant_depth {
+                        item.lin.err
+                    } else {
+                        -item.lin.err
+                    }
+                })
+            }),
         }
+    }
+
+    /// Bit `j` set where sample `j` keeps its depth over the shutter, so that its trajectory
+    /// is the straight line of its model.
+    #[inline]
+    pub fn straight_mask(&self) -> u32 {
+        let mut mask = 0;
+        for (j, err) in self.err.iter().enumerate() {
+            mask |= u32::from(err.is_sign_positive()) << j;
+        }
+        mask
+    }
+
+    /// The model `[x0, y0, k, mx, my]` of sample `j` (see [`LinearTrajectory`]).
+    #[inline]
+    pub fn model(&self, j: usize) -> [f32; 5] {
+        [self.x0[j], self.y0[j], self.k[j], self.mx[j], self.my[j]]
     }
 
     /// Bit `j` set where sample `j`'s trajectory can reach the query's rectangle. Every lane
     /// is tested without branches, so the loop runs in vector registers.
     #[inline]
-    fn reach_mask(&self, q: &QueryBox) -> u32 {
+    pub fn reach_mask(&self, q: &QueryBox) -> u32 {
         let min = |a: f32, b: f32| if a < b { a } else { b };
         let max = |a: f32, b: f32| if a > b { a } else { b };
         let mut mask = 0;
         for j in 0..LEAF_SIZE {
-            let (k, e) = (self.k[j], self.err[j]);
+            let (k, e) = (self.k[j], self.err[j].abs());
             let axis = |base: f32, lens: [f32; 2], motion: f32, range: [f32; 2]| {
                 let ku = [k * lens[0], k * lens[1]];
                 let ms = [motion * q.s[0], motion * q.s[1]];
@@ -315,7 +371,7 @@ pub struct Hierarchy {
     /// Bounded samples in leaf order, then the unbounded ones.
     samples: Vec<Prepared>,
     /// Linear models of the bounded samples, leaf by leaf.
-    leaves: Vec<LeafModels>,
+    leaves: Vec<ModelLanes>,
     /// Number of bounded samples (the first ones).
     bounded: usize,
 }
@@ -343,7 +399,7 @@ impl Hierarchy {
             widen(&nodes, 0, &mut wide);
         }
         drop(nodes);
-        let leaves = items.chunks(LEAF_SIZE).map(LeafModels::of).collect();
+        let leaves = items.chunks(LEAF_SIZE).map(ModelLanes::of).collect();
         let bounded = items.len();
         let mut ordered: Vec<Prepared> = items.into_iter().map(|i| i.sample).collect();
         ordered.extend(unbounded);
@@ -398,13 +454,33 @@ impl Hierarchy {
     pub fn memory_bytes(&self) -> usize {
         self.nodes.len() * std::mem::size_of::<WideNode>()
             + self.samples.len() * std::mem::size_of::<Prepared>()
-            + self.leaves.len() * std::mem::size_of::<LeafModels>()
+            + self.leaves.len() * std::mem::size_of::<ModelLanes>()
     }
 
     /// Calls `found` with the index of every sample whose trajectory may reach the query's
     /// rectangle from some lens point and time in its box (conservative: never misses one),
     /// in a fixed order.
     pub fn for_each_candidate(&self, q: &QueryBox, mut found: impl FnMut(u32)) {
+        self.for_each_leaf(q, |first, mut mask, _| {
+            while mask != 0 {
+                found(first + mask.trailing_zeros());
+                mask &= mask - 1;
+            }
+        });
+        self.unbounded().for_each(found);
+    }
+
+    /// Indices of the samples whose trajectories could not be bounded, which every query
+    /// must consider.
+    pub fn unbounded(&self) -> std::ops::Range<u32> {
+        self.bounded as u32..self.samples.len() as u32
+    }
+
+    /// The bounded part of [`Hierarchy::for_each_candidate`] leaf by leaf: calls
+    /// `found(first, mask, models)` for every leaf with a sample that may reach the query,
+    /// `first` the index of the leaf's first sample, bit `j` of `mask` set where sample
+    /// `first + j` may reach it, `models` the leaf's linear models.
+    pub fn for_each_leaf(&self, q: &QueryBox, mut found: impl FnMut(u32, u32, &ModelLanes)) {
         // A balanced tree of 2^32 samples is 32 levels deep, and a level leaves at most
         // WIDTH - 1 siblings on the stack.
         let mut stack = [0u32; 32 * (WIDTH - 1) + WIDTH];
@@ -414,11 +490,10 @@ impl Hierarchy {
             let reference = stack[depth];
             if reference & LEAF_BIT != 0 {
                 let leaf = reference & !LEAF_BIT;
-                let first = leaf * LEAF_SIZE as u32;
-                let mut mask = self.leaves[leaf as usize].reach_mask(q);
-                while mask != 0 {
-                    found(first + mask.trailing_zeros());
-                    mask &= mask - 1;
+                let models = &self.leaves[leaf as usize];
+                let mask = models.reach_mask(q);
+                if mask != 0 {
+                    found(leaf * LEAF_SIZE as u32, mask, models);
                 }
                 continue;
             }
@@ -432,7 +507,6 @@ impl Hierarchy {
                 mask &= !(1 << lane);
             }
         }
-        (self.bounded..self.samples.len()).for_each(|j| found(j as u32));
     }
 }
 
@@ -493,7 +567,7 @@ fn widest_axis(items: &[Item]) -> usize {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::sample::Sample;
     use crate::sampling::{hash_u32, hash_words};
@@ -508,7 +582,11 @@ mod tests {
     }
 
     /// Kinds 0 and 1 have straight trajectories, the others curved ones.
-    fn samples_of_kinds(count: u32, kinds: u32, coc: &CocCoefficients) -> Vec<Prepared> {
+    pub(in super::super) fn samples_of_kinds(
+        count: u32,
+        kinds: u32,
+        coc: &CocCoefficients,
+    ) -> Vec<Prepared> {
         (0..count)
             .filter_map(|i| {
                 let r = |d: u32| random(hash_words(&[i, d]));
