@@ -1010,6 +1010,46 @@ mod tests {
     }
 
     #[test]
+    fn split_lists_gather_what_the_hierarchy_gathers_at_the_ends_of_lens_and_shutter() {
+        use crate::camera::CocCoefficients;
+        let coc = CocCoefficients { c0: -20.0, c1: 5.0 };
+        let pair = (-20.0, 5.0);
+        let hierarchy = Hierarchy::build(samples_of_kinds(20000, 5, &coc), &coc);
+        let r = |i: u32, d: u32| crate::sampling::hash_words(&[i, d, 9]) as f32 / u32::MAX as f32;
+        let (mut models, mut list) = (ModelList::default(), Candidates::default());
+        let (mut direct, mut listed) = (Vec::new(), Vec::new());
+        let mut hits = 0;
+        for b in 0..300 {
+            // Lens points near the rim and times near the ends of the shutter, where curved
+            // trajectories stray furthest from their linear models.
+            let angle = std::f32::consts::TAU * r(b, 0);
+            let rim = 0.9 + 0.1 * r(b, 1);
+            let q = Location {
+                x: 64.0 * r(b, 2),
+                y: 48.0 * r(b, 3),
+                u: rim * angle.cos(),
+                v: rim * angle.sin(),
+                t: if b % 2 == 0 {
+                    0.02 * r(b, 4)
+                } else {
+                    1.0 - 0.02 * r(b, 4)
+                },
+            };
+            let radius = 0.5 + 1.5 * r(b, 5);
+            let reach = QueryBox::point(q.x, q.y, q.u, q.v, q.t, radius + 2e-3);
+            models.fill(&hierarchy, &reach);
+            list.fill(&models, &hierarchy, pair, &reach);
+            gather_point(&hierarchy, pair, &q, radius, &mut direct);
+            list.gather(&hierarchy, pair, &q, radius, &mut listed);
+            direct.sort_by_key(|h| h.index);
+            listed.sort_by_key(|h| h.index);
+            assert_eq!(direct, listed, "query {b}");
+            hits += direct.len();
+        }
+        assert!(hits > 1000, "{hits} hits");
+    }
+
+    #[test]
     fn vector_scans_agree_with_the_scalar_distance() {
         let q = Location {
             x: 9.6,
