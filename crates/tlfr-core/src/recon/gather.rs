@@ -168,7 +168,6 @@ pub struct ModelList {
     /// Sample indices, padded to whole groups.
     index: Vec<u32>,
     lanes: Vec<ModelLanes>,
-    count: usize,
 }
 
 impl ModelList {
@@ -186,19 +185,8 @@ impl ModelList {
                 self.index.push(first + j);
             });
         });
-        self.count = self.index.len();
         // Whole groups of indices; the lanes of the padding are NaN and reach nothing.
         self.index.resize(self.lanes.len() * LEAF_SIZE, 0);
-    }
-
-    /// Number of candidates.
-    pub fn len(&self) -> usize {
-        self.count
-    }
-
-    /// Whether the list is empty.
-    pub fn is_empty(&self) -> bool {
-        self.count == 0
     }
 }
 
