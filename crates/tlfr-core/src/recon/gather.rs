@@ -5,7 +5,7 @@
 //! positions and times). Candidate lists are stored as structure-of-arrays so the
 //! reprojection of every candidate compiles to a few vector instructions.
 
-use super::hierarchy::{Hierarchy, ModelLanes, QueryBox, LEAF_SIZE};
+use super::hierarchy::{for_each_bit, Hierarchy, ModelLanes, QueryBox, LEAF_SIZE};
 use super::preprocess::{Prepared, MIN_DEPTH};
 
 /// A reconstruction location in the 5D light field.
@@ -88,15 +88,6 @@ pub fn gather_point(
             }
         }
     });
-}
-
-/// Calls `found(j)` for every set bit `j` of `mask`, lowest first.
-#[inline]
-fn for_each_bit(mut mask: u32, mut found: impl FnMut(u32)) {
-    while mask != 0 {
-        found(mask.trailing_zeros());
-        mask &= mask - 1;
-    }
 }
 
 /// Calls `found(i)`, in increasing order, for every `i` with `values[i] <= bound`.
@@ -226,15 +217,21 @@ struct CurvedCandidates {
 impl LinearCandidates {
     fn clear(&mut self) {
         self.index.clear();
-        for v in [
+        for v in self.models_mut() {
+            v.clear();
+        }
+    }
+
+    /// The model coefficients, one vector per coefficient, in the order of
+    /// [`LinearCandidates::push`].
+    fn models_mut(&mut self) -> [&mut Vec<f32>; 5] {
+        [
             &mut self.x0,
             &mut self.y0,
             &mut self.k,
             &mut self.mx,
             &mut self.my,
-        ] {
-            v.clear();
-        }
+        ]
     }
 
     /// Appends candidate `index` with its model `[x0, y0, k, mx, my]`.
@@ -674,7 +671,7 @@ impl Candidates {
         // Every store writes eight lanes past the current end.
         let room = list.index.len() + LEAF_SIZE;
         l.index.reserve(room);
-        for v in [&mut l.x0, &mut l.y0, &mut l.k, &mut l.mx, &mut l.my] {
+        for v in l.models_mut() {
             v.reserve(room);
         }
         let set = |range: [f32; 2]| (_mm256_set1_ps(range[0]), _mm256_set1_ps(range[1]));
@@ -720,13 +717,7 @@ impl Candidates {
                     l.index.as_mut_ptr().add(len).cast(),
                     _mm256_permutevar8x32_epi32(index, order),
                 );
-                for (values, to) in [
-                    (x0, &mut l.x0),
-                    (y0, &mut l.y0),
-                    (k, &mut l.k),
-                    (mx, &mut l.mx),
-                    (my, &mut l.my),
-                ] {
+                for (values, to) in [x0, y0, k, mx, my].into_iter().zip(l.models_mut()) {
                     _mm256_storeu_ps(
                         to.as_mut_ptr().add(len),
                         _mm256_permutevar8x32_ps(values, order),
@@ -742,7 +733,7 @@ impl Candidates {
         // SAFETY: the first `len` entries of each vector are written.
         unsafe {
             l.index.set_len(len);
-            for v in [&mut l.x0, &mut l.y0, &mut l.k, &mut l.mx, &mut l.my] {
+            for v in l.models_mut() {
                 v.set_len(len);
             }
         }

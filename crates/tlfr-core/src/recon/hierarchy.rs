@@ -461,12 +461,7 @@ impl Hierarchy {
     /// rectangle from some lens point and time in its box (conservative: never misses one),
     /// in a fixed order.
     pub fn for_each_candidate(&self, q: &QueryBox, mut found: impl FnMut(u32)) {
-        self.for_each_leaf(q, |first, mut mask, _| {
-            while mask != 0 {
-                found(first + mask.trailing_zeros());
-                mask &= mask - 1;
-            }
-        });
+        self.for_each_leaf(q, |first, mask, _| for_each_bit(mask, |j| found(first + j)));
         self.unbounded().for_each(found);
     }
 
@@ -507,6 +502,15 @@ impl Hierarchy {
                 mask &= !(1 << lane);
             }
         }
+    }
+}
+
+/// Calls `found(j)` for every set bit `j` of `mask`, lowest first.
+#[inline]
+pub(super) fn for_each_bit(mut mask: u32, mut found: impl FnMut(u32)) {
+    while mask != 0 {
+        found(mask.trailing_zeros());
+        mask &= mask - 1;
     }
 }
 
