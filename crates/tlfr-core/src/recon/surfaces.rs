@@ -182,99 +182,124 @@ impl SlopeRange {
     }
 }
 
-/// Lists up to this long are sorted by counting ranks; longer ones (after regathers) use
-/// the library sort. Both give the same order, by depth then sample index, a strict total
-/// order (a gather holds each sample once).
-const SHORT_LIST_MAX: usize = 32;
+/// Lists up to this long are sorted by counting ranks: most gathers, and the first regather
+/// at twice the radius; longer ones use the library sort. Both give the same order, by depth
+/// then sample index, a strict total order (a gather holds each sample once).
+const SHORT_LIST_MAX: usize = 64;
 
 /// Sorts `hits` front to back (gathered depths exceed `MIN_DEPTH > 0`): by ranks for the
 /// short lists of most gathers.
 fn sort_front_to_back(hits: &mut [Hit]) {
     let n = hits.len();
-    if n > SHORT_LIST_MAX {
-        hits.sort_unstable_by(|a, b| a.w.total_cmp(&b.w).then(a.index.cmp(&b.index)));
-        return;
-    }
     if n < 2 {
         return;
     }
-    // Short lists: each hit moves once, to its rank, the number of hits before it in the
-    // order wanted. Counting it compares every pair, four at a time and without a branch to
-    // mispredict.
-    let mut keys = RankKeys::PADDING;
-    for (j, h) in hits.iter().enumerate() {
-        keys.depth[j] = h.w.to_bits() as i32;
-        keys.index[j] = (h.index ^ SIGN_BIT) as i32;
-    }
-    let mut unsorted = [hits[0]; SHORT_LIST_MAX];
-    unsorted[..n].copy_from_slice(hits);
-    let groups = n.div_ceil(4);
-    for (j, h) in unsorted[..n].iter().enumerate() {
-        hits[keys.rank(keys.depth[j], keys.index[j], groups)] = *h;
+    if n > SHORT_LIST_MAX || !sort_by_ranks(hits) {
+        hits.sort_unstable_by_key(sort_key);
     }
 }
 
-/// Flips the order of unsigned integers into that of signed ones.
-const SIGN_BIT: u32 = 1 << 31;
-
-/// Sort keys of a short list as signed integers in two lanes, whose order (depth first, then
-/// index) is the order wanted: depths are positive, so their bits order them, and the index
-/// with its sign bit flipped orders as the unsigned index. Keys are distinct (a gather holds
-/// each sample once); the unused entries hold the largest key, which no hit's exceeds.
-struct RankKeys {
-    depth: [i32; SHORT_LIST_MAX],
-    index: [i32; SHORT_LIST_MAX],
+/// The order of the front-to-back sort as one integer: the depth's bits (a positive float's
+/// bits order it) above the sample index. Below `i64::MAX` for every finite depth.
+#[inline(always)]
+fn sort_key(h: &Hit) -> i64 {
+    ((h.w.to_bits() as i64) << 32) | h.index as i64
 }
+
+/// Sorts a list of at most [`SHORT_LIST_MAX`] hits by moving each, once, to its rank: the
+/// number of keys below its own, every pair compared without a branch to mispredict. Returns
+/// false, leaving `hits` as they were, if two keys are equal (the ranks are then no
+/// permutation).
+fn sort_by_ranks(hits: &mut [Hit]) -> bool {
+    let n = hits.len();
+    let mut keys = RankKeys([i64::MAX; SHORT_LIST_MAX]);
+    for (key, h) in keys.0.iter_mut().zip(hits.iter()) {
+        *key = sort_key(h);
+    }
+    let mut ranks = [0u8; SHORT_LIST_MAX];
+    let taken = keys.ranks(n, &mut ranks);
+    if taken != u64::MAX >> (64 - n) {
+        return false;
+    }
+    let mut sorted = [std::mem::MaybeUninit::<Hit>::uninit(); SHORT_LIST_MAX];
+    for (h, &rank) in hits.iter().zip(&ranks) {
+        sorted[rank as usize].write(*h);
+    }
+    for (to, from) in hits.iter_mut().zip(&sorted) {
+        // SAFETY: the ranks of the n hits are a permutation of 0..n (checked above), so
+        // each of the first n entries was written.
+        *to = unsafe { from.assume_init() };
+    }
+    true
+}
+
+/// Sort keys of a short list, the unused entries holding the largest key, which no hit's
+/// reaches.
+struct RankKeys([i64; SHORT_LIST_MAX]);
 
 impl RankKeys {
-    const PADDING: RankKeys = RankKeys {
-        depth: [i32::MAX; SHORT_LIST_MAX],
-        index: [i32::MAX; SHORT_LIST_MAX],
-    };
+    /// Keys compared at a time.
+    const LANES: usize = 4;
 
-    /// How many of the first `4 groups` keys are below `(depth, index)`.
-    #[cfg(target_arch = "x86_64")]
-    #[inline(always)]
-    fn rank(&self, depth: i32, index: i32, groups: usize) -> usize {
-        use std::arch::x86_64::{
-            _mm_add_epi32, _mm_and_si128, _mm_cmpeq_epi32, _mm_cmplt_epi32, _mm_cvtsi128_si32,
-            _mm_loadu_si128, _mm_or_si128, _mm_set1_epi32, _mm_setzero_si128, _mm_shuffle_epi32,
-            _mm_sub_epi32,
-        };
-        assert!(groups * 4 <= SHORT_LIST_MAX);
-        // SAFETY: SSE2 is part of every x86_64 target, and every load reads four entries
-        // below 4 groups <= SHORT_LIST_MAX.
-        unsafe {
-            let (d, i) = (_mm_set1_epi32(depth), _mm_set1_epi32(index));
-            let mut below = _mm_setzero_si128();
-            for g in 0..groups {
-                let load =
-                    |keys: &[i32; SHORT_LIST_MAX]| _mm_loadu_si128(keys.as_ptr().add(4 * g).cast());
-                let (other_depth, other_index) = (load(&self.depth), load(&self.index));
-                let before = _mm_or_si128(
-                    _mm_cmplt_epi32(other_depth, d),
-                    _mm_and_si128(
-                        _mm_cmpeq_epi32(other_depth, d),
-                        _mm_cmplt_epi32(other_index, i),
-                    ),
-                );
-                // A comparison that holds is -1 in its lane.
-                below = _mm_sub_epi32(below, before);
-            }
-            let pairs = _mm_add_epi32(below, _mm_shuffle_epi32::<0b01_00_11_10>(below));
-            let total = _mm_add_epi32(pairs, _mm_shuffle_epi32::<0b10_11_00_01>(pairs));
-            _mm_cvtsi128_si32(total) as usize
+    /// Writes the rank of each of the first `n` keys into `ranks` (the number of keys below
+    /// it); returns the set of ranks taken, as bits.
+    fn ranks(&self, n: usize, ranks: &mut [u8; SHORT_LIST_MAX]) -> u64 {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2.
+            return unsafe { self.ranks_avx2(n, ranks) };
         }
+        self.ranks_with(n, ranks, |key, others| {
+            others.iter().map(|&other| (other < key) as usize).sum()
+        })
     }
 
-    /// How many of the first `4 groups` keys are below `(depth, index)`.
-    #[cfg(not(target_arch = "x86_64"))]
+    /// [`RankKeys::ranks`] with `below(key, others)` counting the keys below `key`, where
+    /// `others` are the first keys in whole groups of [`RankKeys::LANES`].
     #[inline(always)]
-    fn rank(&self, depth: i32, index: i32, groups: usize) -> usize {
-        let others = self.depth.iter().zip(&self.index).take(4 * groups);
-        others
-            .filter(|&(&d, &i)| d < depth || (d == depth && i < index))
-            .count()
+    fn ranks_with(
+        &self,
+        n: usize,
+        ranks: &mut [u8; SHORT_LIST_MAX],
+        below: impl Fn(i64, &[i64]) -> usize,
+    ) -> u64 {
+        let others = &self.0[..Self::LANES * n.div_ceil(Self::LANES)];
+        let mut taken = 0u64;
+        for (rank, &key) in ranks.iter_mut().zip(&self.0[..n]) {
+            let r = below(key, others);
+            *rank = r as u8;
+            taken |= 1 << r;
+        }
+        taken
+    }
+
+    /// [`RankKeys::ranks`] comparing four keys at a time in AVX2 registers.
+    ///
+    /// # Safety
+    /// The processor must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn ranks_avx2(&self, n: usize, ranks: &mut [u8; SHORT_LIST_MAX]) -> u64 {
+        use std::arch::x86_64::{
+            _mm256_castsi256_si128, _mm256_cmpgt_epi64, _mm256_extracti128_si256,
+            _mm256_loadu_si256, _mm256_set1_epi64x, _mm256_setzero_si256, _mm256_sub_epi64,
+            _mm_add_epi64, _mm_cvtsi128_si64, _mm_unpackhi_epi64,
+        };
+        self.ranks_with(n, ranks, |key, others| {
+            let key = _mm256_set1_epi64x(key);
+            let mut below = _mm256_setzero_si256();
+            for group in others.chunks_exact(Self::LANES) {
+                // SAFETY: four keys of a chunk of four.
+                let other = unsafe { _mm256_loadu_si256(group.as_ptr().cast()) };
+                // A comparison that holds is -1 in its lane.
+                below = _mm256_sub_epi64(below, _mm256_cmpgt_epi64(key, other));
+            }
+            let halves = _mm_add_epi64(
+                _mm256_castsi256_si128(below),
+                _mm256_extracti128_si256::<1>(below),
+            );
+            _mm_cvtsi128_si64(_mm_add_epi64(halves, _mm_unpackhi_epi64(halves, halves))) as usize
+        })
     }
 }
 
@@ -392,6 +417,15 @@ mod tests {
         sort_front_to_back(&mut hits);
         let order: Vec<u32> = hits.iter().map(|h| h.index).collect();
         assert_eq!(order, vec![0, 5, (1 << 31) - 1, 1 << 31, u32::MAX]);
+        // A list holding one sample twice has no permutation of ranks; it still sorts.
+        let mut hits: Vec<Hit> = [3, 1, 3, 2]
+            .iter()
+            .map(|&i| hit(i, 0.0, 2.0, 1.0))
+            .collect();
+        assert!(!sort_by_ranks(&mut hits.clone()));
+        sort_front_to_back(&mut hits);
+        let order: Vec<u32> = hits.iter().map(|h| h.index).collect();
+        assert_eq!(order, vec![1, 2, 3, 3]);
     }
 
     #[test]
