@@ -2,15 +2,17 @@
 //!
 //! Work is split into square blocks of pixels, reconstructed in parallel and independently
 //! (so the image does not depend on the thread count). Inside a block, pixels are grouped in
-//! small tiles; the tile's locations are bucketed by cells of (u, v, t), each (tile, cell)
-//! gets a conservative candidate list, which each location of the bucket then scans with a
-//! few vector operations per candidate. The lists are split from one hierarchy walk per
-//! coarse cell of 2x2 tiles and 2x2 lens cells.
+//! small tiles, and the tile's locations are bucketed by cells of (u, v, t). The hierarchy is
+//! walked once per coarse cell (4x4 tiles, 4x4 lens cells); its constant-depth candidates are
+//! binned by slope and position once for all its locations, each of which reads only the
+//! bins near it, and each (tile, cell) gets a conservative list of the others, which each
+//! location of the bucket scans with a few vector operations per candidate.
 
 use super::gather::{Candidates, Location, ModelList};
 use super::hierarchy::QueryBox;
 use super::location::{resolve, Context, Scratch};
 use super::preprocess::Prepared;
+use super::sheared::ShearedList;
 use crate::camera::{CocCoefficients, PixelWindow};
 use crate::sampling::{
     bits_to_unit, hash_u32, hash_words, owen_scramble, sobol_bits, square_to_disk,
@@ -197,10 +199,13 @@ impl Pattern {
 }
 
 /// Tiles per side of a coarse tile, and lens cells per axis of a coarse cell: the hierarchy
-/// is walked once per coarse cell of a coarse tile, and the candidate lists of the (tile,
-/// cell) groups inside it are split from that walk's list, which tests a candidate's model in
-/// a few vector instructions where the walk spends several nanoseconds.
-const SPLIT: u32 = 2;
+/// is walked once per coarse cell of a coarse tile; its constant-depth candidates are binned
+/// once for all the locations inside ([`ShearedList`]), and the candidate lists of the others
+/// for each (tile, cell) group inside are split from that walk's list, which tests a
+/// candidate's model in a few vector instructions where the walk spends several nanoseconds.
+/// (The bins serve a location the few square pixels around it whatever the box's size, so
+/// the larger the box, the fewer walks and binnings: 4 measured fastest at 1280x720.)
+const SPLIT: u32 = 4;
 
 /// Per-thread working memory of dense reconstruction.
 #[derive(Default)]
@@ -208,6 +213,8 @@ pub struct DenseScratch {
     /// Location reconstruction scratch.
     pub location: Scratch,
     models: ModelList,
+    rest: ModelList,
+    sheared: ShearedList,
     candidates: Candidates,
     tiles: Vec<TileLocations>,
 }
@@ -377,6 +384,8 @@ fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut De
     let DenseScratch {
         location,
         models,
+        rest,
+        sheared,
         candidates,
         tiles,
     } = scratch;
@@ -396,9 +405,15 @@ fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut De
                     continue;
                 };
                 models.fill(hierarchy, &reach);
+                sheared.fill(models, &reach, rest);
+                let mut lists = Lists {
+                    rest,
+                    sheared,
+                    candidates,
+                };
                 for tile in tiles.iter_mut() {
                     for c in group.clone() {
-                        reconstruct_cell(ctx, tile, c, models, candidates, location);
+                        reconstruct_cell(ctx, tile, c, &mut lists, location);
                     }
                 }
             }
@@ -406,13 +421,20 @@ fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut De
     }
 }
 
-/// Reconstructs the locations of `tile` in `cell`, with candidates split from `models`.
+/// The candidates of a coarse cell: most constant-depth ones in sheared bins, the others
+/// (`rest`) to be split into the candidate list of each (tile, cell) inside.
+struct Lists<'a> {
+    rest: &'a ModelList,
+    sheared: &'a mut ShearedList,
+    candidates: &'a mut Candidates,
+}
+
+/// Reconstructs the locations of `tile` in `cell` from the coarse cell's `lists`.
 fn reconstruct_cell(
     ctx: &Context,
     tile: &mut TileLocations,
     cell: usize,
-    models: &ModelList,
-    candidates: &mut Candidates,
+    lists: &mut Lists,
     location: &mut Scratch,
 ) {
     let (hierarchy, params) = (ctx.hierarchy, ctx.params);
@@ -423,11 +445,19 @@ fn reconstruct_cell(
     let members = &tile.order[range];
     let locations = members.iter().map(|&m| &tile.queries[m as usize].0);
     let reach = bounding_query(locations, params.radius).expect("the cell has locations");
-    candidates.fill(models, hierarchy, params.coc, &reach);
+    let Lists {
+        rest,
+        sheared,
+        candidates,
+    } = lists;
+    candidates.fill(rest, hierarchy, params.coc, &reach);
     location.counters.candidates += (candidates.len() * members.len()) as u64;
     for &m in members {
         let q = tile.queries[m as usize].0;
-        candidates.gather(hierarchy, params.coc, &q, params.radius, &mut location.hits);
+        let hits = &mut location.hits;
+        candidates.gather(hierarchy, params.coc, &q, params.radius, hits);
+        let scanned = sheared.gather(hierarchy, params.coc, &q, params.radius, hits);
+        location.counters.candidates += scanned as u64;
         tile.values[m as usize] = resolve(ctx, &q, location);
     }
 }

@@ -45,7 +45,10 @@ pub struct Hit {
 }
 
 impl Hit {
-    fn new(index: u32, p: &Prepared, coc: (f32, f32), q: &Location) -> Option<Hit> {
+    /// Sample `p` (index `index`) reprojected to `q`, or `None` when it is then behind the
+    /// camera.
+    #[inline]
+    pub(super) fn new(index: u32, p: &Prepared, coc: (f32, f32), q: &Location) -> Option<Hit> {
         let pr = p.project(coc, q.u, q.v, q.t);
         let (dx, dy) = (pr.x - q.x, pr.y - q.y);
         if pr.w <= MIN_DEPTH {
@@ -164,20 +167,39 @@ pub struct ModelList {
 impl ModelList {
     /// Replaces the list with the hierarchy's bounded candidates for `query`, in leaf order.
     pub fn fill(&mut self, hierarchy: &Hierarchy, query: &QueryBox) {
+        self.clear();
+        hierarchy.for_each_leaf(query, |first, mask, models| {
+            for_each_bit(mask, |j| self.push(models, j as usize, first + j));
+        });
+        self.pad();
+    }
+
+    /// Empties the list, to be refilled by [`ModelList::push`] and [`ModelList::pad`].
+    pub(super) fn clear(&mut self) {
         self.index.clear();
         self.lanes.clear();
-        hierarchy.for_each_leaf(query, |first, mask, models| {
-            for_each_bit(mask, |j| {
-                let n = self.index.len();
-                if n % LEAF_SIZE == 0 {
-                    self.lanes.push(ModelLanes::EMPTY);
-                }
-                self.lanes[n / LEAF_SIZE].set_lane(n % LEAF_SIZE, models, j as usize);
-                self.index.push(first + j);
-            });
-        });
-        // Whole groups of indices; the lanes of the padding are NaN and reach nothing.
+    }
+
+    /// Appends sample `index` with the model in lane `lane` of `models`.
+    #[inline]
+    pub(super) fn push(&mut self, models: &ModelLanes, lane: usize, index: u32) {
+        let n = self.index.len();
+        if n % LEAF_SIZE == 0 {
+            self.lanes.push(ModelLanes::EMPTY);
+        }
+        self.lanes[n / LEAF_SIZE].set_lane(n % LEAF_SIZE, models, lane);
+        self.index.push(index);
+    }
+
+    /// Pads the indices to whole groups, after the last [`ModelList::push`]; the lanes of
+    /// the padding are NaN and reach nothing.
+    pub(super) fn pad(&mut self) {
         self.index.resize(self.lanes.len() * LEAF_SIZE, 0);
+    }
+
+    /// The groups of the list: models and sample indices, [`LEAF_SIZE`] lanes each.
+    pub(super) fn groups(&self) -> impl Iterator<Item = (&ModelLanes, &[u32])> {
+        self.lanes.iter().zip(self.index.chunks_exact(LEAF_SIZE))
     }
 }
 
@@ -193,8 +215,9 @@ pub struct Candidates {
     found: Vec<u32>,
 }
 
+/// Candidates of constant depth in structure-of-arrays form, with their linear models.
 #[derive(Default)]
-struct LinearCandidates {
+pub(super) struct LinearCandidates {
     index: Vec<u32>,
     x0: Vec<f32>,
     y0: Vec<f32>,
@@ -215,7 +238,8 @@ struct CurvedCandidates {
 }
 
 impl LinearCandidates {
-    fn clear(&mut self) {
+    /// Empties the list.
+    pub(super) fn clear(&mut self) {
         self.index.clear();
         for v in self.models_mut() {
             v.clear();
@@ -234,6 +258,84 @@ impl LinearCandidates {
         ]
     }
 
+    /// Number of candidates.
+    pub(super) fn len(&self) -> usize {
+        self.index.len()
+    }
+
+    /// Sample index of candidate `i`.
+    #[inline]
+    pub(super) fn sample(&self, i: usize) -> u32 {
+        self.index[i]
+    }
+
+    /// Makes the list `n` candidates long, to be written by [`LinearCandidates::set`].
+    pub(super) fn resize(&mut self, n: usize) {
+        self.index.resize(n, 0);
+        for v in self.models_mut() {
+            v.resize(n, 0.0);
+        }
+    }
+
+    /// Appends [`LEAF_SIZE`] unused models after the candidates (written last), so that
+    /// [`LinearCandidates::scan_padded`] may read whole groups past the end of any range.
+    pub(super) fn pad(&mut self) {
+        for v in self.models_mut() {
+            v.extend([f32::NAN; LEAF_SIZE]);
+        }
+    }
+
+    /// [`LinearCandidates::scan`] of a list padded by [`LinearCandidates::pad`]: eight
+    /// candidates at a time up to the end of the range, the lanes past it masked off, so that
+    /// a short range costs no candidate-by-candidate remainder.
+    #[inline]
+    pub(super) fn scan_padded(
+        &self,
+        q: &Location,
+        bound: f32,
+        range: std::ops::Range<usize>,
+        found: &mut [u32],
+    ) -> usize {
+        #[cfg(target_arch = "x86_64")]
+        if has_avx_fma() {
+            // SAFETY: the processor has AVX and FMA.
+            return unsafe { self.scan_padded_avx(q, bound, range, found) };
+        }
+        self.scan(q, bound, range, found)
+    }
+
+    /// [`LinearCandidates::scan_padded`] in AVX registers, for callers compiled with AVX and
+    /// FMA themselves, into which it inlines.
+    ///
+    /// # Safety
+    /// The processor must have AVX and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx,fma")]
+    #[inline]
+    pub(super) unsafe fn scan_padded_avx(
+        &self,
+        q: &Location,
+        bound: f32,
+        range: std::ops::Range<usize>,
+        found: &mut [u32],
+    ) -> usize {
+        assert!(
+            self.x0.len() >= range.end + LEAF_SIZE - 1,
+            "the list is padded"
+        );
+        // SAFETY: the processor has AVX and FMA, and the models extend past the range.
+        unsafe { scan_eights::<true>(self, q, bound, range, found) }.1
+    }
+
+    /// Writes candidate `index` with its model `[x0, y0, k, mx, my]` at position `i`.
+    #[inline]
+    pub(super) fn set(&mut self, i: usize, index: u32, model: [f32; 5]) {
+        self.index[i] = index;
+        for (v, value) in self.models_mut().into_iter().zip(model) {
+            v[i] = value;
+        }
+    }
+
     /// Appends candidate `index` with its model `[x0, y0, k, mx, my]`.
     #[inline]
     fn push(&mut self, index: u32, [x0, y0, k, mx, my]: [f32; 5]) {
@@ -245,9 +347,9 @@ impl LinearCandidates {
         self.my.push(my);
     }
 
-    /// Writes to the front of `found`, in increasing order, every candidate `i` whose
-    /// reprojection to `q` lies within a squared distance `bound` of it; returns how many.
-    /// `found` holds at least one entry per candidate. The distances are those of
+    /// Writes to the front of `found`, in increasing order, every candidate `i` of `range`
+    /// whose reprojection to `q` lies within a squared distance `bound` of it; returns how
+    /// many. `found` holds at least one entry per candidate of the range. The distances are those of
     /// [`LinearCandidates::squared_distance`] up to rounding (with fused multiply-adds where
     /// the processor has them), which the caller's bound must allow for.
     ///
@@ -256,10 +358,16 @@ impl LinearCandidates {
     /// well-predicted branch, and the found ones are only noted, so that the loop keeps
     /// everything in registers.
     #[inline]
-    fn scan(&self, q: &Location, bound: f32, found: &mut [u32]) -> usize {
-        let n = self.index.len();
-        let (start, mut count) = scan_vectors(self, q, bound, found);
-        for i in start..n {
+    pub(super) fn scan(
+        &self,
+        q: &Location,
+        bound: f32,
+        range: std::ops::Range<usize>,
+        found: &mut [u32],
+    ) -> usize {
+        let end = range.end;
+        let (start, mut count) = scan_vectors(self, q, bound, range, found);
+        for i in start..end {
             if self.squared_distance(i, q) <= bound {
                 found[count] = i as u32;
                 count += 1;
@@ -463,7 +571,7 @@ static LEFT_PACK: [[u8; 8]; 256] = {
 /// Whether the processor has the AVX and FMA instructions of the eight-wide scans.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn has_avx_fma() -> bool {
+pub(super) fn has_avx_fma() -> bool {
     std::arch::is_x86_feature_detected!("avx") && std::arch::is_x86_feature_detected!("fma")
 }
 
@@ -476,13 +584,14 @@ fn scan_vectors(
     l: &LinearCandidates,
     q: &Location,
     bound: f32,
+    range: std::ops::Range<usize>,
     found: &mut [u32],
 ) -> (usize, usize) {
     if has_avx_fma() {
         // SAFETY: the processor has AVX and FMA.
-        unsafe { scan_eights(l, q, bound, found) }
+        unsafe { scan_eights::<false>(l, q, bound, range, found) }
     } else {
-        scan_groups(l, q, bound, found)
+        scan_groups(l, q, bound, range, found)
     }
 }
 
@@ -491,24 +600,31 @@ use scan_groups as scan_vectors;
 
 /// [`scan_groups`] eight candidates at a time, in AVX registers, with fused multiply-adds
 /// and the query's position subtracted first (the difference of two nearby positions is
-/// exact, so this rounds less than the scalar order of operations).
+/// exact, so this rounds less than the scalar order of operations). `PADDED`: up to the end
+/// of the range, the last group's lanes past it masked off.
 ///
 /// # Safety
-/// The processor must have AVX and FMA.
+/// The processor must have AVX and FMA; with `PADDED`, the models must extend at least
+/// seven entries past the range.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx,fma")]
-unsafe fn scan_eights(
+#[inline]
+unsafe fn scan_eights<const PADDED: bool>(
     l: &LinearCandidates,
     q: &Location,
     bound: f32,
+    range: std::ops::Range<usize>,
     found: &mut [u32],
 ) -> (usize, usize) {
     use std::arch::x86_64::{
         _mm256_cmp_ps, _mm256_fmadd_ps, _mm256_loadu_ps, _mm256_movemask_ps, _mm256_mul_ps,
         _mm256_set1_ps, _mm256_sub_ps, _CMP_LE_OQ,
     };
-    let n = l.index.len();
-    let groups = n / 8;
+    let (end, groups) = match PADDED {
+        true => (range.end, range.len().div_ceil(8)),
+        false => (range.end, range.len() / 8),
+    };
+    let n = if PADDED { end + 7 } else { end };
     let (x0, y0, k) = (&l.x0[..n], &l.y0[..n], &l.k[..n]);
     let (mx, my) = (&l.mx[..n], &l.my[..n]);
     let mut count = 0;
@@ -523,8 +639,8 @@ unsafe fn scan_eights(
         _mm256_set1_ps(bound),
     );
     for g in 0..groups {
-        let i = 8 * g;
-        // SAFETY: eight values from 8 g of a slice of length n, with 8 g + 8 <= n.
+        let i = range.start + 8 * g;
+        // SAFETY: eight values from i of a slice of length n, with i + 8 <= n.
         let load = |values: &[f32]| unsafe { _mm256_loadu_ps(values.as_ptr().add(i)) };
         let slope = load(k);
         let dx = _mm256_fmadd_ps(slope, u, _mm256_sub_ps(load(x0), qx));
@@ -532,10 +648,13 @@ unsafe fn scan_eights(
         let dy = _mm256_fmadd_ps(slope, v, _mm256_sub_ps(load(y0), qy));
         let dy = _mm256_fmadd_ps(load(my), s, dy);
         let d2 = _mm256_fmadd_ps(dx, dx, _mm256_mul_ps(dy, dy));
-        let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(d2, bound)) as u32;
+        let mut mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(d2, bound)) as u32;
+        if PADDED && end - i < 8 {
+            mask &= (1 << (end - i)) - 1;
+        }
         note_lanes(mask, i, found, &mut count);
     }
-    (8 * groups, count)
+    ((range.start + 8 * groups).min(end), count)
 }
 
 /// [`LinearCandidates::scan`] over every complete group of four candidates, with the same
@@ -547,24 +666,25 @@ fn scan_groups(
     l: &LinearCandidates,
     q: &Location,
     bound: f32,
+    range: std::ops::Range<usize>,
     found: &mut [u32],
 ) -> (usize, usize) {
     use std::arch::x86_64::{
         _mm_add_ps, _mm_cmple_ps, _mm_loadu_ps, _mm_movemask_ps, _mm_mul_ps, _mm_set1_ps,
         _mm_sub_ps,
     };
-    let n = l.index.len();
-    let groups = n / 4;
+    let n = range.end;
+    let groups = (n - range.start) / 4;
     let (x0, y0, k) = (&l.x0[..n], &l.y0[..n], &l.k[..n]);
     let (mx, my) = (&l.mx[..n], &l.my[..n]);
     let mut count = 0;
     // SAFETY: SSE is part of every x86_64 target, and every load reads the four values from
-    // 4 g of a slice of length n, with 4 g + 4 <= 4 groups <= n.
+    // i = start + 4 g of a slice of length n, with i + 4 <= n.
     unsafe {
         let (u, v, s) = (_mm_set1_ps(q.u), _mm_set1_ps(q.v), _mm_set1_ps(q.t - 0.5));
         let (qx, qy, bound) = (_mm_set1_ps(q.x), _mm_set1_ps(q.y), _mm_set1_ps(bound));
         for g in 0..groups {
-            let i = 4 * g;
+            let i = range.start + 4 * g;
             let load = |values: &[f32]| _mm_loadu_ps(values.as_ptr().add(i));
             let slope = load(k);
             let dx = _mm_add_ps(load(x0), _mm_mul_ps(slope, u));
@@ -576,14 +696,20 @@ fn scan_groups(
             note_lanes(mask, i, found, &mut count);
         }
     }
-    (4 * groups, count)
+    (range.start + 4 * groups, count)
 }
 
 /// Without vector instructions the remainder is everything.
 #[cfg(not(target_arch = "x86_64"))]
 #[inline(always)]
-fn scan_groups(_: &LinearCandidates, _: &Location, _: f32, _: &mut [u32]) -> (usize, usize) {
-    (0, 0)
+fn scan_groups(
+    _: &LinearCandidates,
+    _: &Location,
+    _: f32,
+    range: std::ops::Range<usize>,
+    _: &mut [u32],
+) -> (usize, usize) {
+    (range.start, 0)
 }
 
 impl Candidates {
@@ -775,7 +901,7 @@ impl Candidates {
         };
 
         let l = &self.linear;
-        let found = l.scan(q, coarse, &mut self.found);
+        let found = l.scan(q, coarse, 0..l.len(), &mut self.found);
         for &i in &self.found[..found] {
             keep(l.index[i as usize], hits);
         }
@@ -819,9 +945,19 @@ mod tests {
 
     /// Checks that `found` lists, in increasing order, every one of `n` candidates whose
     /// squared `distance` is within `bound` and none outside it, up to [`SCAN_ROUNDING`].
-    fn assert_agrees(found: &[u32], distance: impl Fn(usize) -> f32, n: usize, bound: f32) {
+    fn assert_agrees(
+        found: &[u32],
+        distance: impl Fn(usize) -> f32,
+        range: std::ops::Range<usize>,
+        bound: f32,
+    ) {
         assert!(found.windows(2).all(|p| p[0] < p[1]), "increasing");
-        for i in 0..n {
+        assert!(
+            found.iter().all(|&i| range.contains(&(i as usize))),
+            "in the range"
+        );
+        let n = range.end;
+        for i in range {
             let listed = found.contains(&(i as u32));
             let d = distance(i);
             assert!(
@@ -892,7 +1028,7 @@ mod tests {
                 let (mut d2, mut found) = (vec![0.0; n], vec![0; n]);
                 let found_count = list.scan(&q, coc, bound, &mut d2, &mut found);
                 let distance = |i: usize| list.squared_distance(i, &q, coc);
-                assert_agrees(&found[..found_count], distance, n, bound);
+                assert_agrees(&found[..found_count], distance, 0..n, bound);
                 let found_count = list.scan_portable(&q, coc, bound, &mut d2, &mut found);
                 assert_eq!(
                     found[..found_count],
@@ -1039,18 +1175,28 @@ mod tests {
         };
         for count in [0, 3, 4, 9, 16, 61] {
             let list = linear_candidates(count);
+            let mut padded = linear_candidates(count);
+            padded.pad();
             let n = count as usize;
-            for bound in [0.25, 1.0, 4.0] {
-                let expected: Vec<u32> = (0..n)
+            for (bound, range) in [
+                (0.25, 0..n),
+                (1.0, 0..n),
+                (4.0, 0..n),
+                (4.0, n / 3..n - n / 4),
+            ] {
+                let expected: Vec<u32> = range
+                    .clone()
                     .filter(|&i| list.squared_distance(i, &q) <= bound)
                     .map(|i| i as u32)
                     .collect();
                 let mut found = vec![0; n];
-                let count = list.scan(&q, bound, &mut found);
                 let distance = |i: usize| list.squared_distance(i, &q);
-                assert_agrees(&found[..count], distance, n, bound);
+                let count = list.scan(&q, bound, range.clone(), &mut found);
+                assert_agrees(&found[..count], distance, range.clone(), bound);
+                let count = padded.scan_padded(&q, bound, range.clone(), &mut found);
+                assert_agrees(&found[..count], distance, range.clone(), bound);
                 // Four at a time, the arithmetic is the scalar one.
-                let (start, count) = scan_groups(&list, &q, bound, &mut found);
+                let (start, count) = scan_groups(&list, &q, bound, range.clone(), &mut found);
                 let groups: Vec<u32> = expected
                     .iter()
                     .copied()

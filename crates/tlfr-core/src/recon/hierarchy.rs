@@ -175,6 +175,22 @@ impl ModelLanes {
         mask
     }
 
+    /// Bit `j` set where lane `j` holds a model.
+    #[inline]
+    pub fn valid_mask(&self) -> u32 {
+        let mut mask = 0;
+        for (j, x0) in self.x0.iter().enumerate() {
+            mask |= u32::from(!x0.is_nan()) << j;
+        }
+        mask
+    }
+
+    /// Bound on the error of sample `j`'s model (see [`LinearTrajectory`]).
+    #[inline]
+    pub fn error(&self, j: usize) -> f32 {
+        self.err[j].abs()
+    }
+
     /// The model `[x0, y0, k, mx, my]` of sample `j` (see [`LinearTrajectory`]).
     #[inline]
     pub fn model(&self, j: usize) -> [f32; 5] {

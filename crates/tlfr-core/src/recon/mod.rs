@@ -19,6 +19,7 @@ pub mod location;
 pub mod preprocess;
 pub mod shadow;
 pub mod sharp;
+pub mod sheared;
 pub mod surfaces;
 
 use crate::camera::PixelWindow;

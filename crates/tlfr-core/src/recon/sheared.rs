@@ -1,0 +1,454 @@
+//! Sheared bins: the constant-depth candidates of a box of locations, grouped by slope and
+//! binned by where they are at the box's centre, so that a location scans only the few bins
+//! that its own lens offset and time bring within its radius.
+//!
+//! At lens point `u` and time offset `s` a constant-depth sample lies at `x0 + k u + mx s`:
+//! relative to the box's centre `(uc, sc)`, at `p + k du + mx ds`, `p` being where it lies at
+//! the centre. Candidates whose slopes round to the same class `(k', mx', my')` move together
+//! over the box, up to a small residual `|k - k'| |du| + |mx - mx'| |ds|`. So a location
+//! shifted back by its class's slopes, `q - k' du - mx' ds`, finds the class's samples within
+//! its radius plus the class's largest residual of their `p`: a few bins of a grid over `p`.
+//! A candidate list of the whole box would hold every sample that any of its locations can
+//! reach; the bins hand each location about the samples of a few square pixels around it.
+
+#[cfg(target_arch = "x86_64")]
+use super::gather::has_avx_fma;
+use super::gather::{Hit, LinearCandidates, Location, ModelList};
+use super::hierarchy::{for_each_bit, Hierarchy, QueryBox};
+
+/// Largest move, in pixels, of a member relative to its class over the box due to either of
+/// its slope differences (lens or motion): the classes are as fine as that requires.
+const CLASS_REACH: f32 = 0.25;
+
+/// Side of a bin in pixels; a class spreading over more than [`MAX_BINS`] of them gets wider
+/// bins.
+const BIN: f32 = 1.0;
+
+/// Most bins per axis of one class.
+const MAX_BINS: u32 = 64;
+
+/// Most slope classes of one list: a location tests every class, so candidates of further
+/// classes (a crowd of samples each moving its own way) are left to the candidate lists.
+const MAX_CLASSES: usize = 32;
+
+/// Margin, in pixels, for the rounding of positions computed when binning and when querying.
+const ROUNDING: f32 = 0.01;
+
+/// The candidates whose slopes round to the same values, and their grid of bins.
+#[derive(Clone, Copy, Debug)]
+struct SlopeClass {
+    /// The rounded slopes, in class steps.
+    key: [i32; 3],
+    /// The class's lens slope and motion slopes.
+    slopes: [f32; 3],
+    /// Largest residual of a member over the box, per axis, plus the rounding margin.
+    reach: [f32; 2],
+    /// Corner of the members' positions at the box's centre.
+    lo: [f32; 2],
+    /// Far corner of the members' positions at the box's centre.
+    hi: [f32; 2],
+    /// Bins per pixel.
+    inv_bin: f32,
+    /// Bins per row and rows.
+    size: [u32; 2],
+    /// First bin of the class in [`ShearedList::bins`].
+    first_bin: usize,
+}
+
+impl SlopeClass {
+    fn new(key: [i32; 3], slopes: [f32; 3]) -> SlopeClass {
+        SlopeClass {
+            key,
+            slopes,
+            reach: [0.0; 2],
+            lo: [f32::INFINITY; 2],
+            hi: [f32::NEG_INFINITY; 2],
+            inv_bin: 1.0,
+            size: [1; 2],
+            first_bin: 0,
+        }
+    }
+
+    fn include(&mut self, at: [f32; 2], reach: [f32; 2]) {
+        for axis in 0..2 {
+            self.lo[axis] = self.lo[axis].min(at[axis]);
+            self.hi[axis] = self.hi[axis].max(at[axis]);
+            self.reach[axis] = self.reach[axis].max(reach[axis]);
+        }
+    }
+
+    /// Sizes the grid of bins, its bins starting at `first_bin`; returns how many it has.
+    fn lay_out(&mut self, first_bin: usize) -> usize {
+        let extent = (self.hi[0] - self.lo[0]).max(self.hi[1] - self.lo[1]);
+        self.inv_bin = 1.0 / BIN.max(extent / (MAX_BINS - 1) as f32);
+        for axis in 0..2 {
+            let bins = ((self.hi[axis] - self.lo[axis]) * self.inv_bin) as u32 + 1;
+            self.size[axis] = bins.min(MAX_BINS);
+            self.reach[axis] += ROUNDING;
+        }
+        self.first_bin = first_bin;
+        (self.size[0] * self.size[1]) as usize
+    }
+
+    /// The bin of a member at `at`.
+    fn bin(&self, at: [f32; 2]) -> usize {
+        let cell = |axis: usize| {
+            let offset = (at[axis] - self.lo[axis]) * self.inv_bin;
+            (offset as u32).min(self.size[axis] - 1) as usize
+        };
+        self.first_bin + cell(0) + cell(1) * self.size[0] as usize
+    }
+
+    /// The bins along `axis` holding members within `reach` of `value`, or `None`.
+    fn span(&self, axis: usize, value: f32, reach: f32) -> Option<std::ops::Range<usize>> {
+        let lo = ((value - reach - self.lo[axis]) * self.inv_bin).floor();
+        let hi = ((value + reach - self.lo[axis]) * self.inv_bin).floor();
+        let last = (self.size[axis] - 1) as f32;
+        (hi >= 0.0 && lo <= last).then(|| lo.max(0.0) as usize..hi.min(last) as usize + 1)
+    }
+}
+
+/// A candidate being binned.
+#[derive(Clone, Copy, Debug)]
+struct Entry {
+    index: u32,
+    class: u32,
+    model: [f32; 5],
+    at: [f32; 2],
+}
+
+/// The constant-depth candidates of one box of locations, by slope class and bin; the
+/// samples whose depth changes are gathered apart.
+#[derive(Default)]
+pub struct ShearedList {
+    /// Lens point and time offset at the centre of the box.
+    centre: [f32; 3],
+    /// Candidates, class by class, row by row, bin by bin.
+    candidates: LinearCandidates,
+    classes: Vec<SlopeClass>,
+    /// Start of each bin's candidates, class by class, and the end of the last.
+    bins: Vec<u32>,
+    /// Where the next candidate of each bin goes while binning.
+    cursor: Vec<u32>,
+    entries: Vec<Entry>,
+    /// Positions in `candidates` of what the last scan found.
+    found: Vec<u32>,
+}
+
+impl ShearedList {
+    /// Replaces the list with the constant-depth candidates of `list`, which holds every
+    /// candidate of `query`, binned for the locations inside `query`; the candidates it
+    /// leaves out (those whose depth changes, and those of too many slope classes) go to
+    /// `rest`, in `list`'s order.
+    pub fn fill(&mut self, list: &ModelList, query: &QueryBox, rest: &mut ModelList) {
+        let mid = |r: [f32; 2]| 0.5 * (r[0] + r[1]);
+        let (uc, vc, sc) = (mid(query.u), mid(query.v), mid(query.s));
+        let half = |r: [f32; 2], c: f32| (r[1] - c).max(c - r[0]).max(0.0);
+        let (hu, hv, hs) = (half(query.u, uc), half(query.v, vc), half(query.s, sc));
+        self.centre = [uc, vc, sc];
+        // Class steps keeping each slope's residual within CLASS_REACH.
+        let lens_step = 2.0 * CLASS_REACH / hu.max(hv).max(1e-6);
+        let motion_step = 2.0 * CLASS_REACH / hs.max(1e-6);
+        self.classes.clear();
+        self.entries.clear();
+        rest.clear();
+        let mut last = 0;
+        for (lanes, indices) in list.groups() {
+            let valid = lanes.valid_mask();
+            let straight = valid & lanes.straight_mask();
+            let mut unbinned = valid & !straight;
+            for_each_bit(straight, |j| {
+                let j = j as usize;
+                let model @ [x0, y0, k, mx, my] = lanes.model(j);
+                let key = [
+                    (k / lens_step).round() as i32,
+                    (mx / motion_step).round() as i32,
+                    (my / motion_step).round() as i32,
+                ];
+                let Some(class) = self.class_of(key, last, [lens_step, motion_step]) else {
+                    unbinned |= 1 << j;
+                    return;
+                };
+                last = class;
+                let c = &mut self.classes[last];
+                let [ck, cmx, cmy] = c.slopes;
+                let (lens, e) = ((k - ck).abs(), lanes.error(j));
+                let reach = [
+                    lens * hu + (mx - cmx).abs() * hs + e,
+                    lens * hv + (my - cmy).abs() * hs + e,
+                ];
+                let at = [x0 + k * uc + mx * sc, y0 + k * vc + my * sc];
+                c.include(at, reach);
+                self.entries.push(Entry {
+                    index: indices[j],
+                    class: last as u32,
+                    model,
+                    at,
+                });
+            });
+            for_each_bit(unbinned, |j| {
+                rest.push(lanes, j as usize, indices[j as usize])
+            });
+        }
+        rest.pad();
+        self.bin_entries();
+    }
+
+    /// The class of slopes `key`, added if new and there are fewer than [`MAX_CLASSES`];
+    /// `hint` is tried first.
+    fn class_of(&mut self, key: [i32; 3], hint: usize, [lens, motion]: [f32; 2]) -> Option<usize> {
+        if self.classes.get(hint).is_some_and(|c| c.key == key) {
+            return Some(hint);
+        }
+        if let Some(found) = self.classes.iter().position(|c| c.key == key) {
+            return Some(found);
+        }
+        if self.classes.len() == MAX_CLASSES {
+            return None;
+        }
+        let slopes = [
+            key[0] as f32 * lens,
+            key[1] as f32 * motion,
+            key[2] as f32 * motion,
+        ];
+        self.classes.push(SlopeClass::new(key, slopes));
+        Some(self.classes.len() - 1)
+    }
+
+    /// Sorts the entries into the candidates, class by class and bin by bin (a counting sort,
+    /// stable, so each bin keeps the entries' order).
+    fn bin_entries(&mut self) {
+        let mut bins = 0;
+        for c in &mut self.classes {
+            bins += c.lay_out(bins);
+        }
+        self.bins.clear();
+        self.bins.resize(bins + 1, 0);
+        for e in &self.entries {
+            self.bins[self.classes[e.class as usize].bin(e.at) + 1] += 1;
+        }
+        for b in 0..bins {
+            self.bins[b + 1] += self.bins[b];
+        }
+        self.cursor.clear();
+        self.cursor.extend_from_slice(&self.bins[..bins]);
+        self.candidates.resize(self.entries.len());
+        for e in &self.entries {
+            let bin = self.classes[e.class as usize].bin(e.at);
+            self.candidates
+                .set(self.cursor[bin] as usize, e.index, e.model);
+            self.cursor[bin] += 1;
+        }
+        self.candidates.pad();
+        self.found.resize(self.entries.len(), 0);
+    }
+
+    /// Number of candidates.
+    pub fn len(&self) -> usize {
+        self.candidates.len()
+    }
+
+    /// Whether the list is empty.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Appends to `hits` every candidate within `radius` of `q`, a location inside the box
+    /// the list was filled for; returns how many candidates were reprojected.
+    ///
+    /// The hits are exactly those of the same samples in a [`super::gather::Candidates`]
+    /// list: the bins only preselect, and every hit is decided by the same arithmetic.
+    pub fn gather(
+        &mut self,
+        hierarchy: &Hierarchy,
+        coc: (f32, f32),
+        q: &Location,
+        radius: f32,
+        hits: &mut Vec<Hit>,
+    ) -> usize {
+        #[cfg(target_arch = "x86_64")]
+        if has_avx_fma() {
+            // SAFETY: the processor has AVX and FMA.
+            return unsafe { self.gather_avx(hierarchy, coc, q, radius, hits) };
+        }
+        self.gather_with(
+            hierarchy,
+            coc,
+            q,
+            radius,
+            hits,
+            LinearCandidates::scan_padded,
+        )
+    }
+
+    /// [`ShearedList::gather`] with the scans of the bins inlined in AVX registers.
+    ///
+    /// # Safety
+    /// The processor must have AVX and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx,fma")]
+    unsafe fn gather_avx(
+        &mut self,
+        hierarchy: &Hierarchy,
+        coc: (f32, f32),
+        q: &Location,
+        radius: f32,
+        hits: &mut Vec<Hit>,
+    ) -> usize {
+        self.gather_with(
+            hierarchy,
+            coc,
+            q,
+            radius,
+            hits,
+            |list, q, bound, run, found| {
+                // SAFETY: the processor has AVX and FMA.
+                unsafe { list.scan_padded_avx(q, bound, run, found) }
+            },
+        )
+    }
+
+    /// [`ShearedList::gather`] with `scan` scanning a run of candidates (as
+    /// [`LinearCandidates::scan_padded`]).
+    #[inline(always)]
+    fn gather_with(
+        &mut self,
+        hierarchy: &Hierarchy,
+        coc: (f32, f32),
+        q: &Location,
+        radius: f32,
+        hits: &mut Vec<Hit>,
+        scan: impl Fn(&LinearCandidates, &Location, f32, std::ops::Range<usize>, &mut [u32]) -> usize,
+    ) -> usize {
+        let [uc, vc, sc] = self.centre;
+        let (du, dv, ds) = (q.u - uc, q.v - vc, q.t - 0.5 - sc);
+        let bound = (radius + 1e-3).powi(2);
+        let r2 = radius * radius;
+        let samples = hierarchy.samples();
+        let Self {
+            candidates,
+            classes,
+            bins,
+            found,
+            ..
+        } = self;
+        let mut scanned = 0;
+        for c in classes.iter() {
+            let [k, mx, my] = c.slopes;
+            let x = q.x - k * du - mx * ds;
+            let Some(columns) = c.span(0, x, radius + c.reach[0]) else {
+                continue;
+            };
+            let y = q.y - k * dv - my * ds;
+            let Some(rows) = c.span(1, y, radius + c.reach[1]) else {
+                continue;
+            };
+            for row in rows {
+                let first = c.first_bin + row * c.size[0] as usize;
+                let run = bins[first + columns.start] as usize..bins[first + columns.end] as usize;
+                scanned += run.len();
+                let count = scan(candidates, q, bound, run, found);
+                for &i in &found[..count] {
+                    let index = candidates.sample(i as usize);
+                    if let Some(hit) = Hit::new(index, &samples[index as usize], coc, q) {
+                        if hit.d2 <= r2 {
+                            hits.push(hit);
+                        }
+                    }
+                }
+            }
+        }
+        scanned
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::gather::{gather_point, Candidates};
+    use super::super::hierarchy::tests::samples_of_kinds;
+    use super::*;
+    use crate::camera::CocCoefficients;
+
+    /// Locations inside a box of `size` pixels at `(x, y)`, lens points within `lens` of
+    /// `(u, v)` (clamped to the disk's square) and times within `time` of `t`.
+    fn locations(seed: u32, corner: [f32; 5], extent: [f32; 5], count: u32) -> Vec<Location> {
+        let r =
+            |i: u32, d: u32| crate::sampling::hash_words(&[seed, i, d]) as f32 / u32::MAX as f32;
+        (0..count)
+            .map(|i| {
+                let c = |d: usize| corner[d] + extent[d] * r(i, d as u32);
+                Location {
+                    x: c(0),
+                    y: c(1),
+                    u: c(2).clamp(-1.0, 1.0),
+                    v: c(3).clamp(-1.0, 1.0),
+                    t: c(4).clamp(0.0, 1.0),
+                }
+            })
+            .collect()
+    }
+
+    fn bounding_box(locations: &[Location], radius: f32) -> QueryBox {
+        let range = |f: fn(&Location) -> f32| {
+            let values = locations.iter().map(f);
+            let lo = values.clone().fold(f32::INFINITY, f32::min);
+            [lo, values.fold(f32::NEG_INFINITY, f32::max)]
+        };
+        let [x0, x1] = range(|q| q.x);
+        let [y0, y1] = range(|q| q.y);
+        QueryBox {
+            u: range(|q| q.u),
+            v: range(|q| q.v),
+            s: range(|q| q.t - 0.5),
+            x: [x0 - radius - 2e-3, x1 + radius + 2e-3],
+            y: [y0 - radius - 2e-3, y1 + radius + 2e-3],
+        }
+    }
+
+    #[test]
+    fn bins_and_curved_lists_gather_what_the_hierarchy_gathers() {
+        let coc = CocCoefficients { c0: -20.0, c1: 5.0 };
+        let pair = (-20.0, 5.0);
+        let hierarchy = Hierarchy::build(samples_of_kinds(30000, 5, &coc), &coc);
+        let (mut models, mut curved) = (ModelList::default(), ModelList::default());
+        let (mut sheared, mut list) = (ShearedList::default(), Candidates::default());
+        let (mut direct, mut binned) = (Vec::new(), Vec::new());
+        let (mut hits, mut scanned, mut listed, mut classes) = (0, 0, 0, 0);
+        let boxes = [
+            // A coarse cell: 8 px, a quarter of the lens, half the shutter.
+            ([20.0, 16.0, -1.0, 0.0, 0.0], [8.0, 8.0, 1.0, 1.0, 0.5]),
+            ([41.0, 30.0, 0.0, -1.0, 0.5], [8.0, 8.0, 1.0, 1.0, 0.5]),
+            // The whole lens and shutter.
+            ([10.0, 10.0, -1.0, -1.0, 0.0], [8.0, 8.0, 2.0, 2.0, 1.0]),
+            // One lens point and time, as for a pinhole image.
+            ([30.0, 20.0, 0.4, -0.3, 0.8], [8.0, 8.0, 0.0, 0.0, 0.0]),
+        ];
+        for (b, (corner, extent)) in boxes.into_iter().enumerate() {
+            for radius in [0.5, 1.1] {
+                let queries = locations(b as u32, corner, extent, 400);
+                let reach = bounding_box(&queries, radius);
+                models.fill(&hierarchy, &reach);
+                sheared.fill(&models, &reach, &mut curved);
+                list.fill(&curved, &hierarchy, pair, &reach);
+                classes += sheared.classes.len();
+                for (i, q) in queries.iter().enumerate() {
+                    gather_point(&hierarchy, pair, q, radius, &mut direct);
+                    list.gather(&hierarchy, pair, q, radius, &mut binned);
+                    scanned += sheared.gather(&hierarchy, pair, q, radius, &mut binned);
+                    listed += sheared.len();
+                    direct.sort_by_key(|h| h.index);
+                    binned.sort_by_key(|h| h.index);
+                    assert_eq!(direct, binned, "box {b}, radius {radius}, location {i}");
+                    hits += direct.len();
+                }
+            }
+        }
+        assert!(hits > 5000, "{hits} hits");
+        assert!(classes > 4 * MAX_CLASSES, "{classes} slope classes");
+        // The bins preselect: a location reads a small part of the list.
+        assert!(
+            10 * scanned < listed,
+            "{scanned} of {listed} candidates read"
+        );
+    }
+}
