@@ -8,7 +8,7 @@
 //! bins near it, and each (tile, cell) gets a conservative list of the others, which each
 //! location of the bucket scans with a few vector operations per candidate.
 
-use super::gather::{Candidates, Location, ModelList};
+use super::gather::{Candidates, CurvedCandidates, LinearCandidates, Location, ModelList};
 use super::hierarchy::QueryBox;
 use super::location::{resolve, Context, Scratch};
 use super::preprocess::Prepared;
@@ -214,7 +214,8 @@ pub struct DenseScratch {
     pub location: Scratch,
     models: ModelList,
     rest: ModelList,
-    sheared: ShearedList,
+    sheared: ShearedList<LinearCandidates>,
+    sheared_curved: ShearedList<CurvedCandidates>,
     candidates: Candidates,
     tiles: Vec<TileLocations>,
 }
@@ -386,6 +387,7 @@ fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut De
         models,
         rest,
         sheared,
+        sheared_curved,
         candidates,
         tiles,
     } = scratch;
@@ -405,10 +407,14 @@ fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut De
                     continue;
                 };
                 models.fill(hierarchy, &reach);
-                sheared.fill(models, &reach, rest);
+                rest.clear();
+                sheared.fill(models, hierarchy.samples(), &reach, rest);
+                sheared_curved.fill(models, hierarchy.samples(), &reach, rest);
+                rest.pad();
                 let mut lists = Lists {
                     rest,
                     sheared,
+                    sheared_curved,
                     candidates,
                 };
                 for tile in tiles.iter_mut() {
@@ -425,7 +431,8 @@ fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut De
 /// (`rest`) to be split into the candidate list of each (tile, cell) inside.
 struct Lists<'a> {
     rest: &'a ModelList,
-    sheared: &'a mut ShearedList,
+    sheared: &'a mut ShearedList<LinearCandidates>,
+    sheared_curved: &'a mut ShearedList<CurvedCandidates>,
     candidates: &'a mut Candidates,
 }
 
@@ -448,6 +455,7 @@ fn reconstruct_cell(
     let Lists {
         rest,
         sheared,
+        sheared_curved,
         candidates,
     } = lists;
     candidates.fill(rest, hierarchy, params.coc, &reach);
@@ -456,7 +464,8 @@ fn reconstruct_cell(
         let q = tile.queries[m as usize].0;
         let hits = &mut location.hits;
         candidates.gather(hierarchy, params.coc, &q, params.radius, hits);
-        let scanned = sheared.gather(hierarchy, params.coc, &q, params.radius, hits);
+        let scanned = sheared.gather(hierarchy, params.coc, &q, params.radius, hits)
+            + sheared_curved.gather(hierarchy, params.coc, &q, params.radius, hits);
         location.counters.candidates += scanned as u64;
         tile.values[m as usize] = resolve(ctx, &q, location);
     }

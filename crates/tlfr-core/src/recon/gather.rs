@@ -226,8 +226,10 @@ pub(super) struct LinearCandidates {
     my: Vec<f32>,
 }
 
+/// Candidates whose depth changes over the shutter, in structure-of-arrays form, with their
+/// homogeneous positions and motions.
 #[derive(Default)]
-struct CurvedCandidates {
+pub(super) struct CurvedCandidates {
     index: Vec<u32>,
     hx: Vec<f32>,
     hy: Vec<f32>,
@@ -298,33 +300,14 @@ impl LinearCandidates {
     ) -> usize {
         #[cfg(target_arch = "x86_64")]
         if has_avx_fma() {
-            // SAFETY: the processor has AVX and FMA.
-            return unsafe { self.scan_padded_avx(q, bound, range, found) };
+            assert!(
+                self.x0.len() >= range.end + LEAF_SIZE - 1,
+                "the list is padded"
+            );
+            // SAFETY: the processor has AVX and FMA, and the models extend past the range.
+            return unsafe { scan_eights::<true>(self, q, bound, range, found) }.1;
         }
         self.scan(q, bound, range, found)
-    }
-
-    /// [`LinearCandidates::scan_padded`] in AVX registers, for callers compiled with AVX and
-    /// FMA themselves, into which it inlines.
-    ///
-    /// # Safety
-    /// The processor must have AVX and FMA.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx,fma")]
-    #[inline]
-    pub(super) unsafe fn scan_padded_avx(
-        &self,
-        q: &Location,
-        bound: f32,
-        range: std::ops::Range<usize>,
-        found: &mut [u32],
-    ) -> usize {
-        assert!(
-            self.x0.len() >= range.end + LEAF_SIZE - 1,
-            "the list is padded"
-        );
-        // SAFETY: the processor has AVX and FMA, and the models extend past the range.
-        unsafe { scan_eights::<true>(self, q, bound, range, found) }.1
     }
 
     /// Writes candidate `index` with its model `[x0, y0, k, mx, my]` at position `i`.
@@ -401,6 +384,84 @@ impl CurvedCandidates {
         }
     }
 
+    /// The arrays, one per quantity, in the order of [`CurvedCandidates::set`].
+    fn values_mut(&mut self) -> [&mut Vec<f32>; 6] {
+        [
+            &mut self.hx,
+            &mut self.hy,
+            &mut self.hw,
+            &mut self.vx,
+            &mut self.vy,
+            &mut self.vw,
+        ]
+    }
+
+    /// Number of candidates.
+    pub(super) fn len(&self) -> usize {
+        self.index.len()
+    }
+
+    /// Sample index of candidate `i`.
+    #[inline]
+    pub(super) fn sample(&self, i: usize) -> u32 {
+        self.index[i]
+    }
+
+    /// Makes the list `n` candidates long, to be written by [`CurvedCandidates::set`].
+    pub(super) fn resize(&mut self, n: usize) {
+        self.index.resize(n, 0);
+        for v in self.values_mut() {
+            v.resize(n, 0.0);
+        }
+    }
+
+    /// Writes candidate `index`, sample `p`, at position `i`.
+    #[inline]
+    pub(super) fn set(&mut self, i: usize, index: u32, p: &Prepared) {
+        self.index[i] = index;
+        let [vx, vy, vw] = p.motion;
+        for (v, value) in self
+            .values_mut()
+            .into_iter()
+            .zip([p.hx, p.hy, p.hw, vx, vy, vw])
+        {
+            v[i] = value;
+        }
+    }
+
+    /// Appends [`LEAF_SIZE`] unused entries after the candidates (written last), so that
+    /// [`CurvedCandidates::scan_padded`] may read whole groups past the end of any range.
+    pub(super) fn pad(&mut self) {
+        for v in self.values_mut() {
+            v.extend([f32::NAN; LEAF_SIZE]);
+        }
+    }
+
+    /// [`CurvedCandidates::scan`] of the candidates of `range` of a list padded by
+    /// [`CurvedCandidates::pad`]: eight at a time up to the end of the range, the lanes past
+    /// it masked off. `d2` is scratch for processors without AVX.
+    #[inline]
+    pub(super) fn scan_padded(
+        &self,
+        q: &Location,
+        coc: (f32, f32),
+        bound: f32,
+        range: std::ops::Range<usize>,
+        d2: &mut [f32],
+        found: &mut [u32],
+    ) -> usize {
+        #[cfg(target_arch = "x86_64")]
+        if has_avx_fma() {
+            assert!(
+                self.hx.len() >= range.end + LEAF_SIZE - 1,
+                "the list is padded"
+            );
+            // SAFETY: the processor has AVX and FMA, and the arrays extend past the range.
+            return unsafe { self.scan_eights::<true>(q, coc, bound, range, found) };
+        }
+        self.scan_portable(q, coc, bound, range, d2, found)
+    }
+
     /// Appends candidate `index`, sample `p`, with its homogeneous position and motion.
     #[inline]
     fn push_sample(&mut self, index: u32, p: &Prepared) {
@@ -428,12 +489,13 @@ impl CurvedCandidates {
         d2: &mut [f32],
         found: &mut [u32],
     ) -> usize {
+        let all = 0..self.len();
         #[cfg(target_arch = "x86_64")]
         if has_avx_fma() {
             // SAFETY: the processor has AVX and FMA.
-            return unsafe { self.scan_eights(q, coc, bound, found) };
+            return unsafe { self.scan_eights::<false>(q, coc, bound, all, found) };
         }
-        self.scan_portable(q, coc, bound, d2, found)
+        self.scan_portable(q, coc, bound, all, d2, found)
     }
 
     /// [`CurvedCandidates::scan`] without AVX: distances first (a loop the compiler
@@ -443,16 +505,17 @@ impl CurvedCandidates {
         q: &Location,
         coc: (f32, f32),
         bound: f32,
+        range: std::ops::Range<usize>,
         d2: &mut [f32],
         found: &mut [u32],
     ) -> usize {
-        let n = self.index.len();
+        let (start, n) = (range.start, range.len());
         for (i, d2) in d2[..n].iter_mut().enumerate() {
-            *d2 = self.squared_distance(i, q, coc);
+            *d2 = self.squared_distance(start + i, q, coc);
         }
         let mut count = 0;
         for_each_at_most(&d2[..n], bound, |i| {
-            found[count] = i as u32;
+            found[count] = (start + i) as u32;
             count += 1;
         });
         count
@@ -475,19 +538,22 @@ impl CurvedCandidates {
         }
     }
 
-    /// [`CurvedCandidates::scan`] eight candidates at a time in AVX registers (the
-    /// arithmetic of [`CurvedCandidates::squared_distance`] with fused multiply-adds), the
-    /// rest one by one.
+    /// [`CurvedCandidates::scan`] of the candidates of `range`, eight at a time in AVX
+    /// registers (the arithmetic of [`CurvedCandidates::squared_distance`] with fused
+    /// multiply-adds), the rest one by one; `PADDED`: eight at a time up to the end of the
+    /// range, the last group's lanes past it masked off.
     ///
     /// # Safety
-    /// The processor must have AVX and FMA.
+    /// The processor must have AVX and FMA; with `PADDED`, the arrays must extend at least
+    /// seven entries past the range.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx,fma")]
-    unsafe fn scan_eights(
+    unsafe fn scan_eights<const PADDED: bool>(
         &self,
         q: &Location,
         coc: (f32, f32),
         bound: f32,
+        range: std::ops::Range<usize>,
         found: &mut [u32],
     ) -> usize {
         use std::arch::x86_64::{
@@ -495,8 +561,12 @@ impl CurvedCandidates {
             _mm256_loadu_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_set1_ps, _CMP_GT_OQ,
             _CMP_LE_OQ,
         };
-        let n = self.index.len();
-        let groups = n / 8;
+        let end = range.end;
+        let groups = match PADDED {
+            true => range.len().div_ceil(8),
+            false => range.len() / 8,
+        };
+        let n = if PADDED { end + 7 } else { end };
         let (hx, hy, hw) = (&self.hx[..n], &self.hy[..n], &self.hw[..n]);
         let (vx, vy, vw) = (&self.vx[..n], &self.vy[..n], &self.vw[..n]);
         let mut count = 0;
@@ -513,8 +583,8 @@ impl CurvedCandidates {
         );
         let time = _mm256_set1_ps(s);
         for g in 0..groups {
-            let i = 8 * g;
-            // SAFETY: eight values from 8 g of a slice of length n, with 8 g + 8 <= n.
+            let i = range.start + 8 * g;
+            // SAFETY: eight values from i of a slice of length n, with i + 8 <= n.
             let load = |values: &[f32]| unsafe { _mm256_loadu_ps(values.as_ptr().add(i)) };
             let w = _mm256_fmadd_ps(time, load(vw), load(hw));
             let inv = _mm256_div_ps(one, w);
@@ -527,10 +597,13 @@ impl CurvedCandidates {
                 _mm256_cmp_ps::<_CMP_LE_OQ>(d2, limit),
                 _mm256_cmp_ps::<_CMP_GT_OQ>(w, near),
             );
-            let mask = _mm256_movemask_ps(within) as u32;
+            let mut mask = _mm256_movemask_ps(within) as u32;
+            if PADDED && end - i < 8 {
+                mask &= (1 << (end - i)) - 1;
+            }
             note_lanes(mask, i, found, &mut count);
         }
-        for i in 8 * groups..n {
+        for i in (range.start + 8 * groups).min(end)..end {
             if self.squared_distance(i, q, coc) <= bound {
                 found[count] = i as u32;
                 count += 1;
@@ -571,7 +644,7 @@ static LEFT_PACK: [[u8; 8]; 256] = {
 /// Whether the processor has the AVX and FMA instructions of the eight-wide scans.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-pub(super) fn has_avx_fma() -> bool {
+fn has_avx_fma() -> bool {
     std::arch::is_x86_feature_detected!("avx") && std::arch::is_x86_feature_detected!("fma")
 }
 
@@ -608,7 +681,6 @@ use scan_groups as scan_vectors;
 /// seven entries past the range.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx,fma")]
-#[inline]
 unsafe fn scan_eights<const PADDED: bool>(
     l: &LinearCandidates,
     q: &Location,
@@ -1029,14 +1101,36 @@ mod tests {
                 let found_count = list.scan(&q, coc, bound, &mut d2, &mut found);
                 let distance = |i: usize| list.squared_distance(i, &q, coc);
                 assert_agrees(&found[..found_count], distance, 0..n, bound);
-                let found_count = list.scan_portable(&q, coc, bound, &mut d2, &mut found);
+                let found_count = list.scan_portable(&q, coc, bound, 0..n, &mut d2, &mut found);
                 assert_eq!(
                     found[..found_count],
                     expected[..],
                     "portable, {n} candidates"
                 );
+                // Any run of a padded list, eight at a time to its end.
+                let mut padded = CurvedCandidates::default();
+                padded.resize(n);
+                for i in 0..n {
+                    padded.set(i, list.index[i], &sample_of(&list, i));
+                }
+                padded.pad();
+                let run = n / 3..n - n / 5;
+                let found_count =
+                    padded.scan_padded(&q, coc, bound, run.clone(), &mut d2, &mut found);
+                assert_agrees(&found[..found_count], distance, run, bound);
             }
             assert!(count < 8 || (0..n).any(|i| list.squared_distance(i, &q, coc).is_infinite()));
+        }
+    }
+
+    /// The sample that candidate `i` of a curved list was made of.
+    fn sample_of(list: &CurvedCandidates, i: usize) -> Prepared {
+        Prepared {
+            hx: list.hx[i],
+            hy: list.hy[i],
+            hw: list.hw[i],
+            motion: [list.vx[i], list.vy[i], list.vw[i]],
+            rgb: [0.0; 3],
         }
     }
 

@@ -10,11 +10,107 @@
 //! its radius plus the class's largest residual of their `p`: a few bins of a grid over `p`.
 //! A candidate list of the whole box would hold every sample that any of its locations can
 //! reach; the bins hand each location about the samples of a few square pixels around it.
+//! A sample whose depth changes follows its linear model only up to the model's error bound,
+//! which its class's residual includes: samples of each kind get their own bins (a
+//! [`ShearedList`] of [`LinearCandidates`] or of [`CurvedCandidates`]), scanned with their own
+//! arithmetic.
 
-#[cfg(target_arch = "x86_64")]
-use super::gather::has_avx_fma;
-use super::gather::{Hit, LinearCandidates, Location, ModelList};
-use super::hierarchy::{for_each_bit, Hierarchy, QueryBox};
+use super::gather::{CurvedCandidates, Hit, LinearCandidates, Location, ModelList};
+use super::hierarchy::{for_each_bit, Hierarchy, ModelLanes, QueryBox};
+use super::preprocess::Prepared;
+
+/// Candidates stored bin by bin and scanned a run of bins at a time.
+pub trait Runs: Default {
+    /// The lanes of `lanes` that this kind of list holds.
+    fn takes(lanes: &ModelLanes) -> u32;
+    /// Number of candidates.
+    fn count(&self) -> usize;
+    /// Makes the list `n` candidates long, to be written by [`Runs::set`].
+    fn resize(&mut self, n: usize);
+    /// Writes candidate `index` (sample `p`, linear model `model`) at position `i`.
+    fn set(&mut self, i: usize, index: u32, model: [f32; 5], p: &Prepared);
+    /// Appends unused entries after the last candidate, so that runs scan in whole groups.
+    fn pad(&mut self);
+    /// Sample index of candidate `i`.
+    fn sample(&self, i: usize) -> u32;
+    /// Writes to the front of `found` the candidates of `range` within a squared distance
+    /// `bound` of `q`, up to the scans' rounding; returns how many. `d2` is scratch.
+    fn scan(
+        &self,
+        q: &Location,
+        coc: (f32, f32),
+        bound: f32,
+        range: std::ops::Range<usize>,
+        d2: &mut [f32],
+        found: &mut [u32],
+    ) -> usize;
+}
+
+impl Runs for LinearCandidates {
+    fn takes(lanes: &ModelLanes) -> u32 {
+        lanes.valid_mask() & lanes.straight_mask()
+    }
+    fn count(&self) -> usize {
+        self.len()
+    }
+    fn resize(&mut self, n: usize) {
+        LinearCandidates::resize(self, n)
+    }
+    fn set(&mut self, i: usize, index: u32, model: [f32; 5], _: &Prepared) {
+        LinearCandidates::set(self, i, index, model)
+    }
+    fn pad(&mut self) {
+        LinearCandidates::pad(self)
+    }
+    fn sample(&self, i: usize) -> u32 {
+        LinearCandidates::sample(self, i)
+    }
+    #[inline]
+    fn scan(
+        &self,
+        q: &Location,
+        _: (f32, f32),
+        bound: f32,
+        range: std::ops::Range<usize>,
+        _: &mut [f32],
+        found: &mut [u32],
+    ) -> usize {
+        self.scan_padded(q, bound, range, found)
+    }
+}
+
+impl Runs for CurvedCandidates {
+    fn takes(lanes: &ModelLanes) -> u32 {
+        lanes.valid_mask() & !lanes.straight_mask()
+    }
+    fn count(&self) -> usize {
+        self.len()
+    }
+    fn resize(&mut self, n: usize) {
+        CurvedCandidates::resize(self, n)
+    }
+    fn set(&mut self, i: usize, index: u32, _: [f32; 5], p: &Prepared) {
+        CurvedCandidates::set(self, i, index, p)
+    }
+    fn pad(&mut self) {
+        CurvedCandidates::pad(self)
+    }
+    fn sample(&self, i: usize) -> u32 {
+        CurvedCandidates::sample(self, i)
+    }
+    #[inline]
+    fn scan(
+        &self,
+        q: &Location,
+        coc: (f32, f32),
+        bound: f32,
+        range: std::ops::Range<usize>,
+        d2: &mut [f32],
+        found: &mut [u32],
+    ) -> usize {
+        self.scan_padded(q, coc, bound, range, d2, found)
+    }
+}
 
 /// Largest move, in pixels, of a member relative to its class over the box due to either of
 /// its slope differences (lens or motion): the classes are as fine as that requires.
@@ -30,6 +126,10 @@ const MAX_BINS: u32 = 64;
 /// Most slope classes of one list: a location tests every class, so candidates of further
 /// classes (a crowd of samples each moving its own way) are left to the candidate lists.
 const MAX_CLASSES: usize = 32;
+
+/// Samples whose linear model may stray further than this, in pixels, from their trajectory
+/// are left to the candidate lists: they would widen the window of their whole class.
+const MAX_ERROR: f32 = 8.0;
 
 /// Margin, in pixels, for the rounding of positions computed when binning and when querying.
 const ROUNDING: f32 = 0.01;
@@ -117,14 +217,14 @@ struct Entry {
     at: [f32; 2],
 }
 
-/// The constant-depth candidates of one box of locations, by slope class and bin; the
-/// samples whose depth changes are gathered apart.
+/// The candidates of one kind (constant depth or not) of one box of locations, by slope
+/// class and bin.
 #[derive(Default)]
-pub struct ShearedList {
+pub struct ShearedList<R: Runs> {
     /// Lens point and time offset at the centre of the box.
     centre: [f32; 3],
     /// Candidates, class by class, row by row, bin by bin.
-    candidates: LinearCandidates,
+    candidates: R,
     classes: Vec<SlopeClass>,
     /// Start of each bin's candidates, class by class, and the end of the last.
     bins: Vec<u32>,
@@ -133,14 +233,22 @@ pub struct ShearedList {
     entries: Vec<Entry>,
     /// Positions in `candidates` of what the last scan found.
     found: Vec<u32>,
+    /// Scratch of the scans.
+    d2: Vec<f32>,
 }
 
-impl ShearedList {
-    /// Replaces the list with the constant-depth candidates of `list`, which holds every
-    /// candidate of `query`, binned for the locations inside `query`; the candidates it
-    /// leaves out (those whose depth changes, and those of too many slope classes) go to
-    /// `rest`, in `list`'s order.
-    pub fn fill(&mut self, list: &ModelList, query: &QueryBox, rest: &mut ModelList) {
+impl<R: Runs> ShearedList<R> {
+    /// Replaces the list with the candidates of its kind of `list`, which holds every
+    /// candidate of `query` (samples from `samples`), binned for the locations inside
+    /// `query`; those of too many slope classes, or whose models stray more than
+    /// [`MAX_ERROR`], are appended to `rest`, in `list`'s order.
+    pub fn fill(
+        &mut self,
+        list: &ModelList,
+        samples: &[Prepared],
+        query: &QueryBox,
+        rest: &mut ModelList,
+    ) {
         let mid = |r: [f32; 2]| 0.5 * (r[0] + r[1]);
         let (uc, vc, sc) = (mid(query.u), mid(query.v), mid(query.s));
         let half = |r: [f32; 2], c: f32| (r[1] - c).max(c - r[0]).max(0.0);
@@ -151,28 +259,30 @@ impl ShearedList {
         let motion_step = 2.0 * CLASS_REACH / hs.max(1e-6);
         self.classes.clear();
         self.entries.clear();
-        rest.clear();
         let mut last = 0;
         for (lanes, indices) in list.groups() {
-            let valid = lanes.valid_mask();
-            let straight = valid & lanes.straight_mask();
-            let mut unbinned = valid & !straight;
-            for_each_bit(straight, |j| {
+            let mut unbinned = 0;
+            for_each_bit(R::takes(lanes), |j| {
                 let j = j as usize;
                 let model @ [x0, y0, k, mx, my] = lanes.model(j);
+                let e = lanes.error(j);
                 let key = [
                     (k / lens_step).round() as i32,
                     (mx / motion_step).round() as i32,
                     (my / motion_step).round() as i32,
                 ];
-                let Some(class) = self.class_of(key, last, [lens_step, motion_step]) else {
+                let class = match e <= MAX_ERROR {
+                    true => self.class_of(key, last, [lens_step, motion_step]),
+                    false => None,
+                };
+                let Some(class) = class else {
                     unbinned |= 1 << j;
                     return;
                 };
                 last = class;
                 let c = &mut self.classes[last];
                 let [ck, cmx, cmy] = c.slopes;
-                let (lens, e) = ((k - ck).abs(), lanes.error(j));
+                let lens = (k - ck).abs();
                 let reach = [
                     lens * hu + (mx - cmx).abs() * hs + e,
                     lens * hv + (my - cmy).abs() * hs + e,
@@ -190,8 +300,7 @@ impl ShearedList {
                 rest.push(lanes, j as usize, indices[j as usize])
             });
         }
-        rest.pad();
-        self.bin_entries();
+        self.bin_entries(samples);
     }
 
     /// The class of slopes `key`, added if new and there are fewer than [`MAX_CLASSES`];
@@ -217,7 +326,7 @@ impl ShearedList {
 
     /// Sorts the entries into the candidates, class by class and bin by bin (a counting sort,
     /// stable, so each bin keeps the entries' order).
-    fn bin_entries(&mut self) {
+    fn bin_entries(&mut self, samples: &[Prepared]) {
         let mut bins = 0;
         for c in &mut self.classes {
             bins += c.lay_out(bins);
@@ -235,17 +344,19 @@ impl ShearedList {
         self.candidates.resize(self.entries.len());
         for e in &self.entries {
             let bin = self.classes[e.class as usize].bin(e.at);
+            let p = &samples[e.index as usize];
             self.candidates
-                .set(self.cursor[bin] as usize, e.index, e.model);
+                .set(self.cursor[bin] as usize, e.index, e.model, p);
             self.cursor[bin] += 1;
         }
         self.candidates.pad();
         self.found.resize(self.entries.len(), 0);
+        self.d2.resize(self.entries.len(), 0.0);
     }
 
     /// Number of candidates.
     pub fn len(&self) -> usize {
-        self.candidates.len()
+        self.candidates.count()
     }
 
     /// Whether the list is empty.
@@ -266,60 +377,6 @@ impl ShearedList {
         radius: f32,
         hits: &mut Vec<Hit>,
     ) -> usize {
-        #[cfg(target_arch = "x86_64")]
-        if has_avx_fma() {
-            // SAFETY: the processor has AVX and FMA.
-            return unsafe { self.gather_avx(hierarchy, coc, q, radius, hits) };
-        }
-        self.gather_with(
-            hierarchy,
-            coc,
-            q,
-            radius,
-            hits,
-            LinearCandidates::scan_padded,
-        )
-    }
-
-    /// [`ShearedList::gather`] with the scans of the bins inlined in AVX registers.
-    ///
-    /// # Safety
-    /// The processor must have AVX and FMA.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx,fma")]
-    unsafe fn gather_avx(
-        &mut self,
-        hierarchy: &Hierarchy,
-        coc: (f32, f32),
-        q: &Location,
-        radius: f32,
-        hits: &mut Vec<Hit>,
-    ) -> usize {
-        self.gather_with(
-            hierarchy,
-            coc,
-            q,
-            radius,
-            hits,
-            |list, q, bound, run, found| {
-                // SAFETY: the processor has AVX and FMA.
-                unsafe { list.scan_padded_avx(q, bound, run, found) }
-            },
-        )
-    }
-
-    /// [`ShearedList::gather`] with `scan` scanning a run of candidates (as
-    /// [`LinearCandidates::scan_padded`]).
-    #[inline(always)]
-    fn gather_with(
-        &mut self,
-        hierarchy: &Hierarchy,
-        coc: (f32, f32),
-        q: &Location,
-        radius: f32,
-        hits: &mut Vec<Hit>,
-        scan: impl Fn(&LinearCandidates, &Location, f32, std::ops::Range<usize>, &mut [u32]) -> usize,
-    ) -> usize {
         let [uc, vc, sc] = self.centre;
         let (du, dv, ds) = (q.u - uc, q.v - vc, q.t - 0.5 - sc);
         let bound = (radius + 1e-3).powi(2);
@@ -330,6 +387,7 @@ impl ShearedList {
             classes,
             bins,
             found,
+            d2,
             ..
         } = self;
         let mut scanned = 0;
@@ -347,7 +405,7 @@ impl ShearedList {
                 let first = c.first_bin + row * c.size[0] as usize;
                 let run = bins[first + columns.start] as usize..bins[first + columns.end] as usize;
                 scanned += run.len();
-                let count = scan(candidates, q, bound, run, found);
+                let count = candidates.scan(q, coc, bound, run, d2, found);
                 for &i in &found[..count] {
                     let index = candidates.sample(i as usize);
                     if let Some(hit) = Hit::new(index, &samples[index as usize], coc, q) {
@@ -406,12 +464,14 @@ mod tests {
     }
 
     #[test]
-    fn bins_and_curved_lists_gather_what_the_hierarchy_gathers() {
+    fn bins_and_split_lists_gather_what_the_hierarchy_gathers() {
         let coc = CocCoefficients { c0: -20.0, c1: 5.0 };
         let pair = (-20.0, 5.0);
         let hierarchy = Hierarchy::build(samples_of_kinds(30000, 5, &coc), &coc);
-        let (mut models, mut curved) = (ModelList::default(), ModelList::default());
-        let (mut sheared, mut list) = (ShearedList::default(), Candidates::default());
+        let (mut models, mut rest) = (ModelList::default(), ModelList::default());
+        let mut sheared = ShearedList::<LinearCandidates>::default();
+        let mut curved = ShearedList::<CurvedCandidates>::default();
+        let mut list = Candidates::default();
         let (mut direct, mut binned) = (Vec::new(), Vec::new());
         let (mut hits, mut scanned, mut listed, mut classes) = (0, 0, 0, 0);
         let boxes = [
@@ -428,13 +488,17 @@ mod tests {
                 let queries = locations(b as u32, corner, extent, 400);
                 let reach = bounding_box(&queries, radius);
                 models.fill(&hierarchy, &reach);
-                sheared.fill(&models, &reach, &mut curved);
-                list.fill(&curved, &hierarchy, pair, &reach);
-                classes += sheared.classes.len();
+                rest.clear();
+                sheared.fill(&models, hierarchy.samples(), &reach, &mut rest);
+                curved.fill(&models, hierarchy.samples(), &reach, &mut rest);
+                rest.pad();
+                list.fill(&rest, &hierarchy, pair, &reach);
+                classes += sheared.classes.len() + curved.classes.len();
                 for (i, q) in queries.iter().enumerate() {
                     gather_point(&hierarchy, pair, q, radius, &mut direct);
                     list.gather(&hierarchy, pair, q, radius, &mut binned);
                     scanned += sheared.gather(&hierarchy, pair, q, radius, &mut binned);
+                    curved.gather(&hierarchy, pair, q, radius, &mut binned);
                     listed += sheared.len();
                     direct.sort_by_key(|h| h.index);
                     binned.sort_by_key(|h| h.index);
@@ -444,8 +508,8 @@ mod tests {
             }
         }
         assert!(hits > 5000, "{hits} hits");
-        assert!(classes > 4 * MAX_CLASSES, "{classes} slope classes");
-        // The bins preselect: a location reads a small part of the list.
+        assert!(classes > 8 * MAX_CLASSES, "{classes} slope classes");
+        // The bins preselect: a location reads a small part of the constant-depth list.
         assert!(
             10 * scanned < listed,
             "{scanned} of {listed} candidates read"
