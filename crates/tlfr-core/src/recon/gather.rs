@@ -372,14 +372,7 @@ impl LinearCandidates {
 impl CurvedCandidates {
     fn clear(&mut self) {
         self.index.clear();
-        for v in [
-            &mut self.hx,
-            &mut self.hy,
-            &mut self.hw,
-            &mut self.vx,
-            &mut self.vy,
-            &mut self.vw,
-        ] {
+        for v in self.values_mut() {
             v.clear();
         }
     }

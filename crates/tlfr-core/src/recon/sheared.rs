@@ -134,6 +134,14 @@ const MAX_ERROR: f32 = 8.0;
 /// Margin, in pixels, for the rounding of positions computed when binning and when querying.
 const ROUNDING: f32 = 0.01;
 
+/// The integer nearest `x` (halves away from zero; saturating), by a truncating conversion
+/// rather than the library's rounding call: any fixed rounding serves, as each class's
+/// residual is measured from its rounded slopes.
+#[inline]
+fn nearest(x: f32) -> i32 {
+    (x + 0.5f32.copysign(x)) as i32
+}
+
 /// The candidates whose slopes round to the same values, and their grid of bins.
 #[derive(Clone, Copy, Debug)]
 struct SlopeClass {
@@ -200,11 +208,14 @@ impl SlopeClass {
     }
 
     /// The bins along `axis` holding members within `reach` of `value`, or `None`.
+    #[inline]
     fn span(&self, axis: usize, value: f32, reach: f32) -> Option<std::ops::Range<usize>> {
-        let lo = ((value - reach - self.lo[axis]) * self.inv_bin).floor();
-        let hi = ((value + reach - self.lo[axis]) * self.inv_bin).floor();
-        let last = (self.size[axis] - 1) as f32;
-        (hi >= 0.0 && lo <= last).then(|| lo.max(0.0) as usize..hi.min(last) as usize + 1)
+        // Bin offsets; their floors are the bins. Both are compared before the conversions,
+        // which then truncate non-negative values (a floor without a library call).
+        let lo = (value - reach - self.lo[axis]) * self.inv_bin;
+        let hi = (value + reach - self.lo[axis]) * self.inv_bin;
+        let bins = self.size[axis] as f32;
+        (hi >= 0.0 && lo < bins).then(|| lo.max(0.0) as usize..hi.min(bins - 1.0) as usize + 1)
     }
 }
 
@@ -257,6 +268,7 @@ impl<R: Runs> ShearedList<R> {
         // Class steps keeping each slope's residual within CLASS_REACH.
         let lens_step = 2.0 * CLASS_REACH / hu.max(hv).max(1e-6);
         let motion_step = 2.0 * CLASS_REACH / hs.max(1e-6);
+        let (per_lens, per_motion) = (1.0 / lens_step, 1.0 / motion_step);
         self.classes.clear();
         self.entries.clear();
         let mut last = 0;
@@ -267,9 +279,9 @@ impl<R: Runs> ShearedList<R> {
                 let model @ [x0, y0, k, mx, my] = lanes.model(j);
                 let e = lanes.error(j);
                 let key = [
-                    (k / lens_step).round() as i32,
-                    (mx / motion_step).round() as i32,
-                    (my / motion_step).round() as i32,
+                    nearest(k * per_lens),
+                    nearest(mx * per_motion),
+                    nearest(my * per_motion),
                 ];
                 let class = match e <= MAX_ERROR {
                     true => self.class_of(key, last, [lens_step, motion_step]),
