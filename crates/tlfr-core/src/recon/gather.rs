@@ -7,6 +7,7 @@
 
 use super::hierarchy::{for_each_bit, Hierarchy, ModelLanes, QueryBox, LEAF_SIZE};
 use super::preprocess::{Prepared, MIN_DEPTH};
+use super::sheared::Runs;
 
 /// A reconstruction location in the 5D light field.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -265,28 +266,6 @@ impl LinearCandidates {
         self.index.len()
     }
 
-    /// Sample index of candidate `i`.
-    #[inline]
-    pub(super) fn sample(&self, i: usize) -> u32 {
-        self.index[i]
-    }
-
-    /// Makes the list `n` candidates long, to be written by [`LinearCandidates::set`].
-    pub(super) fn resize(&mut self, n: usize) {
-        self.index.resize(n, 0);
-        for v in self.models_mut() {
-            v.resize(n, 0.0);
-        }
-    }
-
-    /// Appends [`LEAF_SIZE`] unused models after the candidates (written last), so that
-    /// [`LinearCandidates::scan_padded`] may read whole groups past the end of any range.
-    pub(super) fn pad(&mut self) {
-        for v in self.models_mut() {
-            v.extend([f32::NAN; LEAF_SIZE]);
-        }
-    }
-
     /// [`LinearCandidates::scan`] of a list padded by [`LinearCandidates::pad`]: eight
     /// candidates at a time up to the end of the range, the lanes past it masked off, so that
     /// a short range costs no candidate-by-candidate remainder.
@@ -308,15 +287,6 @@ impl LinearCandidates {
             return unsafe { scan_eights::<true>(self, q, bound, range, found) }.1;
         }
         self.scan(q, bound, range, found)
-    }
-
-    /// Writes candidate `index` with its model `[x0, y0, k, mx, my]` at position `i`.
-    #[inline]
-    pub(super) fn set(&mut self, i: usize, index: u32, model: [f32; 5]) {
-        self.index[i] = index;
-        for (v, value) in self.models_mut().into_iter().zip(model) {
-            v[i] = value;
-        }
     }
 
     /// Appends candidate `index` with its model `[x0, y0, k, mx, my]`.
@@ -392,42 +362,6 @@ impl CurvedCandidates {
     /// Number of candidates.
     pub(super) fn len(&self) -> usize {
         self.index.len()
-    }
-
-    /// Sample index of candidate `i`.
-    #[inline]
-    pub(super) fn sample(&self, i: usize) -> u32 {
-        self.index[i]
-    }
-
-    /// Makes the list `n` candidates long, to be written by [`CurvedCandidates::set`].
-    pub(super) fn resize(&mut self, n: usize) {
-        self.index.resize(n, 0);
-        for v in self.values_mut() {
-            v.resize(n, 0.0);
-        }
-    }
-
-    /// Writes candidate `index`, sample `p`, at position `i`.
-    #[inline]
-    pub(super) fn set(&mut self, i: usize, index: u32, p: &Prepared) {
-        self.index[i] = index;
-        let [vx, vy, vw] = p.motion;
-        for (v, value) in self
-            .values_mut()
-            .into_iter()
-            .zip([p.hx, p.hy, p.hw, vx, vy, vw])
-        {
-            v[i] = value;
-        }
-    }
-
-    /// Appends [`LEAF_SIZE`] unused entries after the candidates (written last), so that
-    /// [`CurvedCandidates::scan_padded`] may read whole groups past the end of any range.
-    pub(super) fn pad(&mut self) {
-        for v in self.values_mut() {
-            v.extend([f32::NAN; LEAF_SIZE]);
-        }
     }
 
     /// [`CurvedCandidates::scan`] of the candidates of `range` of a list padded by
@@ -603,6 +537,109 @@ impl CurvedCandidates {
             }
         }
         count
+    }
+}
+
+impl Runs for LinearCandidates {
+    fn takes(lanes: &ModelLanes) -> u32 {
+        lanes.valid_mask() & lanes.straight_mask()
+    }
+
+    fn count(&self) -> usize {
+        self.len()
+    }
+
+    fn resize(&mut self, n: usize) {
+        self.index.resize(n, 0);
+        for v in self.models_mut() {
+            v.resize(n, 0.0);
+        }
+    }
+
+    #[inline]
+    fn set(&mut self, i: usize, index: u32, model: [f32; 5], _: &Prepared) {
+        self.index[i] = index;
+        for (v, value) in self.models_mut().into_iter().zip(model) {
+            v[i] = value;
+        }
+    }
+
+    fn pad(&mut self) {
+        for v in self.models_mut() {
+            v.extend([f32::NAN; LEAF_SIZE]);
+        }
+    }
+
+    #[inline]
+    fn sample(&self, i: usize) -> u32 {
+        self.index[i]
+    }
+
+    #[inline]
+    fn scan(
+        &self,
+        q: &Location,
+        _: (f32, f32),
+        bound: f32,
+        range: std::ops::Range<usize>,
+        _: &mut [f32],
+        found: &mut [u32],
+    ) -> usize {
+        self.scan_padded(q, bound, range, found)
+    }
+}
+
+impl Runs for CurvedCandidates {
+    fn takes(lanes: &ModelLanes) -> u32 {
+        lanes.valid_mask() & !lanes.straight_mask()
+    }
+
+    fn count(&self) -> usize {
+        self.len()
+    }
+
+    fn resize(&mut self, n: usize) {
+        self.index.resize(n, 0);
+        for v in self.values_mut() {
+            v.resize(n, 0.0);
+        }
+    }
+
+    #[inline]
+    fn set(&mut self, i: usize, index: u32, _: [f32; 5], p: &Prepared) {
+        self.index[i] = index;
+        let [vx, vy, vw] = p.motion;
+        for (v, value) in self
+            .values_mut()
+            .into_iter()
+            .zip([p.hx, p.hy, p.hw, vx, vy, vw])
+        {
+            v[i] = value;
+        }
+    }
+
+    fn pad(&mut self) {
+        for v in self.values_mut() {
+            v.extend([f32::NAN; LEAF_SIZE]);
+        }
+    }
+
+    #[inline]
+    fn sample(&self, i: usize) -> u32 {
+        self.index[i]
+    }
+
+    #[inline]
+    fn scan(
+        &self,
+        q: &Location,
+        coc: (f32, f32),
+        bound: f32,
+        range: std::ops::Range<usize>,
+        d2: &mut [f32],
+        found: &mut [u32],
+    ) -> usize {
+        self.scan_padded(q, coc, bound, range, d2, found)
     }
 }
 
@@ -1104,7 +1141,7 @@ mod tests {
                 let mut padded = CurvedCandidates::default();
                 padded.resize(n);
                 for i in 0..n {
-                    padded.set(i, list.index[i], &sample_of(&list, i));
+                    padded.set(i, list.index[i], [0.0; 5], &sample_of(&list, i));
                 }
                 padded.pad();
                 let run = n / 3..n - n / 5;

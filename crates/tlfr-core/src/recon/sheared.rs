@@ -12,10 +12,10 @@
 //! reach; the bins hand each location about the samples of a few square pixels around it.
 //! A sample whose depth changes follows its linear model only up to the model's error bound,
 //! which its class's residual includes: samples of each kind get their own bins (a
-//! [`ShearedList`] of [`LinearCandidates`] or of [`CurvedCandidates`]), scanned with their own
+//! [`ShearedList`] of `LinearCandidates` or of `CurvedCandidates`), scanned with their own
 //! arithmetic.
 
-use super::gather::{CurvedCandidates, Hit, LinearCandidates, Location, ModelList};
+use super::gather::{Hit, Location, ModelList};
 use super::hierarchy::{for_each_bit, Hierarchy, ModelLanes, QueryBox};
 use super::preprocess::Prepared;
 
@@ -44,72 +44,6 @@ pub trait Runs: Default {
         d2: &mut [f32],
         found: &mut [u32],
     ) -> usize;
-}
-
-impl Runs for LinearCandidates {
-    fn takes(lanes: &ModelLanes) -> u32 {
-        lanes.valid_mask() & lanes.straight_mask()
-    }
-    fn count(&self) -> usize {
-        self.len()
-    }
-    fn resize(&mut self, n: usize) {
-        LinearCandidates::resize(self, n)
-    }
-    fn set(&mut self, i: usize, index: u32, model: [f32; 5], _: &Prepared) {
-        LinearCandidates::set(self, i, index, model)
-    }
-    fn pad(&mut self) {
-        LinearCandidates::pad(self)
-    }
-    fn sample(&self, i: usize) -> u32 {
-        LinearCandidates::sample(self, i)
-    }
-    #[inline]
-    fn scan(
-        &self,
-        q: &Location,
-        _: (f32, f32),
-        bound: f32,
-        range: std::ops::Range<usize>,
-        _: &mut [f32],
-        found: &mut [u32],
-    ) -> usize {
-        self.scan_padded(q, bound, range, found)
-    }
-}
-
-impl Runs for CurvedCandidates {
-    fn takes(lanes: &ModelLanes) -> u32 {
-        lanes.valid_mask() & !lanes.straight_mask()
-    }
-    fn count(&self) -> usize {
-        self.len()
-    }
-    fn resize(&mut self, n: usize) {
-        CurvedCandidates::resize(self, n)
-    }
-    fn set(&mut self, i: usize, index: u32, _: [f32; 5], p: &Prepared) {
-        CurvedCandidates::set(self, i, index, p)
-    }
-    fn pad(&mut self) {
-        CurvedCandidates::pad(self)
-    }
-    fn sample(&self, i: usize) -> u32 {
-        CurvedCandidates::sample(self, i)
-    }
-    #[inline]
-    fn scan(
-        &self,
-        q: &Location,
-        coc: (f32, f32),
-        bound: f32,
-        range: std::ops::Range<usize>,
-        d2: &mut [f32],
-        found: &mut [u32],
-    ) -> usize {
-        self.scan_padded(q, coc, bound, range, d2, found)
-    }
 }
 
 /// Largest move, in pixels, of a member relative to its class over the box due to either of
@@ -252,7 +186,7 @@ impl<R: Runs> ShearedList<R> {
     /// Replaces the list with the candidates of its kind of `list`, which holds every
     /// candidate of `query` (samples from `samples`), binned for the locations inside
     /// `query`; those of too many slope classes, or whose models stray more than
-    /// [`MAX_ERROR`], are appended to `rest`, in `list`'s order.
+    /// `MAX_ERROR` (8 px), are appended to `rest`, in `list`'s order.
     pub fn fill(
         &mut self,
         list: &ModelList,
@@ -434,7 +368,7 @@ impl<R: Runs> ShearedList<R> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::gather::{gather_point, Candidates};
+    use super::super::gather::{gather_point, Candidates, CurvedCandidates, LinearCandidates};
     use super::super::hierarchy::tests::samples_of_kinds;
     use super::*;
     use crate::camera::CocCoefficients;
