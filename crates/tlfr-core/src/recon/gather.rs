@@ -72,6 +72,32 @@ impl Hit {
     }
 }
 
+/// Appends sample `index` of `samples`, reprojected to `q`, to `hits` if it lies within a
+/// squared distance `r2` of `q` (and in front of the camera): the decision every gather
+/// makes, whatever preselected the sample.
+#[inline]
+pub(super) fn keep_within(
+    hits: &mut Vec<Hit>,
+    samples: &[Prepared],
+    index: u32,
+    coc: (f32, f32),
+    q: &Location,
+    r2: f32,
+) {
+    if let Some(hit) = Hit::new(index, &samples[index as usize], coc, q) {
+        if hit.d2 <= r2 {
+            hits.push(hit);
+        }
+    }
+}
+
+/// The squared distance a candidate scan preselects within for a gather at `radius`: the
+/// radius with a margin for the scan's own rounding.
+#[inline]
+pub(super) fn scan_bound(radius: f32) -> f32 {
+    (radius + 1e-3).powi(2)
+}
+
 /// Gathers from the hierarchy directly: every sample within `radius` of `q`, into `hits`
 /// (cleared first), in the hierarchy's order.
 pub fn gather_point(
@@ -85,13 +111,7 @@ pub fn gather_point(
     let samples = hierarchy.samples();
     let r2 = radius * radius;
     let query = QueryBox::point(q.x, q.y, q.u, q.v, q.t, radius);
-    hierarchy.for_each_candidate(&query, |i| {
-        if let Some(hit) = Hit::new(i, &samples[i as usize], coc, q) {
-            if hit.d2 <= r2 {
-                hits.push(hit);
-            }
-        }
-    });
+    hierarchy.for_each_candidate(&query, |i| keep_within(hits, samples, i, coc, q, r2));
 }
 
 /// Calls `found(i)`, in increasing order, for every `i` with `values[i] <= bound`.
@@ -991,16 +1011,10 @@ impl Candidates {
         hits: &mut Vec<Hit>,
     ) {
         hits.clear();
-        let coarse = (radius + 1e-3).powi(2);
+        let coarse = scan_bound(radius);
         let r2 = radius * radius;
         let samples = hierarchy.samples();
-        let keep = |index: u32, hits: &mut Vec<Hit>| {
-            if let Some(hit) = Hit::new(index, &samples[index as usize], coc, q) {
-                if hit.d2 <= r2 {
-                    hits.push(hit);
-                }
-            }
-        };
+        let keep = |index: u32, hits: &mut Vec<Hit>| keep_within(hits, samples, index, coc, q, r2);
 
         let l = &self.linear;
         let found = l.scan(q, coarse, 0..l.len(), &mut self.found);

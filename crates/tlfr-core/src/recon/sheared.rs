@@ -15,7 +15,7 @@
 //! [`ShearedList`] of `LinearCandidates` or of `CurvedCandidates`), scanned with their own
 //! arithmetic.
 
-use super::gather::{Hit, Location, ModelList};
+use super::gather::{keep_within, scan_bound, Hit, Location, ModelList};
 use super::hierarchy::{for_each_bit, Hierarchy, ModelLanes, QueryBox};
 use super::preprocess::Prepared;
 
@@ -325,7 +325,7 @@ impl<R: Runs> ShearedList<R> {
     ) -> usize {
         let [uc, vc, sc] = self.centre;
         let (du, dv, ds) = (q.u - uc, q.v - vc, q.t - 0.5 - sc);
-        let bound = (radius + 1e-3).powi(2);
+        let bound = scan_bound(radius);
         let r2 = radius * radius;
         let samples = hierarchy.samples();
         let Self {
@@ -353,12 +353,7 @@ impl<R: Runs> ShearedList<R> {
                 scanned += run.len();
                 let count = candidates.scan(q, coc, bound, run, d2, found);
                 for &i in &found[..count] {
-                    let index = candidates.sample(i as usize);
-                    if let Some(hit) = Hit::new(index, &samples[index as usize], coc, q) {
-                        if hit.d2 <= r2 {
-                            hits.push(hit);
-                        }
-                    }
+                    keep_within(hits, samples, candidates.sample(i as usize), coc, q, r2);
                 }
             }
         }
