@@ -9,6 +9,7 @@ use tlfr_core::box_filter::box_integrate;
 use tlfr_core::camera::CocCoefficients;
 use tlfr_core::image::Image;
 use tlfr_core::metrics::{mse, psnr};
+use tlfr_core::recon::dense::Pattern;
 use tlfr_core::recon::gather::{gather_point, Candidates, Hit, Location, ModelList};
 use tlfr_core::recon::hierarchy::QueryBox;
 use tlfr_core::recon::location::Scratch;
@@ -333,4 +334,46 @@ fn payloads_filter_like_the_radiance_and_refuse_non_finite_values() {
         .unwrap()
         .to_string();
     assert!(err.contains("sample 7: field `g` is not finite"), "{err}");
+}
+
+#[test]
+fn dense_reconstruction_is_the_mean_of_its_locations_reconstructed_one_by_one() {
+    // Sparse samples of moving, defocused layers: many locations regather, and the dense
+    // path takes its regathers from the coarse cells' lists instead of the hierarchy.
+    let scene = mixed_scene(40, 24);
+    let buffer = scene.buffer(2, 9);
+    let rec = Reconstructor::new(&buffer).unwrap();
+    let opts = ReconstructOptions {
+        rps: 16,
+        at: None,
+        seed: 3,
+    };
+    let (image, stats) = rec.reconstruct(&opts, &silent).unwrap();
+    assert!(stats.regathers * 20 > stats.queries, "{stats:?}");
+    let pattern = Pattern {
+        rps: opts.rps,
+        at: opts.at,
+        seed: opts.seed,
+    };
+    let mut scratch = Scratch::default();
+    for py in 0..scene.height {
+        for px in 0..scene.width {
+            let pixel = pattern.pixel(px, py);
+            let mut mean = [0.0f32; 3];
+            for i in 0..opts.rps {
+                let value = rec.reconstruct_location(&pattern.location(&pixel, i), &mut scratch);
+                for c in 0..3 {
+                    mean[c] += value[c] / opts.rps as f32;
+                }
+            }
+            let dense = image.get(px, py);
+            for c in 0..3 {
+                // The sums differ only in their order.
+                assert!(
+                    (dense[c] - mean[c]).abs() <= 1e-5 * (1.0 + mean[c].abs()),
+                    "pixel ({px}, {py}): dense {dense:?}, one by one {mean:?}"
+                );
+            }
+        }
+    }
 }

@@ -6,9 +6,12 @@
 //! walked once per coarse cell (4x4 tiles, 4x4 lens cells); its constant-depth candidates are
 //! binned by slope and position once for all its locations, each of which reads only the
 //! bins near it, and each (tile, cell) gets a conservative list of the others, which each
-//! location of the bucket scans with a few vector operations per candidate.
+//! location of the bucket scans with a few vector operations per candidate. The walks reach
+//! twice the gather radius, so that a location's first regather reads the same bins.
 
-use super::gather::{Candidates, CurvedCandidates, LinearCandidates, Location, ModelList};
+use super::gather::{
+    gather_point, Candidates, CurvedCandidates, Hit, LinearCandidates, Location, ModelList,
+};
 use super::hierarchy::QueryBox;
 use super::location::{resolve, Context, Scratch};
 use super::preprocess::Prepared;
@@ -207,6 +210,11 @@ impl Pattern {
 /// the larger the box, the fewer walks and binnings: 4 measured fastest at 1280x720.)
 const SPLIT: u32 = 4;
 
+/// The coarse cells' walks and bins serve gathers up to this multiple of the base radius:
+/// the first regather of a location, at the doubled radius, reads them too instead of
+/// walking the hierarchy (the walks reach a little further, the bins are read as before).
+const LIST_REACH: f32 = 2.0;
+
 /// Per-thread working memory of dense reconstruction.
 #[derive(Default)]
 pub struct DenseScratch {
@@ -217,6 +225,8 @@ pub struct DenseScratch {
     sheared: ShearedList<LinearCandidates>,
     sheared_curved: ShearedList<CurvedCandidates>,
     candidates: Candidates,
+    /// The candidate list of a (tile, cell) for its locations' regathers.
+    wide: Candidates,
     tiles: Vec<TileLocations>,
 }
 
@@ -389,6 +399,7 @@ fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut De
         sheared,
         sheared_curved,
         candidates,
+        wide,
         tiles,
     } = scratch;
     let tiles = &mut tiles[..used];
@@ -403,7 +414,7 @@ fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut De
                         .clone()
                         .flat_map(|c| tile.members(c).iter().map(|&m| &tile.queries[m as usize].0))
                 });
-                let Some(reach) = bounding_query(locations, params.radius) else {
+                let Some(reach) = bounding_query(locations, LIST_REACH * params.radius) else {
                     continue;
                 };
                 models.fill(hierarchy, &reach);
@@ -416,6 +427,7 @@ fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut De
                     sheared,
                     sheared_curved,
                     candidates,
+                    wide,
                 };
                 for tile in tiles.iter_mut() {
                     for c in group.clone() {
@@ -427,13 +439,16 @@ fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut De
     }
 }
 
-/// The candidates of a coarse cell: most constant-depth ones in sheared bins, the others
-/// (`rest`) to be split into the candidate list of each (tile, cell) inside.
+/// The candidates of a coarse cell, for gathers up to [`LIST_REACH`] times the base radius:
+/// most constant-depth ones in sheared bins, the others (`rest`) to be split into the
+/// candidate lists of each (tile, cell) inside, one for the base radius and one (`wide`)
+/// for regathers.
 struct Lists<'a> {
     rest: &'a ModelList,
     sheared: &'a mut ShearedList<LinearCandidates>,
     sheared_curved: &'a mut ShearedList<CurvedCandidates>,
     candidates: &'a mut Candidates,
+    wide: &'a mut Candidates,
 }
 
 /// Reconstructs the locations of `tile` in `cell` from the coarse cell's `lists`.
@@ -450,24 +465,42 @@ fn reconstruct_cell(
         return;
     }
     let members = &tile.order[range];
-    let locations = members.iter().map(|&m| &tile.queries[m as usize].0);
-    let reach = bounding_query(locations, params.radius).expect("the cell has locations");
+    let cell_reach = |radius: f32| {
+        let locations = members.iter().map(|&m| &tile.queries[m as usize].0);
+        bounding_query(locations, radius).expect("the cell has locations")
+    };
     let Lists {
         rest,
         sheared,
         sheared_curved,
         candidates,
+        wide,
     } = lists;
-    candidates.fill(rest, hierarchy, params.coc, &reach);
+    let coc = params.coc;
+    candidates.fill(rest, hierarchy, coc, &cell_reach(params.radius));
     location.counters.candidates += (candidates.len() * members.len()) as u64;
+    let lists_radius = LIST_REACH * params.radius;
+    let mut wide_filled = false;
     for &m in members {
         let q = tile.queries[m as usize].0;
         let hits = &mut location.hits;
-        candidates.gather(hierarchy, params.coc, &q, params.radius, hits);
-        let scanned = sheared.gather(hierarchy, params.coc, &q, params.radius, hits)
-            + sheared_curved.gather(hierarchy, params.coc, &q, params.radius, hits);
+        candidates.gather(hierarchy, coc, &q, params.radius, hits);
+        let scanned = sheared.gather(hierarchy, coc, &q, params.radius, hits)
+            + sheared_curved.gather(hierarchy, coc, &q, params.radius, hits);
         location.counters.candidates += scanned as u64;
-        tile.values[m as usize] = resolve(ctx, &q, location);
+        let regather = |radius: f32, hits: &mut Vec<Hit>| {
+            if radius > lists_radius {
+                return gather_point(hierarchy, coc, &q, radius, hits);
+            }
+            if !wide_filled {
+                wide.fill(rest, hierarchy, coc, &cell_reach(lists_radius));
+                wide_filled = true;
+            }
+            wide.gather(hierarchy, coc, &q, radius, hits);
+            sheared.gather(hierarchy, coc, &q, radius, hits);
+            sheared_curved.gather(hierarchy, coc, &q, radius, hits);
+        };
+        tile.values[m as usize] = resolve(ctx, &q, location, regather);
     }
 }
 

@@ -89,14 +89,22 @@ pub fn reconstruct_location(ctx: &Context, q: &Location, scratch: &mut Scratch) 
         params.radius,
         &mut scratch.hits,
     );
-    resolve(ctx, q, scratch)
+    resolve(ctx, q, scratch, |radius, hits| {
+        gather_point(ctx.hierarchy, params.coc, q, radius, hits)
+    })
 }
 
 /// Reconstructs location `q` given the samples already gathered at the base radius in
-/// `scratch.hits` (in any order).
-pub fn resolve(ctx: &Context, q: &Location, scratch: &mut Scratch) -> [f32; 3] {
+/// `scratch.hits` (in any order); `regather(radius, hits)` replaces `hits` with every sample
+/// within a larger radius of `q`, as [`gather_point`] finds them (in any order).
+pub fn resolve(
+    ctx: &Context,
+    q: &Location,
+    scratch: &mut Scratch,
+    regather: impl FnMut(f32, &mut Vec<Hit>),
+) -> [f32; 3] {
     let samples = ctx.hierarchy.samples();
-    match cover(ctx, q, scratch) {
+    match cover_with(ctx, q, scratch, regather) {
         Some(covering) => covering.filter(ctx.sharp, q, &scratch.hits, |i| samples[i as usize].rgb),
         None => [0.0; 3],
     }
@@ -134,9 +142,23 @@ impl Covering {
 
 /// Finds the surface covering location `q` given the samples already gathered at the base
 /// radius in `scratch.hits` (in any order): apparent surfaces, coverage, regathers at doubled
-/// radii. `None` when no sample lies within the largest radius.
+/// radii through the hierarchy. `None` when no sample lies within the largest radius.
 pub fn cover(ctx: &Context, q: &Location, scratch: &mut Scratch) -> Option<Covering> {
-    let (hierarchy, params) = (ctx.hierarchy, ctx.params);
+    let (hierarchy, coc) = (ctx.hierarchy, ctx.params.coc);
+    cover_with(ctx, q, scratch, |radius, hits| {
+        gather_point(hierarchy, coc, q, radius, hits)
+    })
+}
+
+/// [`cover`] with the regathers from `regather(radius, hits)`, which replaces `hits` with
+/// every sample within `radius` of `q`, as [`gather_point`] finds them (in any order).
+fn cover_with(
+    ctx: &Context,
+    q: &Location,
+    scratch: &mut Scratch,
+    mut regather: impl FnMut(f32, &mut Vec<Hit>),
+) -> Option<Covering> {
+    let params = ctx.params;
     scratch.counters.queries += 1;
     scratch.counters.hits += scratch.hits.len() as u64;
     let mut radius = params.radius;
@@ -144,7 +166,7 @@ pub fn cover(ctx: &Context, q: &Location, scratch: &mut Scratch) -> Option<Cover
         if round > 0 {
             radius *= 2.0;
             scratch.counters.regathers += 1;
-            gather_point(hierarchy, params.coc, q, radius, &mut scratch.hits);
+            regather(radius, &mut scratch.hits);
         }
         if scratch.hits.is_empty() {
             continue;
