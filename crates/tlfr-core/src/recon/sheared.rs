@@ -59,7 +59,9 @@ const MAX_BINS: u32 = 64;
 
 /// Most slope classes of one list: a location tests every class, so candidates of further
 /// classes (a crowd of samples each moving its own way) are left to the candidate lists.
-const MAX_CLASSES: usize = 32;
+/// (Where the blur is wide, a box's samples span many classes: 32 left 44% of the candidates
+/// of chairs at 1280x720 to the lists; 128 and 256 measured alike, and leave none.)
+const MAX_CLASSES: usize = 256;
 
 /// Samples whose linear model may stray further than this, in pixels, from their trajectory
 /// are left to the candidate lists: they would widen the window of their whole class.
