@@ -243,6 +243,8 @@ struct TileLocations {
     cell_start: Vec<u32>,
     /// Where the next location of each cell goes in `order` while sorting.
     cursor: Vec<u32>,
+    /// The extent of each cell's locations.
+    extents: Vec<Extent>,
     /// Each location's reconstructed value.
     values: Vec<[f32; 3]>,
     /// Sum of each pixel's values.
@@ -301,8 +303,12 @@ impl TileLocations {
         let count = cells.count();
         self.cell_start.clear();
         self.cell_start.resize(count + 1, 0);
+        self.extents.clear();
+        self.extents.resize(count, Extent::EMPTY);
         for (q, _) in &self.queries {
-            self.cell_start[cells.of(q) + 1] += 1;
+            let c = cells.of(q);
+            self.cell_start[c + 1] += 1;
+            self.extents[c].include(q);
         }
         for c in 0..count {
             self.cell_start[c + 1] += self.cell_start[c];
@@ -318,10 +324,6 @@ impl TileLocations {
         }
         self.values.clear();
         self.values.resize(self.queries.len(), [0.0; 3]);
-    }
-
-    fn members(&self, cell: usize) -> &[u32] {
-        &self.order[self.cell_start[cell] as usize..self.cell_start[cell + 1] as usize]
     }
 
     /// Sums each pixel's values into `sums`, cell by cell, so that the sums do not depend on
@@ -409,12 +411,13 @@ fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut De
             for ku in 0..coarse_lens {
                 let fine = |axis: u32| axis * SPLIT..cells.lens.min((axis + 1) * SPLIT);
                 let group = fine(kv).flat_map(|cv| fine(ku).map(move |cu| cells.index(cu, cv, ct)));
-                let locations = tiles.iter().flat_map(|tile| {
-                    group
-                        .clone()
-                        .flat_map(|c| tile.members(c).iter().map(|&m| &tile.queries[m as usize].0))
-                });
-                let Some(reach) = bounding_query(locations, LIST_REACH * params.radius) else {
+                let mut extent = Extent::EMPTY;
+                for tile in tiles.iter() {
+                    for c in group.clone() {
+                        extent.union(&tile.extents[c]);
+                    }
+                }
+                let Some(reach) = extent.query(LIST_REACH * params.radius) else {
                     continue;
                 };
                 models.fill(hierarchy, &reach);
@@ -465,10 +468,8 @@ fn reconstruct_cell(
         return;
     }
     let members = &tile.order[range];
-    let cell_reach = |radius: f32| {
-        let locations = members.iter().map(|&m| &tile.queries[m as usize].0);
-        bounding_query(locations, radius).expect("the cell has locations")
-    };
+    let extent = tile.extents[cell];
+    let cell_reach = |radius: f32| extent.query(radius).expect("the cell has locations");
     let Lists {
         rest,
         sheared,
@@ -504,37 +505,51 @@ fn reconstruct_cell(
     }
 }
 
-/// The hierarchy query covering every one of `locations` with the given gather radius, or
-/// `None` when there is none.
-fn bounding_query<'a>(
-    locations: impl Iterator<Item = &'a Location>,
-    radius: f32,
-) -> Option<QueryBox> {
-    let mut b = QueryBox {
-        u: [f32::INFINITY, f32::NEG_INFINITY],
-        v: [f32::INFINITY, f32::NEG_INFINITY],
-        s: [f32::INFINITY, f32::NEG_INFINITY],
-        x: [f32::INFINITY, f32::NEG_INFINITY],
-        y: [f32::INFINITY, f32::NEG_INFINITY],
+/// The extent of a group of locations in (u, v, t - 0.5, x, y).
+#[derive(Clone, Copy, Debug)]
+struct Extent {
+    lo: [f32; 5],
+    hi: [f32; 5],
+}
+
+impl Extent {
+    /// The extent of no location.
+    const EMPTY: Extent = Extent {
+        lo: [f32::INFINITY; 5],
+        hi: [f32::NEG_INFINITY; 5],
     };
-    let grow = |r: &mut [f32; 2], value: f32| {
-        r[0] = r[0].min(value);
-        r[1] = r[1].max(value);
-    };
-    let mut any = false;
-    for q in locations {
-        grow(&mut b.u, q.u);
-        grow(&mut b.v, q.v);
-        grow(&mut b.s, q.t - 0.5);
-        grow(&mut b.x, q.x);
-        grow(&mut b.y, q.y);
-        any = true;
+
+    /// Grows the extent to include `q`.
+    fn include(&mut self, q: &Location) {
+        let point = [q.u, q.v, q.t - 0.5, q.x, q.y];
+        for d in 0..5 {
+            self.lo[d] = self.lo[d].min(point[d]);
+            self.hi[d] = self.hi[d].max(point[d]);
+        }
     }
-    // The margin covers the candidate scan's own rounding.
-    let reach = radius + 2e-3;
-    b.x = [b.x[0] - reach, b.x[1] + reach];
-    b.y = [b.y[0] - reach, b.y[1] + reach];
-    any.then_some(b)
+
+    /// Grows the extent to include `other`.
+    fn union(&mut self, other: &Extent) {
+        for d in 0..5 {
+            self.lo[d] = self.lo[d].min(other.lo[d]);
+            self.hi[d] = self.hi[d].max(other.hi[d]);
+        }
+    }
+
+    /// The hierarchy query covering every location of the extent with the given gather
+    /// radius, or `None` when the extent is empty.
+    fn query(&self, radius: f32) -> Option<QueryBox> {
+        // The margin covers the candidate scan's own rounding.
+        let reach = radius + 2e-3;
+        let (lo, hi) = (self.lo, self.hi);
+        (lo[0] <= hi[0]).then_some(QueryBox {
+            u: [lo[0], hi[0]],
+            v: [lo[1], hi[1]],
+            s: [lo[2], hi[2]],
+            x: [lo[3] - reach, hi[3] + reach],
+            y: [lo[4] - reach, hi[4] + reach],
+        })
+    }
 }
 
 #[cfg(test)]
