@@ -522,18 +522,16 @@ impl Extent {
     /// Grows the extent to include `q`.
     fn include(&mut self, q: &Location) {
         let point = [q.u, q.v, q.t - 0.5, q.x, q.y];
-        for d in 0..5 {
-            self.lo[d] = self.lo[d].min(point[d]);
-            self.hi[d] = self.hi[d].max(point[d]);
-        }
+        self.union(&Extent {
+            lo: point,
+            hi: point,
+        });
     }
 
     /// Grows the extent to include `other`.
     fn union(&mut self, other: &Extent) {
-        for d in 0..5 {
-            self.lo[d] = self.lo[d].min(other.lo[d]);
-            self.hi[d] = self.hi[d].max(other.hi[d]);
-        }
+        self.lo = std::array::from_fn(|d| self.lo[d].min(other.lo[d]));
+        self.hi = std::array::from_fn(|d| self.hi[d].max(other.hi[d]));
     }
 
     /// The hierarchy query covering every location of the extent with the given gather
