@@ -3,9 +3,9 @@
 //! Work is split into square blocks of pixels, reconstructed in parallel and independently
 //! (so the image does not depend on the thread count). Inside a block, pixels are grouped in
 //! small tiles, and the tile's locations are bucketed by cells of (u, v, t). The hierarchy is
-//! walked once per coarse cell (4x4 tiles, 4x4 lens cells); its constant-depth candidates are
-//! binned by slope and position once for all its locations, each of which reads only the
-//! bins near it, and each (tile, cell) gets a conservative list of the others, which each
+//! walked once per block and time cell (the whole lens); the candidates are binned by slope
+//! and position once for all its locations, each of which reads only the bins near it, and
+//! each (tile, cell) gets a conservative list of the few the bins leave out, which each
 //! location of the bucket scans with a few vector operations per candidate. The walks reach
 //! twice the gather radius, so that a location's first regather reads the same bins.
 
@@ -201,16 +201,7 @@ impl Pattern {
     }
 }
 
-/// Tiles per side of a coarse tile, and lens cells per axis of a coarse cell: the hierarchy
-/// is walked once per coarse cell of a coarse tile; its constant-depth candidates are binned
-/// once for all the locations inside ([`ShearedList`]), and the candidate lists of the others
-/// for each (tile, cell) group inside are split from that walk's list, which tests a
-/// candidate's model in a few vector instructions where the walk spends several nanoseconds.
-/// (The bins serve a location the few square pixels around it whatever the box's size, so
-/// the larger the box, the fewer walks and binnings: 4 measured fastest at 1280x720.)
-const SPLIT: u32 = 4;
-
-/// The coarse cells' walks and bins serve gathers up to this multiple of the base radius:
+/// The walks and bins serve gathers up to this multiple of the base radius:
 /// the first regather of a location, at the doubled radius, reads them too instead of
 /// walking the hierarchy (the walks reach a little further, the bins are read as before).
 const LIST_REACH: f32 = 2.0;
@@ -271,6 +262,11 @@ impl Cells {
 
     fn count(&self) -> usize {
         (self.lens * self.lens * self.time) as usize
+    }
+
+    /// The cells of time cell `ct`: every lens cell.
+    fn at_time(&self, ct: u32) -> std::ops::Range<usize> {
+        self.index(0, 0, ct)..self.index(0, 0, ct + 1)
     }
 
     fn index(&self, cu: u32, cv: u32, ct: u32) -> usize {
@@ -359,39 +355,40 @@ pub fn reconstruct_block(
     out.clear();
     out.resize((bw * bh) as usize, [0.0; 3]);
     let t = grouping.tile;
-    let span = t * SPLIT;
     let cells = Cells::new(pattern, grouping);
-    for cy in (0..bh).step_by(span as usize) {
-        for cx in (0..bw).step_by(span as usize) {
-            let mut used = 0;
-            for ty in (cy..bh.min(cy + span)).step_by(t as usize) {
-                for tx in (cx..bw.min(cx + span)).step_by(t as usize) {
-                    if scratch.tiles.len() == used {
-                        scratch.tiles.push(TileLocations::default());
-                    }
-                    let rect = (bx + tx, by + ty, t.min(bw - tx), t.min(bh - ty));
-                    scratch.tiles[used].fill(pattern, &cells, rect);
-                    used += 1;
-                }
+    let mut used = 0;
+    for ty in (0..bh).step_by(t as usize) {
+        for tx in (0..bw).step_by(t as usize) {
+            if scratch.tiles.len() == used {
+                scratch.tiles.push(TileLocations::default());
             }
-            reconstruct_tiles(ctx, &cells, used, scratch);
-            for tile in &mut scratch.tiles[..used] {
-                tile.sum();
-                let (x0, y0, tw, th) = tile.rect;
-                for j in 0..th {
-                    for i in 0..tw {
-                        let sum = tile.sums[(j * tw + i) as usize];
-                        let at = ((y0 - by + j) * bw + x0 - bx + i) as usize;
-                        out[at] = sum.map(|s| s / pattern.rps as f32);
-                    }
-                }
+            let rect = (bx + tx, by + ty, t.min(bw - tx), t.min(bh - ty));
+            scratch.tiles[used].fill(pattern, &cells, rect);
+            used += 1;
+        }
+    }
+    reconstruct_tiles(ctx, &cells, used, scratch);
+    for tile in &mut scratch.tiles[..used] {
+        tile.sum();
+        let (x0, y0, tw, th) = tile.rect;
+        for j in 0..th {
+            for i in 0..tw {
+                let sum = tile.sums[(j * tw + i) as usize];
+                let at = ((y0 - by + j) * bw + x0 - bx + i) as usize;
+                out[at] = sum.map(|s| s / pattern.rps as f32);
             }
         }
     }
 }
 
 /// Reconstructs every location of the first `used` tiles of the scratch, which make one
-/// coarse tile: one hierarchy walk per coarse cell, one candidate list per tile and cell.
+/// block: one hierarchy walk per time cell, over the whole lens; its constant-depth
+/// candidates are binned once for all the locations of the time cell ([`ShearedList`]), and
+/// the candidate lists of the others for each (tile, cell) group are split from that walk's
+/// list, which tests a candidate's model in a few vector instructions where the walk spends
+/// several nanoseconds. (The bins serve a location the few square pixels around it whatever
+/// the box's size, so the larger the box, the fewer walks and binnings: at 1280x720 this is
+/// faster than walks for 8x8 pixels and a quarter of the lens, or for the whole shutter.)
 fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut DenseScratch) {
     let (hierarchy, params) = (ctx.hierarchy, ctx.params);
     let DenseScratch {
@@ -405,44 +402,38 @@ fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut De
         tiles,
     } = scratch;
     let tiles = &mut tiles[..used];
-    let coarse_lens = cells.lens.div_ceil(SPLIT);
     for ct in 0..cells.time {
-        for kv in 0..coarse_lens {
-            for ku in 0..coarse_lens {
-                let fine = |axis: u32| axis * SPLIT..cells.lens.min((axis + 1) * SPLIT);
-                let group = fine(kv).flat_map(|cv| fine(ku).map(move |cu| cells.index(cu, cv, ct)));
-                let mut extent = Extent::EMPTY;
-                for tile in tiles.iter() {
-                    for c in group.clone() {
-                        extent.union(&tile.extents[c]);
-                    }
-                }
-                let Some(reach) = extent.query(LIST_REACH * params.radius) else {
-                    continue;
-                };
-                models.fill(hierarchy, &reach);
-                rest.clear();
-                sheared.fill(models, hierarchy.samples(), &reach, rest);
-                sheared_curved.fill(models, hierarchy.samples(), &reach, rest);
-                rest.pad();
-                let mut lists = Lists {
-                    rest,
-                    sheared,
-                    sheared_curved,
-                    candidates,
-                    wide,
-                };
-                for tile in tiles.iter_mut() {
-                    for c in group.clone() {
-                        reconstruct_cell(ctx, tile, c, &mut lists, location);
-                    }
-                }
+        let group = cells.at_time(ct);
+        let mut extent = Extent::EMPTY;
+        for tile in tiles.iter() {
+            for c in group.clone() {
+                extent.union(&tile.extents[c]);
+            }
+        }
+        let Some(reach) = extent.query(LIST_REACH * params.radius) else {
+            continue;
+        };
+        models.fill(hierarchy, &reach);
+        rest.clear();
+        sheared.fill(models, hierarchy.samples(), &reach, rest);
+        sheared_curved.fill(models, hierarchy.samples(), &reach, rest);
+        rest.pad();
+        let mut lists = Lists {
+            rest,
+            sheared,
+            sheared_curved,
+            candidates,
+            wide,
+        };
+        for tile in tiles.iter_mut() {
+            for c in group.clone() {
+                reconstruct_cell(ctx, tile, c, &mut lists, location);
             }
         }
     }
 }
 
-/// The candidates of a coarse cell, for gathers up to [`LIST_REACH`] times the base radius:
+/// The candidates of a block's time cell, for gathers up to [`LIST_REACH`] times the base radius:
 /// most constant-depth ones in sheared bins, the others (`rest`) to be split into the
 /// candidate lists of each (tile, cell) inside, one for the base radius and one (`wide`)
 /// for regathers.
@@ -454,7 +445,7 @@ struct Lists<'a> {
     wide: &'a mut Candidates,
 }
 
-/// Reconstructs the locations of `tile` in `cell` from the coarse cell's `lists`.
+/// Reconstructs the locations of `tile` in `cell` from its time cell's `lists`.
 fn reconstruct_cell(
     ctx: &Context,
     tile: &mut TileLocations,
