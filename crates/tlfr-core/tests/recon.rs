@@ -339,7 +339,7 @@ fn payloads_filter_like_the_radiance_and_refuse_non_finite_values() {
 #[test]
 fn dense_reconstruction_is_the_mean_of_its_locations_reconstructed_one_by_one() {
     // Sparse samples of moving, defocused layers: many locations regather, and the dense
-    // path takes its regathers from the coarse cells' lists instead of the hierarchy.
+    // path takes its regathers from the bins and lists of its block instead of the hierarchy.
     let scene = mixed_scene(40, 24);
     let buffer = scene.buffer(2, 9);
     let rec = Reconstructor::new(&buffer).unwrap();

@@ -418,7 +418,7 @@ mod tests {
         let (mut direct, mut binned) = (Vec::new(), Vec::new());
         let (mut hits, mut scanned, mut listed, mut classes) = (0, 0, 0, 0);
         let boxes = [
-            // A coarse cell: 8 px, a quarter of the lens, half the shutter.
+            // 8 px, a quarter of the lens, half the shutter.
             ([20.0, 16.0, -1.0, 0.0, 0.0], [8.0, 8.0, 1.0, 1.0, 0.5]),
             ([41.0, 30.0, 0.0, -1.0, 0.5], [8.0, 8.0, 1.0, 1.0, 0.5]),
             // The whole lens and shutter.
