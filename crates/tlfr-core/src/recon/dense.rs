@@ -382,9 +382,9 @@ pub fn reconstruct_block(
 }
 
 /// Reconstructs every location of the first `used` tiles of the scratch, which make one
-/// block: one hierarchy walk per time cell, over the whole lens; its constant-depth
-/// candidates are binned once for all the locations of the time cell ([`ShearedList`]), and
-/// the candidate lists of the others for each (tile, cell) group are split from that walk's
+/// block: one hierarchy walk per time cell, over the whole lens; its candidates are binned
+/// once for all the locations of the time cell ([`ShearedList`]), and the candidate lists of
+/// those the bins leave out for each (tile, cell) group are split from that walk's
 /// list, which tests a candidate's model in a few vector instructions where the walk spends
 /// several nanoseconds. (The bins serve a location the few square pixels around it whatever
 /// the box's size, so the larger the box, the fewer walks and binnings: at 1280x720 this is
@@ -433,10 +433,9 @@ fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut De
     }
 }
 
-/// The candidates of a block's time cell, for gathers up to [`LIST_REACH`] times the base radius:
-/// most constant-depth ones in sheared bins, the others (`rest`) to be split into the
-/// candidate lists of each (tile, cell) inside, one for the base radius and one (`wide`)
-/// for regathers.
+/// The candidates of a block's time cell, for gathers up to [`LIST_REACH`] times the base
+/// radius: most in sheared bins, the others (`rest`) to be split into the candidate lists of
+/// each (tile, cell) inside, one for the base radius and one (`wide`) for regathers.
 struct Lists<'a> {
     rest: &'a ModelList,
     sheared: &'a mut ShearedList<LinearCandidates>,
@@ -476,9 +475,15 @@ fn reconstruct_cell(
     for &m in members {
         let q = tile.queries[m as usize].0;
         let hits = &mut location.hits;
-        candidates.gather(hierarchy, coc, &q, params.radius, hits);
-        let scanned = sheared.gather(hierarchy, coc, &q, params.radius, hits)
-            + sheared_curved.gather(hierarchy, coc, &q, params.radius, hits);
+        let scanned = gather_listed(
+            ctx,
+            candidates,
+            sheared,
+            sheared_curved,
+            &q,
+            params.radius,
+            hits,
+        );
         location.counters.candidates += scanned as u64;
         let regather = |radius: f32, hits: &mut Vec<Hit>| {
             if radius > lists_radius {
@@ -488,12 +493,26 @@ fn reconstruct_cell(
                 wide.fill(rest, hierarchy, coc, &cell_reach(lists_radius));
                 wide_filled = true;
             }
-            wide.gather(hierarchy, coc, &q, radius, hits);
-            sheared.gather(hierarchy, coc, &q, radius, hits);
-            sheared_curved.gather(hierarchy, coc, &q, radius, hits);
+            gather_listed(ctx, wide, sheared, sheared_curved, &q, radius, hits);
         };
         tile.values[m as usize] = resolve(ctx, &q, location, regather);
     }
+}
+
+/// Every sample within `radius` of `q` from `list` and the bins `linear` and `curved`, into
+/// `hits` (cleared first); returns how many candidates the bins read.
+fn gather_listed(
+    ctx: &Context,
+    list: &mut Candidates,
+    linear: &mut ShearedList<LinearCandidates>,
+    curved: &mut ShearedList<CurvedCandidates>,
+    q: &Location,
+    radius: f32,
+    hits: &mut Vec<Hit>,
+) -> usize {
+    let (hierarchy, coc) = (ctx.hierarchy, ctx.params.coc);
+    list.gather(hierarchy, coc, q, radius, hits);
+    linear.gather(hierarchy, coc, q, radius, hits) + curved.gather(hierarchy, coc, q, radius, hits)
 }
 
 /// The extent of a group of locations in (u, v, t - 0.5, x, y).

@@ -89,9 +89,13 @@ pub fn reconstruct_location(ctx: &Context, q: &Location, scratch: &mut Scratch) 
         params.radius,
         &mut scratch.hits,
     );
-    resolve(ctx, q, scratch, |radius, hits| {
-        gather_point(ctx.hierarchy, params.coc, q, radius, hits)
-    })
+    resolve(ctx, q, scratch, through_hierarchy(ctx, q))
+}
+
+/// Regathers of location `q` walking the hierarchy: `(radius, hits)` replaces `hits` with
+/// every sample within `radius` of `q`.
+fn through_hierarchy<'a>(ctx: &'a Context, q: &'a Location) -> impl FnMut(f32, &mut Vec<Hit>) + 'a {
+    move |radius, hits| gather_point(ctx.hierarchy, ctx.params.coc, q, radius, hits)
 }
 
 /// Reconstructs location `q` given the samples already gathered at the base radius in
@@ -144,10 +148,7 @@ impl Covering {
 /// radius in `scratch.hits` (in any order): apparent surfaces, coverage, regathers at doubled
 /// radii through the hierarchy. `None` when no sample lies within the largest radius.
 pub fn cover(ctx: &Context, q: &Location, scratch: &mut Scratch) -> Option<Covering> {
-    let (hierarchy, coc) = (ctx.hierarchy, ctx.params.coc);
-    cover_with(ctx, q, scratch, |radius, hits| {
-        gather_point(hierarchy, coc, q, radius, hits)
-    })
+    cover_with(ctx, q, scratch, through_hierarchy(ctx, q))
 }
 
 /// [`cover`] with the regathers from `regather(radius, hits)`, which replaces `hits` with
