@@ -365,18 +365,24 @@ struct Item {
     lin: LinearTrajectory,
 }
 
-impl Item {
-    /// The split keys, each scaled by how far it moves a trajectory over the (u, t) domain.
-    #[inline]
-    fn key(&self, axis: usize) -> f32 {
-        match axis {
-            0 => self.lin.x0,
-            1 => self.lin.y0,
-            2 => self.lin.k,
-            3 => 0.5 * self.lin.mx,
-            4 => 0.5 * self.lin.my,
-            _ => self.lin.err,
-        }
+/// The scale of each model coefficient `[x0, y0, k, mx, my, err]` in its split key: how far
+/// the coefficient moves a trajectory over the (u, t) domain.
+const KEY_SCALE: [f32; 6] = [1.0, 1.0, 1.0, 0.5, 0.5, 1.0];
+
+/// Reorders `items` so that the first `split` hold the smallest keys along `axis`
+/// ([`KEY_SCALE`]), with one comparison function per axis (a field read each, no branch on
+/// the axis).
+fn split_along(items: &mut [Item], split: usize, axis: usize) {
+    fn by(items: &mut [Item], split: usize, key: impl Fn(&Item) -> f32) {
+        items.select_nth_unstable_by(split, |a, b| key(a).total_cmp(&key(b)));
+    }
+    match axis {
+        0 => by(items, split, |i| i.lin.x0),
+        1 => by(items, split, |i| i.lin.y0),
+        2 => by(items, split, |i| i.lin.k),
+        3 => by(items, split, |i| KEY_SCALE[3] * i.lin.mx),
+        4 => by(items, split, |i| KEY_SCALE[4] * i.lin.my),
+        _ => by(items, split, |i| i.lin.err),
     }
 }
 
@@ -545,7 +551,7 @@ fn build_subtree(items: &mut [Item], nodes: &mut [Node], base: u32, first_leaf: 
         let split = left_leaves * LEAF_SIZE;
         let axis = widest_axis(items);
         let parallel = items.len() > PARALLEL_BUILD;
-        items.select_nth_unstable_by(split, |a, b| a.key(axis).total_cmp(&b.key(axis)));
+        split_along(items, split, axis);
         let (left_items, right_items) = items.split_at_mut(split);
         let (_, children) = nodes.split_at_mut(1);
         let (left_nodes, right_nodes) = children.split_at_mut(2 * left_leaves - 1);
@@ -575,14 +581,15 @@ fn widest_axis(items: &[Item]) -> usize {
     let mut lo = [f32::INFINITY; 6];
     let mut hi = [f32::NEG_INFINITY; 6];
     for item in items {
-        for axis in 0..6 {
-            let key = item.key(axis);
-            lo[axis] = lo[axis].min(key);
-            hi[axis] = hi[axis].max(key);
-        }
+        let l = &item.lin;
+        let coefficients = [l.x0, l.y0, l.k, l.mx, l.my, l.err];
+        lo = std::array::from_fn(|axis| lo[axis].min(coefficients[axis]));
+        hi = std::array::from_fn(|axis| hi[axis].max(coefficients[axis]));
     }
+    // The keys' spreads: halving is exact, so this is the spread of each key itself.
+    let spread = |axis: usize| KEY_SCALE[axis] * (hi[axis] - lo[axis]);
     (0..6)
-        .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])))
+        .max_by(|&a, &b| spread(a).total_cmp(&spread(b)))
         .unwrap_or(0)
 }
 

@@ -12,6 +12,7 @@ use super::gather::Hit;
 use super::preprocess::{LinearTrajectory, Prepared};
 use crate::camera::CocCoefficients;
 use crate::sample::Sample;
+use rayon::prelude::*;
 
 /// A trajectory is sharp when it moves less than this many pixels over all lens positions
 /// and times.
@@ -60,11 +61,15 @@ impl SharpIndex {
             (reach <= SHARP_REACH && inside && px < width && py < height)
                 .then(|| (py as usize * width as usize + px as usize, p))
         };
+        // Each sample's pixel (NOT_SHARP where it is not sharp), found in parallel.
+        const NOT_SHARP: u32 = u32::MAX;
+        let pixel_of: Vec<u32> = samples
+            .par_iter()
+            .map(|s| sharp_in_pixel(s).map_or(NOT_SHARP, |(i, _)| i as u32))
+            .collect();
         let mut offsets = vec![0u32; pixels + 1];
-        for s in samples {
-            if let Some((i, _)) = sharp_in_pixel(s) {
-                offsets[i + 1] += 1;
-            }
+        for &i in pixel_of.iter().filter(|&&i| i != NOT_SHARP) {
+            offsets[i as usize + 1] += 1;
         }
         for i in 0..pixels {
             offsets[i + 1] += offsets[i];
@@ -77,13 +82,14 @@ impl SharpIndex {
             };
             offsets[pixels] as usize
         ];
-        for s in samples {
-            if let Some((i, p)) = sharp_in_pixel(s) {
-                entries[cursor[i] as usize] = Entry {
+        for (s, &i) in samples.iter().zip(&pixel_of) {
+            if i != NOT_SHARP {
+                let p = Prepared::new(s, coc).expect("a sharp sample is in front of the camera");
+                entries[cursor[i as usize] as usize] = Entry {
                     w: p.hw,
                     rgb: p.rgb,
                 };
-                cursor[i] += 1;
+                cursor[i as usize] += 1;
             }
         }
         SharpIndex {
