@@ -249,31 +249,24 @@ impl RankKeys {
             // SAFETY: the processor has AVX2.
             return unsafe { self.ranks_avx2(n, ranks) };
         }
-        self.ranks_with(n, ranks, |key, others| {
-            others.iter().map(|&other| (other < key) as usize).sum()
-        })
+        self.ranks_portable(n, ranks)
     }
 
-    /// [`RankKeys::ranks`] with `below(key, others)` counting the keys below `key`, where
-    /// `others` are the first keys in whole groups of [`RankKeys::LANES`].
-    #[inline(always)]
-    fn ranks_with(
-        &self,
-        n: usize,
-        ranks: &mut [u8; SHORT_LIST_MAX],
-        below: impl Fn(i64, &[i64]) -> usize,
-    ) -> u64 {
-        let others = &self.0[..Self::LANES * n.div_ceil(Self::LANES)];
+    /// [`RankKeys::ranks`] one key at a time.
+    fn ranks_portable(&self, n: usize, ranks: &mut [u8; SHORT_LIST_MAX]) -> u64 {
+        let keys = &self.0[..n];
         let mut taken = 0u64;
-        for (rank, &key) in ranks.iter_mut().zip(&self.0[..n]) {
-            let r = below(key, others);
+        for (rank, &key) in ranks.iter_mut().zip(keys) {
+            let r = keys.iter().filter(|&&other| other < key).count();
             *rank = r as u8;
             taken |= 1 << r;
         }
         taken
     }
 
-    /// [`RankKeys::ranks`] comparing four keys at a time in AVX2 registers.
+    /// [`RankKeys::ranks`] with the ranks of four keys counted at a time in AVX2 registers:
+    /// each key of the list, broadcast, is compared with the four at once, so that the
+    /// counts need no horizontal sums.
     ///
     /// # Safety
     /// The processor must have AVX2.
@@ -281,25 +274,34 @@ impl RankKeys {
     #[target_feature(enable = "avx2")]
     unsafe fn ranks_avx2(&self, n: usize, ranks: &mut [u8; SHORT_LIST_MAX]) -> u64 {
         use std::arch::x86_64::{
-            _mm256_castsi256_si128, _mm256_cmpgt_epi64, _mm256_extracti128_si256,
-            _mm256_loadu_si256, _mm256_set1_epi64x, _mm256_setzero_si256, _mm256_sub_epi64,
-            _mm_add_epi64, _mm_cvtsi128_si64, _mm_unpackhi_epi64,
+            _mm256_cmpgt_epi64, _mm256_loadu_si256, _mm256_set1_epi64x, _mm256_setzero_si256,
+            _mm256_storeu_si256, _mm256_sub_epi64,
         };
-        self.ranks_with(n, ranks, |key, others| {
-            let key = _mm256_set1_epi64x(key);
+        let mut taken = 0u64;
+        for (g, group) in self.0[..Self::LANES * n.div_ceil(Self::LANES)]
+            .chunks_exact(Self::LANES)
+            .enumerate()
+        {
+            // SAFETY: four keys of a chunk of four.
+            let keys = unsafe { _mm256_loadu_si256(group.as_ptr().cast()) };
             let mut below = _mm256_setzero_si256();
-            for group in others.chunks_exact(Self::LANES) {
-                // SAFETY: four keys of a chunk of four.
-                let other = unsafe { _mm256_loadu_si256(group.as_ptr().cast()) };
+            for &other in &self.0[..n] {
                 // A comparison that holds is -1 in its lane.
-                below = _mm256_sub_epi64(below, _mm256_cmpgt_epi64(key, other));
+                below =
+                    _mm256_sub_epi64(below, _mm256_cmpgt_epi64(keys, _mm256_set1_epi64x(other)));
             }
-            let halves = _mm_add_epi64(
-                _mm256_castsi256_si128(below),
-                _mm256_extracti128_si256::<1>(below),
-            );
-            _mm_cvtsi128_si64(_mm_add_epi64(halves, _mm_unpackhi_epi64(halves, halves))) as usize
-        })
+            let mut counts = [0i64; Self::LANES];
+            // SAFETY: four counts into an array of four.
+            unsafe { _mm256_storeu_si256(counts.as_mut_ptr().cast(), below) };
+            for (lane, &count) in counts.iter().enumerate() {
+                let i = Self::LANES * g + lane;
+                if i < n {
+                    ranks[i] = count as u8;
+                    taken |= 1 << count;
+                }
+            }
+        }
+        taken
     }
 }
 
@@ -377,6 +379,24 @@ mod tests {
                 .map(|(a, b)| a..b)
                 .collect();
             assert_eq!(found, expected, "at least {min_samples} samples");
+        }
+    }
+
+    #[test]
+    fn vector_and_portable_ranks_agree() {
+        for n in [1, 3, 4, 5, 17, SHORT_LIST_MAX] {
+            let mut keys = RankKeys([i64::MAX; SHORT_LIST_MAX]);
+            for (i, key) in keys.0[..n].iter_mut().enumerate() {
+                // Distinct, in scrambled order, some negative; one tie when n > 4.
+                *key = (i as i64 * 7919 % 101 - 50) << 32 | i as i64;
+            }
+            if n > 4 {
+                keys.0[4] = keys.0[1];
+            }
+            let (mut vector, mut portable) = ([0u8; SHORT_LIST_MAX], [0u8; SHORT_LIST_MAX]);
+            let taken = keys.ranks(n, &mut vector);
+            assert_eq!(taken, keys.ranks_portable(n, &mut portable), "{n} keys");
+            assert_eq!(vector[..n], portable[..n], "{n} keys");
         }
     }
 
