@@ -49,7 +49,8 @@ impl SharpIndex {
     /// of that surface, stratification included).
     pub fn new(samples: &[Sample], coc: &CocCoefficients, width: u32, height: u32) -> SharpIndex {
         let pixels = width as usize * height as usize;
-        let sharp_in_pixel = |s: &Sample| -> Option<(usize, Prepared)> {
+        // A sharp sample's pixel and entry.
+        let sharp_in_pixel = |s: &Sample| -> Option<(usize, Entry)> {
             let p = Prepared::new(s, coc)?;
             if p.motion[2] != 0.0 {
                 return None;
@@ -58,18 +59,18 @@ impl SharpIndex {
             let reach = lin.k.abs() + 0.5 * (lin.mx.abs() + lin.my.abs());
             let inside = s.x >= 0.0 && s.y >= 0.0;
             let (px, py) = (s.x as u32, s.y as u32);
+            let entry = Entry {
+                w: p.hw,
+                rgb: p.rgb,
+            };
             (reach <= SHARP_REACH && inside && px < width && py < height)
-                .then(|| (py as usize * width as usize + px as usize, p))
+                .then(|| (py as usize * width as usize + px as usize, entry))
         };
-        // Each sample's pixel (NOT_SHARP where it is not sharp), found in parallel.
-        const NOT_SHARP: u32 = u32::MAX;
-        let pixel_of: Vec<u32> = samples
-            .par_iter()
-            .map(|s| sharp_in_pixel(s).map_or(NOT_SHARP, |(i, _)| i as u32))
-            .collect();
+        // Found in parallel, kept in the samples' order.
+        let sharp: Vec<(usize, Entry)> = samples.par_iter().filter_map(sharp_in_pixel).collect();
         let mut offsets = vec![0u32; pixels + 1];
-        for &i in pixel_of.iter().filter(|&&i| i != NOT_SHARP) {
-            offsets[i as usize + 1] += 1;
+        for &(pixel, _) in &sharp {
+            offsets[pixel + 1] += 1;
         }
         for i in 0..pixels {
             offsets[i + 1] += offsets[i];
@@ -80,17 +81,11 @@ impl SharpIndex {
                 w: 0.0,
                 rgb: [0.0; 3]
             };
-            offsets[pixels] as usize
+            sharp.len()
         ];
-        for (s, &i) in samples.iter().zip(&pixel_of) {
-            if i != NOT_SHARP {
-                let p = Prepared::new(s, coc).expect("a sharp sample is in front of the camera");
-                entries[cursor[i as usize] as usize] = Entry {
-                    w: p.hw,
-                    rgb: p.rgb,
-                };
-                cursor[i as usize] += 1;
-            }
+        for &(pixel, entry) in &sharp {
+            entries[cursor[pixel] as usize] = entry;
+            cursor[pixel] += 1;
         }
         SharpIndex {
             width,
