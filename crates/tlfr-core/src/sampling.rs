@@ -124,13 +124,21 @@ pub fn hash_words(words: &[u32]) -> u32 {
 /// Hash-based approximation of a nested uniform (Owen) scramble of a 32-bit fraction.
 #[inline]
 pub fn owen_scramble(x: u32, seed: u32) -> u32 {
-    let mut x = x.reverse_bits();
-    x = x.wrapping_add(seed);
-    x ^= x.wrapping_mul(0x6c50_b47c);
-    x ^= x.wrapping_mul(0xb82f_1e52);
-    x ^= x.wrapping_mul(0xc7af_e638);
-    x ^= x.wrapping_mul(0x8d22_f6e6);
-    x.reverse_bits()
+    owen_hash(x.reverse_bits(), seed).reverse_bits()
+}
+
+/// The multipliers of [`owen_hash`], in the order applied.
+pub const OWEN_MULTIPLIERS: [u32; 4] = [0x6c50_b47c, 0xb82f_1e52, 0xc7af_e638, 0x8d22_f6e6];
+
+/// The core of [`owen_scramble`] on a bit-reversed fraction: each output bit depends only
+/// on the input bits below it (the more significant bits of the fraction).
+#[inline]
+pub fn owen_hash(reversed: u32, seed: u32) -> u32 {
+    let mut x = reversed.wrapping_add(seed);
+    for m in OWEN_MULTIPLIERS {
+        x ^= x.wrapping_mul(m);
+    }
+    x
 }
 
 /// Converts a 32-bit fixed-point fraction to a float in [0, 1).

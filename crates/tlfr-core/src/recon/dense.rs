@@ -14,13 +14,10 @@ use super::gather::{
 };
 use super::hierarchy::QueryBox;
 use super::location::{resolve, Context, Scratch};
+use super::pattern::Pattern;
 use super::preprocess::Prepared;
 use super::sheared::ShearedList;
 use crate::camera::{CocCoefficients, PixelWindow};
-use crate::sampling::{
-    bits_to_unit, hash_u32, hash_words, owen_scramble, sobol_bits, square_to_disk,
-};
-use std::sync::LazyLock;
 
 /// Pixels per side of a parallel work block.
 pub const BLOCK: u32 = 16;
@@ -114,93 +111,6 @@ pub fn block_groupings(
         .collect()
 }
 
-/// Where the locations of a pixel lie.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Pattern {
-    /// Locations per pixel.
-    pub rps: u32,
-    /// Fixed (u, v, t) for a pinhole image at one lens point and time.
-    pub at: Option<[f32; 3]>,
-    /// Seed of the per-pixel scrambling.
-    pub seed: u32,
-}
-
-/// Dimensions of a location: x, y, u, v, t.
-const DIMENSIONS: usize = 5;
-
-/// `sobol_bits` by bytes: the Sobol matrix is linear over GF(2), so the point of an index
-/// is the XOR of the points of its four bytes.
-static SOBOL_BYTES: LazyLock<Vec<[[u32; 256]; 4]>> = LazyLock::new(|| {
-    (0..DIMENSIONS)
-        .map(|dim| {
-            let mut table = [[0u32; 256]; 4];
-            for (position, entries) in table.iter_mut().enumerate() {
-                for (byte, entry) in entries.iter_mut().enumerate() {
-                    *entry = sobol_bits((byte as u32) << (8 * position), dim);
-                }
-            }
-            table
-        })
-        .collect()
-});
-
-#[inline]
-fn sobol_by_bytes(index: u32, dim: usize) -> u32 {
-    let table = &SOBOL_BYTES[dim];
-    let b = index.to_le_bytes();
-    table[0][b[0] as usize]
-        ^ table[1][b[1] as usize]
-        ^ table[2][b[2] as usize]
-        ^ table[3][b[3] as usize]
-}
-
-/// The scrambling seeds of one pixel's pattern: the same values `sampling::sample` derives
-/// on every call, computed once per pixel.
-#[derive(Clone, Copy, Debug)]
-pub struct PixelPattern {
-    px: u32,
-    py: u32,
-    shuffle: u32,
-    scramble: [u32; DIMENSIONS],
-}
-
-impl Pattern {
-    /// The scrambling of pixel `(px, py)`: seed `hash(px, py, options.seed)`.
-    pub fn pixel(&self, px: u32, py: u32) -> PixelPattern {
-        let seed = hash_words(&[px, py, self.seed]);
-        PixelPattern {
-            px,
-            py,
-            shuffle: hash_u32(seed),
-            scramble: std::array::from_fn(|dim| hash_words(&[seed, dim as u32])),
-        }
-    }
-
-    /// Location `index` of a pixel: Owen-scrambled Sobol over (x, y, u, v, t) exactly as
-    /// `sampling::sample(index, dim, hash(px, py, seed))`, the lens coordinates mapped to the
-    /// unit disk.
-    #[inline]
-    pub fn location(&self, pixel: &PixelPattern, index: u32) -> Location {
-        let shuffled = owen_scramble(index, pixel.shuffle);
-        let coordinate = |dim: usize| {
-            bits_to_unit(owen_scramble(
-                sobol_by_bytes(shuffled, dim),
-                pixel.scramble[dim],
-            ))
-        };
-        let x = pixel.px as f32 + coordinate(0);
-        let y = pixel.py as f32 + coordinate(1);
-        let (u, v, t) = match self.at {
-            Some([u, v, t]) => (u, v, t),
-            None => {
-                let (u, v) = square_to_disk(coordinate(2), coordinate(3));
-                (u, v, coordinate(4))
-            }
-        };
-        Location { x, y, u, v, t }
-    }
-}
-
 /// The walks and bins serve gathers up to this multiple of the base radius:
 /// the first regather of a location, at the doubled radius, reads them too instead of
 /// walking the hierarchy (the walks reach a little further, the bins are read as before).
@@ -291,8 +201,7 @@ impl TileLocations {
             for px in x0..x0 + width {
                 let pixel = ((py - y0) * width + px - x0) as u16;
                 let scrambling = pattern.pixel(px, py);
-                self.queries
-                    .extend((0..pattern.rps).map(|i| (pattern.location(&scrambling, i), pixel)));
+                pattern.locations(&scrambling, |q| self.queries.push((q, pixel)));
             }
         }
         // Counting sort of the locations by cell, stable, so the order is fixed.
@@ -563,7 +472,6 @@ impl Extent {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sampling::sample;
 
     #[test]
     fn wide_blur_gets_finer_cells_and_larger_tiles() {
@@ -604,25 +512,5 @@ mod tests {
         assert_eq!(groupings[0].lens_cells, 5);
         assert_eq!(groupings[1].lens_cells, MAX_CELLS);
         assert_eq!(groupings[2], Grouping::default());
-    }
-
-    #[test]
-    fn locations_are_the_shared_sobol_pattern() {
-        let pattern = Pattern {
-            rps: 64,
-            at: None,
-            seed: 9,
-        };
-        for (px, py) in [(0, 0), (17, 3), (1279, 719)] {
-            let pixel = pattern.pixel(px, py);
-            let seed = hash_words(&[px, py, 9]);
-            for i in 0..64 {
-                let q = pattern.location(&pixel, i);
-                assert_eq!(q.x, px as f32 + sample(i, 0, seed));
-                assert_eq!(q.y, py as f32 + sample(i, 1, seed));
-                let (u, v) = square_to_disk(sample(i, 2, seed), sample(i, 3, seed));
-                assert_eq!((q.u, q.v, q.t), (u, v, sample(i, 4, seed)));
-            }
-        }
     }
 }
