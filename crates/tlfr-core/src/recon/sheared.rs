@@ -16,7 +16,7 @@
 //! arithmetic.
 
 use super::gather::{keep_within, scan_bound, Hit, Location, ModelList};
-use super::hierarchy::{for_each_bit, Hierarchy, ModelLanes, QueryBox};
+use super::hierarchy::{for_each_bit, Hierarchy, ModelLanes, QueryBox, LEAF_SIZE};
 use super::preprocess::Prepared;
 
 /// Candidates stored bin by bin and scanned a run of bins at a time.
@@ -79,7 +79,7 @@ fn nearest(x: f32) -> i32 {
 }
 
 /// The candidates whose slopes round to the same values, and their grid of bins.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 struct SlopeClass {
     /// The rounded slopes, in class steps.
     key: [i32; 3],
@@ -155,11 +155,59 @@ impl SlopeClass {
     }
 }
 
-/// A candidate being binned.
+/// The centre and half-extents of a box of locations, and the slope steps of its classes.
 #[derive(Clone, Copy, Debug)]
+struct Placement {
+    /// Lens point and time offset at the centre of the box.
+    centre: [f32; 3],
+    /// Half-widths of the box's lens ranges and half-length of its time range.
+    half: [f32; 3],
+    /// Class step of the lens slope, keeping each member's residual within `CLASS_REACH`.
+    lens_step: f32,
+    /// Class step of the motion slopes, likewise.
+    motion_step: f32,
+    /// Inverses of the steps.
+    per_lens: f32,
+    per_motion: f32,
+}
+
+impl Placement {
+    fn of(query: &QueryBox) -> Placement {
+        let mid = |r: [f32; 2]| 0.5 * (r[0] + r[1]);
+        let centre = [mid(query.u), mid(query.v), mid(query.s)];
+        let half = |r: [f32; 2], c: f32| (r[1] - c).max(c - r[0]).max(0.0);
+        let [uc, vc, sc] = centre;
+        let (hu, hv, hs) = (half(query.u, uc), half(query.v, vc), half(query.s, sc));
+        let lens_step = 2.0 * CLASS_REACH / hu.max(hv).max(1e-6);
+        let motion_step = 2.0 * CLASS_REACH / hs.max(1e-6);
+        Placement {
+            centre,
+            half: [hu, hv, hs],
+            lens_step,
+            motion_step,
+            per_lens: 1.0 / lens_step,
+            per_motion: 1.0 / motion_step,
+        }
+    }
+
+    /// The class key of slopes `(k, mx, my)`.
+    #[inline]
+    fn key(&self, k: f32, mx: f32, my: f32) -> [i32; 3] {
+        [
+            nearest(k * self.per_lens),
+            nearest(mx * self.per_motion),
+            nearest(my * self.per_motion),
+        ]
+    }
+}
+
+/// A candidate being binned.
+#[derive(Clone, Copy, Debug, PartialEq)]
 struct Entry {
     index: u32,
     class: u32,
+    /// The entry's bin, once the classes are laid out.
+    bin: u32,
     model: [f32; 5],
     at: [f32; 2],
 }
@@ -182,6 +230,10 @@ pub struct ShearedList<R: Runs> {
     found: Vec<u32>,
     /// Scratch of the scans.
     d2: Vec<f32>,
+    /// Whether candidates are classified one lane at a time even where the processor could
+    /// place whole groups in vector registers (see [`ShearedList::place_in_class`]): only to
+    /// test the two paths against each other.
+    one_lane_at_a_time: bool,
 }
 
 impl<R: Runs> ShearedList<R> {
@@ -196,31 +248,39 @@ impl<R: Runs> ShearedList<R> {
         query: &QueryBox,
         rest: &mut ModelList,
     ) {
-        let mid = |r: [f32; 2]| 0.5 * (r[0] + r[1]);
-        let (uc, vc, sc) = (mid(query.u), mid(query.v), mid(query.s));
-        let half = |r: [f32; 2], c: f32| (r[1] - c).max(c - r[0]).max(0.0);
-        let (hu, hv, hs) = (half(query.u, uc), half(query.v, vc), half(query.s, sc));
-        self.centre = [uc, vc, sc];
-        // Class steps keeping each slope's residual within CLASS_REACH.
-        let lens_step = 2.0 * CLASS_REACH / hu.max(hv).max(1e-6);
-        let motion_step = 2.0 * CLASS_REACH / hs.max(1e-6);
-        let (per_lens, per_motion) = (1.0 / lens_step, 1.0 / motion_step);
+        let placement = Placement::of(query);
+        let [uc, vc, sc] = placement.centre;
+        let [hu, hv, hs] = placement.half;
+        self.centre = placement.centre;
+        let steps = [placement.lens_step, placement.motion_step];
         self.classes.clear();
         self.entries.clear();
         let mut last = 0;
         for (lanes, indices) in list.groups() {
+            let taken = R::takes(lanes);
+            if taken == 0 {
+                continue;
+            }
+            if let Some(at) = self.place_in_class(lanes, taken, last, &placement) {
+                for_each_bit(taken, |j| {
+                    let j = j as usize;
+                    self.entries.push(Entry {
+                        index: indices[j],
+                        class: last as u32,
+                        bin: 0,
+                        model: lanes.model(j),
+                        at: [at[0][j], at[1][j]],
+                    });
+                });
+                continue;
+            }
             let mut unbinned = 0;
-            for_each_bit(R::takes(lanes), |j| {
+            for_each_bit(taken, |j| {
                 let j = j as usize;
                 let model @ [x0, y0, k, mx, my] = lanes.model(j);
                 let e = lanes.error(j);
-                let key = [
-                    nearest(k * per_lens),
-                    nearest(mx * per_motion),
-                    nearest(my * per_motion),
-                ];
                 let class = match e <= MAX_ERROR {
-                    true => self.class_of(key, last, [lens_step, motion_step]),
+                    true => self.class_of(placement.key(k, mx, my), last, steps),
                     false => None,
                 };
                 let Some(class) = class else {
@@ -240,6 +300,7 @@ impl<R: Runs> ShearedList<R> {
                 self.entries.push(Entry {
                     index: indices[j],
                     class: last as u32,
+                    bin: 0,
                     model,
                     at,
                 });
@@ -249,6 +310,28 @@ impl<R: Runs> ShearedList<R> {
             });
         }
         self.bin_entries(samples);
+    }
+
+    /// Where the `taken` lanes of `lanes` lie at the box's centre, lane by lane, if every
+    /// one of them belongs to class `hint` (the class of the candidate before them) and may
+    /// be binned: the class then grows to include them, exactly as one lane at a time would
+    /// grow it. `None` leaves everything as it was. Neighbouring candidates mostly share a
+    /// class, so most groups are placed at once.
+    fn place_in_class(
+        &mut self,
+        lanes: &ModelLanes,
+        taken: u32,
+        hint: usize,
+        placement: &Placement,
+    ) -> Option<[[f32; LEAF_SIZE]; 2]> {
+        #[cfg(target_arch = "x86_64")]
+        if !self.one_lane_at_a_time && std::arch::is_x86_feature_detected!("avx2") {
+            let class = self.classes.get_mut(hint)?;
+            // SAFETY: the processor has AVX2.
+            return unsafe { place_in_class_avx2(lanes, taken, class, placement) };
+        }
+        let _ = (lanes, taken, hint, placement);
+        None
     }
 
     /// The class of slopes `key`, added if new and there are fewer than [`MAX_CLASSES`];
@@ -281,8 +364,9 @@ impl<R: Runs> ShearedList<R> {
         }
         self.bins.clear();
         self.bins.resize(bins + 1, 0);
-        for e in &self.entries {
-            self.bins[self.classes[e.class as usize].bin(e.at) + 1] += 1;
+        for e in &mut self.entries {
+            e.bin = self.classes[e.class as usize].bin(e.at) as u32;
+            self.bins[e.bin as usize + 1] += 1;
         }
         for b in 0..bins {
             self.bins[b + 1] += self.bins[b];
@@ -291,11 +375,10 @@ impl<R: Runs> ShearedList<R> {
         self.cursor.extend_from_slice(&self.bins[..bins]);
         self.candidates.resize(self.entries.len());
         for e in &self.entries {
-            let bin = self.classes[e.class as usize].bin(e.at);
+            let cursor = &mut self.cursor[e.bin as usize];
             let p = &samples[e.index as usize];
-            self.candidates
-                .set(self.cursor[bin] as usize, e.index, e.model, p);
-            self.cursor[bin] += 1;
+            self.candidates.set(*cursor as usize, e.index, e.model, p);
+            *cursor += 1;
         }
         self.candidates.pad();
         self.found.resize(self.entries.len(), 0);
@@ -363,6 +446,116 @@ impl<R: Runs> ShearedList<R> {
     }
 }
 
+/// [`ShearedList::place_in_class`] in AVX2 registers: the keys, residuals and positions
+/// of all eight lanes with the scalar path's operations in its order, the class's corners
+/// and reaches grown by the lanes' minimum and maximum.
+///
+/// # Safety
+/// The processor must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn place_in_class_avx2(
+    lanes: &ModelLanes,
+    taken: u32,
+    class: &mut SlopeClass,
+    placement: &Placement,
+) -> Option<[[f32; LEAF_SIZE]; 2]> {
+    use std::arch::x86_64::*;
+    const _: () = assert!(LEAF_SIZE == 8);
+    // SAFETY: each field holds eight lanes.
+    let load = |values: &[f32; LEAF_SIZE]| unsafe { _mm256_loadu_ps(values.as_ptr()) };
+    let splat = |x: f32| _mm256_set1_ps(x);
+    let sign = splat(-0.0);
+    let abs = |x: __m256| _mm256_andnot_ps(sign, x);
+    let (x0, y0, k, mx, my) = (
+        load(&lanes.x0),
+        load(&lanes.y0),
+        load(&lanes.k),
+        load(&lanes.mx),
+        load(&lanes.my),
+    );
+    let e = abs(load(&lanes.err));
+    // `nearest`; a lane whose conversion overflows (the saturating scalar conversion and the
+    // vector one differ there) never matches, and the scalar path takes the group.
+    let overflow = _mm256_set1_epi32(i32::MIN);
+    let matches = |slope: __m256, per: f32, key: i32| {
+        let x = _mm256_mul_ps(slope, splat(per));
+        let half = _mm256_or_ps(_mm256_and_ps(x, sign), splat(0.5));
+        let rounded = _mm256_cvttps_epi32(_mm256_add_ps(x, half));
+        let same = _mm256_cmpeq_epi32(rounded, _mm256_set1_epi32(key));
+        _mm256_andnot_si256(_mm256_cmpeq_epi32(rounded, overflow), same)
+    };
+    let (per_lens, per_motion) = (placement.per_lens, placement.per_motion);
+    let in_class = _mm256_and_si256(
+        matches(k, per_lens, class.key[0]),
+        _mm256_and_si256(
+            matches(mx, per_motion, class.key[1]),
+            matches(my, per_motion, class.key[2]),
+        ),
+    );
+    let binnable = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LE_OQ>(e, splat(MAX_ERROR)));
+    let placed = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_and_si256(in_class, binnable)));
+    if (placed as u32) & taken != taken {
+        return None;
+    }
+    let [uc, vc, sc] = placement.centre.map(splat);
+    let [hu, hv, hs] = placement.half.map(splat);
+    let [ck, cmx, cmy] = class.slopes.map(splat);
+    let lens = abs(_mm256_sub_ps(k, ck));
+    let reach = |h: __m256, m: __m256, cm: __m256| {
+        let motion = _mm256_mul_ps(abs(_mm256_sub_ps(m, cm)), hs);
+        _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(lens, h), motion), e)
+    };
+    let at = |p0: __m256, c: __m256, m: __m256| {
+        _mm256_add_ps(_mm256_add_ps(p0, _mm256_mul_ps(k, c)), _mm256_mul_ps(m, sc))
+    };
+    let (reach_x, reach_y) = (reach(hu, mx, cmx), reach(hv, my, cmy));
+    let (at_x, at_y) = (at(x0, uc, mx), at(y0, vc, my));
+    let bits = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+    let used = _mm256_castsi256_ps(_mm256_cmpeq_epi32(
+        _mm256_and_si256(_mm256_set1_epi32(taken as i32), bits),
+        bits,
+    ));
+    let lowest = |v: __m256| horizontal_min(_mm256_blendv_ps(splat(f32::INFINITY), v, used));
+    let highest = |v: __m256| horizontal_max(_mm256_blendv_ps(splat(f32::NEG_INFINITY), v, used));
+    class.lo = [class.lo[0].min(lowest(at_x)), class.lo[1].min(lowest(at_y))];
+    class.hi = [
+        class.hi[0].max(highest(at_x)),
+        class.hi[1].max(highest(at_y)),
+    ];
+    class.reach = [
+        class.reach[0].max(highest(reach_x)),
+        class.reach[1].max(highest(reach_y)),
+    ];
+    let mut positions = [[0.0; LEAF_SIZE]; 2];
+    // SAFETY: each row holds eight lanes.
+    unsafe {
+        _mm256_storeu_ps(positions[0].as_mut_ptr(), at_x);
+        _mm256_storeu_ps(positions[1].as_mut_ptr(), at_y);
+    }
+    Some(positions)
+}
+
+/// The least of eight lanes.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn horizontal_min(v: std::arch::x86_64::__m256) -> f32 {
+    use std::arch::x86_64::*;
+    let m = _mm_min_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+    let m = _mm_min_ps(m, _mm_movehl_ps(m, m));
+    _mm_cvtss_f32(_mm_min_ss(m, _mm_shuffle_ps::<1>(m, m)))
+}
+
+/// The greatest of eight lanes.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn horizontal_max(v: std::arch::x86_64::__m256) -> f32 {
+    use std::arch::x86_64::*;
+    let m = _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+    let m = _mm_max_ps(m, _mm_movehl_ps(m, m));
+    _mm_cvtss_f32(_mm_max_ss(m, _mm_shuffle_ps::<1>(m, m)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::gather::{gather_point, Candidates, CurvedCandidates, LinearCandidates};
@@ -403,6 +596,43 @@ mod tests {
             s: range(|q| q.t - 0.5),
             x: [x0 - radius - 2e-3, x1 + radius + 2e-3],
             y: [y0 - radius - 2e-3, y1 + radius + 2e-3],
+        }
+    }
+
+    #[test]
+    fn groups_placed_at_once_bin_as_one_lane_at_a_time() {
+        let coc = CocCoefficients { c0: -20.0, c1: 5.0 };
+        let hierarchy = Hierarchy::build(samples_of_kinds(30000, 5, &coc), &coc);
+        let mut models = ModelList::default();
+        for (corner, extent) in [
+            ([20.0, 16.0, -1.0, 0.0, 0.0], [16.0, 16.0, 2.0, 1.0, 0.5]),
+            ([10.0, 10.0, -1.0, -1.0, 0.0], [16.0, 16.0, 2.0, 2.0, 1.0]),
+            ([30.0, 20.0, 0.4, -0.3, 0.8], [8.0, 8.0, 0.0, 0.0, 0.0]),
+        ] {
+            let reach = bounding_box(&locations(1, corner, extent, 400), 1.0);
+            models.fill(&hierarchy, &reach);
+            let mut rests = [ModelList::default(), ModelList::default()];
+            let mut lists = [
+                ShearedList::<LinearCandidates>::default(),
+                ShearedList::<LinearCandidates>::default(),
+            ];
+            lists[1].one_lane_at_a_time = true;
+            for (list, rest) in lists.iter_mut().zip(&mut rests) {
+                list.fill(&models, hierarchy.samples(), &reach, rest);
+            }
+            let [vector, scalar] = &lists;
+            assert!(
+                scalar.entries.len() > 200,
+                "{} entries",
+                scalar.entries.len()
+            );
+            assert_eq!(vector.classes, scalar.classes);
+            assert_eq!(vector.entries, scalar.entries);
+            assert_eq!(vector.bins, scalar.bins);
+            let indices = |rest: &ModelList| -> Vec<u32> {
+                rest.groups().flat_map(|(_, i)| i.to_vec()).collect()
+            };
+            assert_eq!(indices(&rests[0]), indices(&rests[1]));
         }
     }
 
