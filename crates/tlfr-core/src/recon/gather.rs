@@ -218,6 +218,16 @@ impl ModelList {
         self.index.resize(self.lanes.len() * LEAF_SIZE, 0);
     }
 
+    /// The sample index and model of candidate `slot` (lane `slot % LEAF_SIZE` of group
+    /// `slot / LEAF_SIZE`).
+    #[inline]
+    pub(super) fn candidate(&self, slot: usize) -> (u32, [f32; 5]) {
+        (
+            self.index[slot],
+            self.lanes[slot / LEAF_SIZE].model(slot % LEAF_SIZE),
+        )
+    }
+
     /// The groups of the list: models and sample indices, [`LEAF_SIZE`] lanes each.
     pub(super) fn groups(&self) -> impl Iterator<Item = (&ModelLanes, &[u32])> {
         self.lanes.iter().zip(self.index.chunks_exact(LEAF_SIZE))

@@ -204,11 +204,11 @@ impl Placement {
 /// A candidate being binned.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Entry {
-    index: u32,
+    /// The candidate's position in the list being binned.
+    slot: u32,
     class: u32,
     /// The entry's bin, once the classes are laid out.
     bin: u32,
-    model: [f32; 5],
     at: [f32; 2],
 }
 
@@ -256,7 +256,8 @@ impl<R: Runs> ShearedList<R> {
         self.classes.clear();
         self.entries.clear();
         let mut last = 0;
-        for (lanes, indices) in list.groups() {
+        for (group, (lanes, indices)) in list.groups().enumerate() {
+            let first_slot = (group * LEAF_SIZE) as u32;
             let taken = R::takes(lanes);
             if taken == 0 {
                 continue;
@@ -265,10 +266,9 @@ impl<R: Runs> ShearedList<R> {
                 for_each_bit(taken, |j| {
                     let j = j as usize;
                     self.entries.push(Entry {
-                        index: indices[j],
+                        slot: first_slot + j as u32,
                         class: last as u32,
                         bin: 0,
-                        model: lanes.model(j),
                         at: [at[0][j], at[1][j]],
                     });
                 });
@@ -277,7 +277,7 @@ impl<R: Runs> ShearedList<R> {
             let mut unbinned = 0;
             for_each_bit(taken, |j| {
                 let j = j as usize;
-                let model @ [x0, y0, k, mx, my] = lanes.model(j);
+                let [x0, y0, k, mx, my] = lanes.model(j);
                 let e = lanes.error(j);
                 let class = match e <= MAX_ERROR {
                     true => self.class_of(placement.key(k, mx, my), last, steps),
@@ -298,10 +298,9 @@ impl<R: Runs> ShearedList<R> {
                 let at = [x0 + k * uc + mx * sc, y0 + k * vc + my * sc];
                 c.include(at, reach);
                 self.entries.push(Entry {
-                    index: indices[j],
+                    slot: first_slot + j as u32,
                     class: last as u32,
                     bin: 0,
-                    model,
                     at,
                 });
             });
@@ -309,7 +308,7 @@ impl<R: Runs> ShearedList<R> {
                 rest.push(lanes, j as usize, indices[j as usize])
             });
         }
-        self.bin_entries(samples);
+        self.bin_entries(list, samples);
     }
 
     /// Where the `taken` lanes of `lanes` lie at the box's centre, lane by lane, if every
@@ -357,7 +356,7 @@ impl<R: Runs> ShearedList<R> {
 
     /// Sorts the entries into the candidates, class by class and bin by bin (a counting sort,
     /// stable, so each bin keeps the entries' order).
-    fn bin_entries(&mut self, samples: &[Prepared]) {
+    fn bin_entries(&mut self, list: &ModelList, samples: &[Prepared]) {
         let mut bins = 0;
         for c in &mut self.classes {
             bins += c.lay_out(bins);
@@ -376,8 +375,9 @@ impl<R: Runs> ShearedList<R> {
         self.candidates.resize(self.entries.len());
         for e in &self.entries {
             let cursor = &mut self.cursor[e.bin as usize];
-            let p = &samples[e.index as usize];
-            self.candidates.set(*cursor as usize, e.index, e.model, p);
+            let (index, model) = list.candidate(e.slot as usize);
+            let p = &samples[index as usize];
+            self.candidates.set(*cursor as usize, index, model, p);
             *cursor += 1;
         }
         self.candidates.pad();
