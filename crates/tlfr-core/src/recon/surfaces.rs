@@ -120,23 +120,37 @@ impl Iterator for Surfaces<'_> {
     type Item = std::ops::Range<usize>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        let (hits, n, start) = (self.hits, self.n, self.next);
-        let first = hits.get(start)?;
-        let mut slopes = SlopeRange::of(first);
-        let mut end = start + 1;
-        while let Some(b) = hits.get(end) {
-            // Trajectories cross only if their slopes differ enough to move them past each
-            // other within the neighbourhood: when no member's slopes differ that much, none
-            // crosses.
-            if slopes.may_cross(b, n) && crosses_any(&hits[start..end], b, n) {
-                break;
-            }
-            slopes.include(b);
-            end += 1;
+        let (hits, start) = (self.hits, self.next);
+        if start >= hits.len() {
+            return None;
         }
+        // Most gathers hold one surface: where no two of the remaining hits' slopes differ
+        // enough to cross, `surface_end` would take them all.
+        let end = match SlopeRange::of_all(&hits[start..]).may_part(self.n) {
+            true => surface_end(hits, start, self.n),
+            false => hits.len(),
+        };
         self.next = end;
         Some(start..end)
     }
+}
+
+/// The end of the surface that starts at hit `start`: the first later hit that crosses one
+/// of the hits before it from `start` on.
+fn surface_end(hits: &[Hit], start: usize, n: &Neighbourhood) -> usize {
+    let mut slopes = SlopeRange::of(&hits[start]);
+    let mut end = start + 1;
+    while let Some(b) = hits.get(end) {
+        // Trajectories cross only if their slopes differ enough to move them past each
+        // other within the neighbourhood: when no member's slopes differ that much, none
+        // crosses.
+        if slopes.may_cross(b, n) && crosses_any(&hits[start..end], b, n) {
+            break;
+        }
+        slopes.include(b);
+        end += 1;
+    }
+    end
 }
 
 /// Ranges of the slopes of a surface's samples.
@@ -155,11 +169,60 @@ impl SlopeRange {
         }
     }
 
+    /// The ranges of the slopes of `hits`, which must not be empty: the slopes of even and
+    /// odd hits in separate ranges, so that the comparisons of consecutive hits do not wait
+    /// for each other (the extremes of finite values do not depend on the order).
+    fn of_all(hits: &[Hit]) -> SlopeRange {
+        type Extremes = ([f32; 3], [f32; 3]);
+        let slopes = |h: &Hit| [h.coc, h.mx, h.my];
+        let grow = |(lo, hi): Extremes, v: [f32; 3]| -> Extremes {
+            (
+                std::array::from_fn(|d| if v[d] < lo[d] { v[d] } else { lo[d] }),
+                std::array::from_fn(|d| if v[d] > hi[d] { v[d] } else { hi[d] }),
+            )
+        };
+        let first = slopes(&hits[0]);
+        let (mut even, mut odd) = ((first, first), (first, first));
+        let mut pairs = hits[1..].chunks_exact(2);
+        for pair in &mut pairs {
+            even = grow(even, slopes(&pair[0]));
+            odd = grow(odd, slopes(&pair[1]));
+        }
+        for h in pairs.remainder() {
+            even = grow(even, slopes(h));
+        }
+        let (lo, hi) = grow(grow(even, odd.0), odd.1);
+        SlopeRange {
+            coc: [lo[0], hi[0]],
+            mx: [lo[1], hi[1]],
+            my: [lo[2], hi[2]],
+        }
+    }
+
     fn include(&mut self, h: &Hit) {
-        let grow = |r: &mut [f32; 2], v: f32| *r = [r[0].min(v), r[1].max(v)];
+        // Plain comparisons (one instruction each), not the library's NaN-aware min and max:
+        // gathered slopes are finite.
+        let grow = |r: &mut [f32; 2], v: f32| {
+            *r = [
+                if v < r[0] { v } else { r[0] },
+                if v > r[1] { v } else { r[1] },
+            ]
+        };
         grow(&mut self.coc, h.coc);
         grow(&mut self.mx, h.mx);
         grow(&mut self.my, h.my);
+    }
+
+    /// Whether any member may move by more than the crossing tolerance relative to another
+    /// over the neighbourhood: [`SlopeRange::may_cross`] with the ranges' widths, which bound
+    /// every member's spread. Rounding is monotonic, so when this is false, `may_cross` is
+    /// false for every member against any part of the range.
+    fn may_part(&self, n: &Neighbourhood) -> bool {
+        let width = |r: &[f32; 2]| r[1] - r[0];
+        let lens = width(&self.coc) * n.lens * std::f32::consts::SQRT_2;
+        let (mx, my) = (width(&self.mx), width(&self.my));
+        let left = n.tolerance - lens;
+        (left < 0.0) | ((mx * mx + my * my) * (n.time * n.time) > left * left)
     }
 
     /// Whether `h` may move by more than the crossing tolerance relative to some member over
@@ -320,6 +383,56 @@ mod tests {
             mx: 0.0,
             my: 0.0,
         }
+    }
+
+    #[test]
+    fn surfaces_found_at_once_are_those_found_hit_by_hit() {
+        let n = Neighbourhood::for_radius(0.5);
+        let random =
+            |i: u32, d: u32| crate::sampling::hash_words(&[i, d]) as f32 / u32::MAX as f32 - 0.5;
+        let (mut single, mut several) = (0, 0);
+        for set in 0..2000 {
+            // From nearly parallel trajectories to widely differing ones, near each other
+            // and apart.
+            let spread = 10f32.powf(5.0 * random(set, 100) - 0.5);
+            let extent = 10f32.powf(2.0 * random(set, 101) - 1.0);
+            let count = 1 + set % 24;
+            let mut hits: Vec<Hit> = (0..count)
+                .map(|i| {
+                    let r = |d: u32| random(set * 64 + i, d);
+                    let (dx, dy) = (extent * r(0), extent * r(1));
+                    Hit {
+                        index: i,
+                        dx,
+                        dy,
+                        d2: dx * dx + dy * dy,
+                        w: 2.0 + r(2),
+                        coc: 3.0 + spread * r(3),
+                        mx: spread * r(4),
+                        my: spread * r(5),
+                    }
+                })
+                .collect();
+            let mut surfaces = Surfaces::new(&mut hits, &n);
+            let found: Vec<_> = surfaces.by_ref().collect();
+            let hits = surfaces.hits();
+            let mut start = 0;
+            let mut one_by_one = Vec::new();
+            while start < hits.len() {
+                let end = surface_end(hits, start, &n);
+                one_by_one.push(start..end);
+                start = end;
+            }
+            assert_eq!(found, one_by_one, "set {set}");
+            match found.len() {
+                1 => single += 1,
+                _ => several += 1,
+            }
+        }
+        assert!(
+            single > 300 && several > 300,
+            "{single} single, {several} several"
+        );
     }
 
     #[test]
