@@ -583,8 +583,24 @@ fn widest_axis(items: &[Item]) -> usize {
     for item in items {
         let l = &item.lin;
         let coefficients = [l.x0, l.y0, l.k, l.mx, l.my, l.err];
-        lo = std::array::from_fn(|axis| lo[axis].min(coefficients[axis]));
-        hi = std::array::from_fn(|axis| hi[axis].max(coefficients[axis]));
+        // Plain comparisons, which vectorise: like `min` and `max` they keep the bound
+        // when the coefficient is NaN.
+        lo = std::array::from_fn(|axis| {
+            let c = coefficients[axis];
+            if c < lo[axis] {
+                c
+            } else {
+                lo[axis]
+            }
+        });
+        hi = std::array::from_fn(|axis| {
+            let c = coefficients[axis];
+            if c > hi[axis] {
+                c
+            } else {
+                hi[axis]
+            }
+        });
     }
     // The keys' spreads: halving is exact, so this is the spread of each key itself.
     let spread = |axis: usize| KEY_SCALE[axis] * (hi[axis] - lo[axis]);
