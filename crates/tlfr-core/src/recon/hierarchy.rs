@@ -16,6 +16,7 @@
 //! camera during the shutter) are kept aside and offered to every query.
 
 use super::preprocess::{LinearTrajectory, Prepared};
+use super::{greater, lesser};
 use crate::camera::CocCoefficients;
 
 /// Samples per leaf.
@@ -583,24 +584,8 @@ fn widest_axis(items: &[Item]) -> usize {
     for item in items {
         let l = &item.lin;
         let coefficients = [l.x0, l.y0, l.k, l.mx, l.my, l.err];
-        // Plain comparisons, which vectorise: like `min` and `max` they keep the bound
-        // when the coefficient is NaN.
-        lo = std::array::from_fn(|axis| {
-            let c = coefficients[axis];
-            if c < lo[axis] {
-                c
-            } else {
-                lo[axis]
-            }
-        });
-        hi = std::array::from_fn(|axis| {
-            let c = coefficients[axis];
-            if c > hi[axis] {
-                c
-            } else {
-                hi[axis]
-            }
-        });
+        lo = std::array::from_fn(|axis| lesser(coefficients[axis], lo[axis]));
+        hi = std::array::from_fn(|axis| greater(coefficients[axis], hi[axis]));
     }
     // The keys' spreads: halving is exact, so this is the spread of each key itself.
     let spread = |axis: usize| KEY_SCALE[axis] * (hi[axis] - lo[axis]);

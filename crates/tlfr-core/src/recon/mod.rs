@@ -369,6 +369,28 @@ fn invalid_sample((index, field, problem): (usize, &str, String)) -> Error {
     Error::Invalid(format!("sample {index}: field `{field}` {problem}"))
 }
 
+/// The smaller of `value` and `bound`, `bound` when `value` is NaN: like `f32::min` for the
+/// running extremes of a loop, but one comparison, which vectorises and does not lengthen
+/// the loop's chain of dependent operations.
+#[inline(always)]
+fn lesser(value: f32, bound: f32) -> f32 {
+    if value < bound {
+        value
+    } else {
+        bound
+    }
+}
+
+/// The larger of `value` and `bound`, `bound` when `value` is NaN (see [`lesser`]).
+#[inline(always)]
+fn greater(value: f32, bound: f32) -> f32 {
+    if value > bound {
+        value
+    } else {
+        bound
+    }
+}
+
 fn subtract(c: &mut Counters, before: &Counters) {
     c.queries -= before.queries;
     c.regathers -= before.regathers;

@@ -166,8 +166,9 @@ struct Placement {
     lens_step: f32,
     /// Class step of the motion slopes, likewise.
     motion_step: f32,
-    /// Inverses of the steps.
+    /// Lens-slope classes per unit of slope: the inverse of `lens_step`.
     per_lens: f32,
+    /// Motion-slope classes per unit of slope: the inverse of `motion_step`.
     per_motion: f32,
 }
 

@@ -8,6 +8,7 @@
 //! and times around the query.
 
 use super::gather::Hit;
+use super::{greater, lesser};
 
 /// Size of the neighbourhood in which trajectories must not cross, and the tolerance.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -177,8 +178,8 @@ impl SlopeRange {
         let slopes = |h: &Hit| [h.coc, h.mx, h.my];
         let grow = |(lo, hi): Extremes, v: [f32; 3]| -> Extremes {
             (
-                std::array::from_fn(|d| if v[d] < lo[d] { v[d] } else { lo[d] }),
-                std::array::from_fn(|d| if v[d] > hi[d] { v[d] } else { hi[d] }),
+                std::array::from_fn(|d| lesser(v[d], lo[d])),
+                std::array::from_fn(|d| greater(v[d], hi[d])),
             )
         };
         let first = slopes(&hits[0]);
@@ -200,14 +201,7 @@ impl SlopeRange {
     }
 
     fn include(&mut self, h: &Hit) {
-        // Plain comparisons (one instruction each), not the library's NaN-aware min and max:
-        // gathered slopes are finite.
-        let grow = |r: &mut [f32; 2], v: f32| {
-            *r = [
-                if v < r[0] { v } else { r[0] },
-                if v > r[1] { v } else { r[1] },
-            ]
-        };
+        let grow = |r: &mut [f32; 2], v: f32| *r = [lesser(v, r[0]), greater(v, r[1])];
         grow(&mut self.coc, h.coc);
         grow(&mut self.mx, h.mx);
         grow(&mut self.my, h.my);
