@@ -5,7 +5,7 @@ use super::coverage::{covering_triangle, fills_quadrants, outside_quadrants};
 use super::filter;
 use super::gather::{gather_point, Hit, Location};
 use super::hierarchy::Hierarchy;
-use super::sharp::SharpIndex;
+use super::sharp::{Footprint, SharpIndex};
 use super::surfaces::{Neighbourhood, Surfaces};
 
 /// How many times the gather radius may double when no surface covers the location.
@@ -128,8 +128,8 @@ pub struct Covering {
 
 impl Covering {
     /// The surface's value of the per-sample quantity `colour` (indexed as the hierarchy's
-    /// samples) at `q`: the footprint mean of a sharp surface (from `sharp`, which indexes the
-    /// same quantity), else the tent filter.
+    /// samples) at `q`: the tent filter, blended towards the footprint mean of a sharp surface
+    /// (from `sharp`, which indexes the same quantity) by the footprint's weight.
     pub fn filter(
         &self,
         sharp: &SharpIndex,
@@ -138,9 +138,14 @@ impl Covering {
         colour: impl Fn(u32) -> [f32; 3],
     ) -> [f32; 3] {
         let surface = &hits[self.start..self.end];
-        sharp
-            .footprint(surface, q.x, q.y)
-            .unwrap_or_else(|| filter::tent(surface, colour, self.radius))
+        match sharp.footprint(surface, q.x, q.y) {
+            Some(footprint) if footprint.weight >= 1.0 => footprint.rgb,
+            Some(Footprint { rgb, weight }) => {
+                let tent = filter::tent(surface, colour, self.radius);
+                [0, 1, 2].map(|c| weight * rgb[c] + (1.0 - weight) * tent[c])
+            }
+            None => filter::tent(surface, colour, self.radius),
+        }
     }
 }
 
@@ -215,4 +220,60 @@ fn cover_with(
     }
     scratch.counters.empty += 1;
     None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::CocCoefficients;
+    use crate::recon::sharp::SHARP_REACH;
+    use crate::sample::Sample;
+
+    #[test]
+    fn filter_passes_from_footprint_to_tent_continuously() {
+        // The pixel's own samples are bright, the gathered ones dark: the footprint gives 1,
+        // the tent 0.
+        let coc = CocCoefficients { c0: -8.0, c1: 2.0 };
+        let bright = Sample {
+            x: 0.5,
+            y: 0.5,
+            w: 4.0,
+            t: 0.5,
+            radiance: [1.0; 3],
+            ..Default::default()
+        };
+        let sharp = SharpIndex::new(&[bright], &coc, 1, 1);
+        let q = Location {
+            x: 0.5,
+            y: 0.5,
+            u: 0.0,
+            v: 0.0,
+            t: 0.5,
+        };
+        let value = |reach: f32| {
+            let hits: Vec<Hit> = (0..4)
+                .map(|i| Hit {
+                    index: i,
+                    dx: 0.1 * i as f32,
+                    dy: 0.0,
+                    d2: (0.1 * i as f32).powi(2),
+                    w: 4.0,
+                    coc: reach,
+                    mx: 0.0,
+                    my: 0.0,
+                })
+                .collect();
+            let covering = Covering {
+                start: 0,
+                end: hits.len(),
+                radius: 1.0,
+            };
+            covering.filter(&sharp, &q, &hits, |_| [0.0; 3])[0]
+        };
+        assert_eq!(value(0.0), 1.0);
+        assert!((value(0.5 * SHARP_REACH) - 0.5).abs() < 1e-6);
+        let (below, above) = (value(0.999 * SHARP_REACH), value(1.001 * SHARP_REACH));
+        assert!(below > 0.0 && below < 0.01, "{below}");
+        assert_eq!(above, 0.0);
+    }
 }

@@ -7,6 +7,12 @@
 //! surface. Spatial reconstruction filters only blur there (the tent of radius R widens the
 //! pixel footprint by R), so sharp surfaces are filtered with the pixel footprint instead,
 //! and the result converges to what box filtering converges to.
+//!
+//! The footprint's weight falls linearly from 1 for a surface that does not move at all to 0
+//! at [`SHARP_REACH`], the tent taking the rest. A switch at one reach would be biased where a
+//! surface's reach crosses it inside a pixel (a floor through the focal plane): the locations
+//! on one side would take the pixel's mean and those on the other their local values, so the
+//! pixel would count the local values twice.
 
 use super::gather::Hit;
 use super::preprocess::{LinearTrajectory, Prepared};
@@ -15,17 +21,26 @@ use crate::sample::Sample;
 use rayon::prelude::*;
 
 /// A trajectory is sharp when it moves less than this many pixels over all lens positions
-/// and times.
+/// and times; the footprint's weight reaches 0 here.
 pub const SHARP_REACH: f32 = 0.3;
 
 /// Depth tolerance, relative, of the depth window selecting a surface's samples.
 const DEPTH_TOLERANCE: f32 = 0.02;
 
-/// Whether a gathered sample is sharp: defocus and motion slopes at the query time move it
-/// less than [`SHARP_REACH`] over the whole lens and shutter.
+/// How far, in pixels, the defocus and motion slopes of a gathered sample at the query time
+/// move it over the whole lens and shutter.
 #[inline]
-pub fn is_sharp(h: &Hit) -> bool {
-    h.coc.abs() + 0.5 * (h.mx.abs() + h.my.abs()) <= SHARP_REACH
+fn reach(h: &Hit) -> f32 {
+    h.coc.abs() + 0.5 * (h.mx.abs() + h.my.abs())
+}
+
+/// A sharp surface's footprint-filtered colour and the weight it takes against the tent.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Footprint {
+    /// Mean of the pixel's sharp samples of the surface.
+    pub rgb: [f32; 3],
+    /// In (0, 1]: 1 where no sample of the surface moves, falling to 0 at [`SHARP_REACH`].
+    pub weight: f32,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -100,11 +115,14 @@ impl SharpIndex {
         self.offsets.len() * 4 + self.entries.len() * std::mem::size_of::<Entry>()
     }
 
-    /// The footprint-filtered colour of a sharp surface at pixel `(x, y)`: the mean of the
-    /// pixel's sharp samples within the surface's depth range, or `None` when the surface is
-    /// not sharp or the pixel has no such sample.
-    pub fn footprint(&self, surface: &[Hit], x: f32, y: f32) -> Option<[f32; 3]> {
-        if !surface.iter().all(is_sharp) || x < 0.0 || y < 0.0 {
+    /// The footprint of a sharp surface at pixel `(x, y)`: the mean of the pixel's sharp
+    /// samples within the surface's depth range, weighted by how little the surface's samples
+    /// move; `None` when some sample moves [`SHARP_REACH`] or more or the pixel has no such
+    /// sample.
+    pub fn footprint(&self, surface: &[Hit], x: f32, y: f32) -> Option<Footprint> {
+        let farthest = surface.iter().map(reach).fold(0.0f32, f32::max);
+        let weight = 1.0 - farthest / SHARP_REACH;
+        if weight <= 0.0 || x < 0.0 || y < 0.0 {
             return None;
         }
         let (px, py) = (x as u32, y as u32);
@@ -126,7 +144,10 @@ impl SharpIndex {
             }
             count += 1;
         }
-        (count > 0).then(|| sum.map(|s| s / count as f32))
+        (count > 0).then(|| Footprint {
+            rgb: sum.map(|s| s / count as f32),
+            weight,
+        })
     }
 }
 
@@ -179,13 +200,39 @@ mod tests {
             },
         ];
         let index = SharpIndex::new(&samples, &coc, 4, 2);
-        let value = index.footprint(&[hit(4.0, 0.0)], 1.9, 0.1).unwrap();
-        assert_eq!(value, [0.75; 3]);
-        assert_eq!(index.footprint(&[hit(4.0, 0.0)], 2.5, 0.5), Some([6.0; 3]));
-        assert_eq!(index.footprint(&[hit(4.0, 0.0)], 3.5, 0.5), Some([2.0; 3]));
+        let mean = |surface: &[Hit], x, y| index.footprint(surface, x, y).map(|f| f.rgb);
+        assert_eq!(mean(&[hit(4.0, 0.0)], 1.9, 0.1), Some([0.75; 3]));
+        assert_eq!(mean(&[hit(4.0, 0.0)], 2.5, 0.5), Some([6.0; 3]));
+        assert_eq!(mean(&[hit(4.0, 0.0)], 3.5, 0.5), Some([2.0; 3]));
         // A blurred surface is not filtered by footprint.
-        assert_eq!(index.footprint(&[hit(8.0, 1.0)], 1.9, 0.1), None);
+        assert_eq!(mean(&[hit(8.0, 1.0)], 1.9, 0.1), None);
         // No sample of the surface in that pixel.
-        assert_eq!(index.footprint(&[hit(4.0, 0.0)], 0.5, 0.5), None);
+        assert_eq!(mean(&[hit(4.0, 0.0)], 0.5, 0.5), None);
+    }
+
+    #[test]
+    fn footprint_weight_falls_to_zero_at_the_sharp_reach() {
+        let coc = CocCoefficients { c0: -8.0, c1: 2.0 };
+        let samples = [Sample {
+            x: 0.5,
+            y: 0.5,
+            w: 4.0,
+            t: 0.5,
+            radiance: [1.0; 3],
+            ..Default::default()
+        }];
+        let index = SharpIndex::new(&samples, &coc, 1, 1);
+        let weight = |surface: &[Hit]| index.footprint(surface, 0.5, 0.5).map(|f| f.weight);
+        assert_eq!(weight(&[hit(4.0, 0.0)]), Some(1.0));
+        let half = weight(&[hit(4.0, 0.0), hit(4.0, -0.5 * SHARP_REACH)]).unwrap();
+        assert!((half - 0.5).abs() < 1e-6, "{half}");
+        // Motion counts half its length each way.
+        let moving = Hit {
+            mx: 0.5 * SHARP_REACH,
+            ..hit(4.0, 0.0)
+        };
+        let quarter = weight(&[moving]).unwrap();
+        assert!((quarter - 0.75).abs() < 1e-6, "{quarter}");
+        assert_eq!(weight(&[hit(4.0, 0.0), hit(4.0, SHARP_REACH)]), None);
     }
 }
