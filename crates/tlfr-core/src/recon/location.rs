@@ -225,24 +225,13 @@ fn cover_with(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::CocCoefficients;
-    use crate::recon::sharp::SHARP_REACH;
-    use crate::sample::Sample;
+    use crate::recon::sharp::{one_white_pixel, SHARP_REACH};
 
     #[test]
     fn filter_passes_from_footprint_to_tent_continuously() {
-        // The pixel's own samples are bright, the gathered ones dark: the footprint gives 1,
+        // The pixel's own sample is white, the gathered ones black: the footprint gives 1,
         // the tent 0.
-        let coc = CocCoefficients { c0: -8.0, c1: 2.0 };
-        let bright = Sample {
-            x: 0.5,
-            y: 0.5,
-            w: 4.0,
-            t: 0.5,
-            radiance: [1.0; 3],
-            ..Default::default()
-        };
-        let sharp = SharpIndex::new(&[bright], &coc, 1, 1);
+        let sharp = one_white_pixel();
         let q = Location {
             x: 0.5,
             y: 0.5,

@@ -151,6 +151,21 @@ impl SharpIndex {
     }
 }
 
+/// The index of a 1 x 1 image holding one white sample at depth 4, in focus for the
+/// coefficients (-8, 2), for tests of what uses the footprint.
+#[cfg(test)]
+pub(crate) fn one_white_pixel() -> SharpIndex {
+    let sample = Sample {
+        x: 0.5,
+        y: 0.5,
+        w: 4.0,
+        t: 0.5,
+        radiance: [1.0; 3],
+        ..Default::default()
+    };
+    SharpIndex::new(&[sample], &CocCoefficients { c0: -8.0, c1: 2.0 }, 1, 1)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -212,16 +227,7 @@ mod tests {
 
     #[test]
     fn footprint_weight_falls_to_zero_at_the_sharp_reach() {
-        let coc = CocCoefficients { c0: -8.0, c1: 2.0 };
-        let samples = [Sample {
-            x: 0.5,
-            y: 0.5,
-            w: 4.0,
-            t: 0.5,
-            radiance: [1.0; 3],
-            ..Default::default()
-        }];
-        let index = SharpIndex::new(&samples, &coc, 1, 1);
+        let index = one_white_pixel();
         let weight = |surface: &[Hit]| index.footprint(surface, 0.5, 0.5).map(|f| f.weight);
         assert_eq!(weight(&[hit(4.0, 0.0)]), Some(1.0));
         let half = weight(&[hit(4.0, 0.0), hit(4.0, -0.5 * SHARP_REACH)]).unwrap();
