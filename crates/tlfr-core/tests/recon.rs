@@ -377,3 +377,36 @@ fn dense_reconstruction_is_the_mean_of_its_locations_reconstructed_one_by_one() 
         }
     }
 }
+
+#[test]
+fn nearly_sharp_static_surfaces_with_shading_noise_filter_below_box() {
+    // Static and 0.15 px out of focus, where the pixel's own samples and the tent over its
+    // neighbours share the weight; each sample's radiance carries 10% noise, as rendered
+    // shading does.
+    let scene = Scene {
+        width: 48,
+        height: 32,
+        coc: CocCoefficients { c0: -20.0, c1: 4.0 },
+        layers: vec![Layer {
+            depth: 5.2,
+            motion: [0.0; 3],
+            disc: None,
+            frequency: 0.5,
+            colour: [0.9, 0.8, 0.6],
+        }],
+    };
+    let reference = scene.render(1024, 1);
+    for spp in [1u32, 4, 16] {
+        let mut buffer = scene.buffer(spp, 5);
+        for (i, s) in buffer.samples.iter_mut().enumerate() {
+            let uniform = sample(0, 0, hash_words(&[i as u32, 77]));
+            let factor = 1.0 + 0.1 * 3f32.sqrt() * (2.0 * uniform - 1.0);
+            s.radiance = s.radiance.map(|c| c * factor);
+        }
+        let (image, _) = reconstruct(&buffer, &options(64), &silent).unwrap();
+        let r = mse(&image, &reference).unwrap();
+        let b = mse(&box_integrate(&buffer), &reference).unwrap();
+        // A switch to the pixel's own samples alone gives exactly box's error.
+        assert!(r < 0.9 * b, "{spp} spp: tlfr {r:.3e}, box {b:.3e}");
+    }
+}
