@@ -120,9 +120,12 @@ impl SharpIndex {
     /// move; `None` when some sample moves [`SHARP_REACH`] or more or the pixel has no such
     /// sample.
     pub fn footprint(&self, surface: &[Hit], x: f32, y: f32) -> Option<Footprint> {
-        let farthest = surface.iter().map(reach).fold(0.0f32, f32::max);
+        // Stops at the first sample that moves too far: most surfaces are not sharp.
+        let farthest = surface.iter().map(reach).try_fold(0.0f32, |farthest, r| {
+            (r < SHARP_REACH).then(|| farthest.max(r))
+        })?;
         let weight = 1.0 - farthest / SHARP_REACH;
-        if weight <= 0.0 || x < 0.0 || y < 0.0 {
+        if x < 0.0 || y < 0.0 {
             return None;
         }
         let (px, py) = (x as u32, y as u32);
