@@ -3,7 +3,8 @@
 //! against a high-rate reference. `cargo run --release -p tlfr-render --example shadow_quality
 //! -- SCENE WIDTH HEIGHT SPP REFERENCE_SPP RPS OUT_DIR`.
 //!
-//! `LIGHT_SPP` sets the light-space rays per grid cell (default: SPP, the equal budget);
+//! `LIGHT_SPP` sets the light-space rays per grid cell (default: SPP, the equal budget) and
+//! `SHADOW_GRID` (`WIDTHxHEIGHT`) the grid of the light field (default: the image size);
 //! `CHECK_VISIBILITY` also compares reconstructed visibility with traced shadow rays. A
 //! previous run's `OUT_DIR/reference_REFERENCE_SPP.exr` is reused.
 
@@ -66,9 +67,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // 7D: camera rays + light-space rays, as many light-space rays as camera rays.
     let start = Instant::now();
     let light_spp = std::env::var("LIGHT_SPP").map_or(Ok(spp), |s| s.parse())?;
+    let (grid_width, grid_height) = match std::env::var("SHADOW_GRID") {
+        Ok(grid) => {
+            let (w, h) = grid.split_once('x').ok_or("SHADOW_GRID is WIDTHxHEIGHT")?;
+            (w.parse()?, h.parse()?)
+        }
+        Err(_) => (width, height),
+    };
     let shadow = ShadowOptions {
-        width,
-        height,
+        width: grid_width,
+        height: grid_height,
         spp: light_spp,
     };
     let (shadowed, rays) = render_shadowed(&scene, &options(spp, 1), &shadow, &|_| ())?;
