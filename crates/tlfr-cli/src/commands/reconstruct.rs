@@ -25,7 +25,7 @@ pub struct Args {
     pub method: Method,
     /// Reconstructed locations per pixel (method `tlfr`). Their average integrates the
     /// reconstructed light field over the pixel: inputs of 64 spp and more gain from more
-    /// (512 cut the error of 64-spp `chairs` 2.5x).
+    /// (512 cut the error of 64-spp `chairs` 2.4x).
     #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u32).range(1..))]
     pub rps: u32,
     /// Worker threads (default: all cores). The image does not depend on it.
@@ -236,8 +236,28 @@ pub fn tlfr_with_progress(
     let (image, stats) = result?;
     if !quiet {
         eprintln!("{}", summary(&stats));
+        if let Some(hint) = locations_hint(stats.nominal_spp, options.rps) {
+            eprintln!("{hint}");
+        }
     }
     Ok((image, stats))
+}
+
+/// Locations per pixel, per input sample per pixel, below which the locations' own
+/// integration noise outweighs the reconstruction's error (measured on `chairs` at 64 spp:
+/// 128 / 512 / 2048 locations give 3.9e-5 / 1.7e-5 / 1.1e-5).
+const LOCATIONS_PER_SAMPLE: u32 = 8;
+
+/// A note for inputs dense enough that `rps` locations per pixel limit the result, naming
+/// the `--rps` that suits them; `None` when `rps` already does.
+fn locations_hint(nominal_spp: u32, rps: u32) -> Option<String> {
+    let suited = nominal_spp.saturating_mul(LOCATIONS_PER_SAMPLE);
+    (rps < suited).then(|| {
+        format!(
+            "note: {rps} locations per pixel add integration noise to a {nominal_spp}-spp input; \
+             --rps {suited} integrates it (the time grows in proportion)"
+        )
+    })
 }
 
 /// One line about a reconstruction: stages, throughput, dropped samples.
@@ -300,6 +320,15 @@ mod tests {
         ] {
             assert!(bad.parse::<LensTime>().is_err(), "{bad} accepted");
         }
+    }
+
+    #[test]
+    fn dense_inputs_are_pointed_to_more_locations() {
+        assert_eq!(locations_hint(16, 128), None);
+        assert_eq!(locations_hint(64, 512), None);
+        let hint = locations_hint(64, 128).expect("128 locations are too few at 64 spp");
+        assert!(hint.contains("--rps 512"), "{hint}");
+        assert!(locations_hint(u32::MAX, 1 << 16).is_some());
     }
 
     #[test]
