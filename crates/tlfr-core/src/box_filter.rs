@@ -273,6 +273,62 @@ impl BoxAccumulator {
     }
 }
 
+/// A pixel's box estimate and how uncertain it is.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BoxMoment {
+    /// Mean radiance of the pixel's samples (black without samples).
+    pub mean: [f32; 3],
+    /// Variance of that mean, averaged over the channels: the samples' variance over their
+    /// count (infinite below two samples).
+    pub variance: f32,
+}
+
+/// Each pixel's [`BoxMoment`], over the same pixels and samples as [`box_integrate`] (the
+/// display window when there is one), in row-major order. Sums in f64, in storage order.
+pub fn box_moments(buffer: &SampleBuffer) -> Vec<BoxMoment> {
+    let (width, height) = (buffer.width, buffer.height);
+    // Per pixel: sums of the radiance, of its squares over the channels, and the count.
+    let mut sums = vec![([0.0f64; 3], 0.0f64, 0u32); width as usize * height as usize];
+    for s in &buffer.samples {
+        if let Some((px, py)) = pixel_of(s.x, s.y, width, height) {
+            let (sum, squares, count) = &mut sums[py as usize * width as usize + px as usize];
+            for (total, &value) in sum.iter_mut().zip(&s.radiance) {
+                *total += value as f64;
+                *squares += (value as f64).powi(2);
+            }
+            *count += 1;
+        }
+    }
+    let (x0, y0, w, h) = match buffer.camera.display_window {
+        Some(win) if win.fits(width, height) => (win.x, win.y, win.width, win.height),
+        _ => (0, 0, width, height),
+    };
+    (y0..y0 + h)
+        .flat_map(|y| (x0..x0 + w).map(move |x| (x, y)))
+        .map(|(x, y)| {
+            let (sum, squares, count) = sums[y as usize * width as usize + x as usize];
+            moment(sum, squares, count)
+        })
+        .collect()
+}
+
+/// The moment of a pixel whose samples' radiance sums to `sum`, whose squares sum to
+/// `squares` over all channels, and that holds `count` samples.
+fn moment(sum: [f64; 3], squares: f64, count: u32) -> BoxMoment {
+    let n = count as f64;
+    let mean = sum.map(|s| s / n.max(1.0));
+    let variance = if count >= 2 {
+        let spread = squares - n * mean.iter().map(|m| m * m).sum::<f64>();
+        (spread.max(0.0) / (3.0 * n * (n - 1.0))) as f32
+    } else {
+        f32::INFINITY
+    };
+    BoxMoment {
+        mean: mean.map(|m| m as f32),
+        variance,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -321,5 +377,20 @@ mod tests {
         assert_eq!(buckets.starts, [0, 1, 3]);
         assert_eq!(buckets.order, [1, 0, 3]);
         assert_eq!(buckets.row(1), [0, 3]);
+    }
+
+    #[test]
+    fn moments_give_the_box_mean_and_the_variance_of_it() {
+        let mut buffer = SampleBuffer::new(2, 1, crate::camera::Camera::default());
+        // Pixel 0: radiance 0.25 and 0.75 (variance 0.125, of the mean 0.0625); pixel 1: one
+        // sample; a sample outside the image is ignored.
+        buffer.samples = vec![at(0.25, 0.5), at(0.75, 0.5), at(1.5, 0.5), at(2.5, 0.5)];
+        let moments = box_moments(&buffer);
+        let image = box_integrate(&buffer);
+        assert_eq!(moments.len(), 2);
+        assert_eq!(moments[0].mean, image.get(0, 0));
+        assert!((moments[0].variance - 0.0625).abs() < 1e-7);
+        assert_eq!(moments[1].mean, [1.5; 3]);
+        assert_eq!(moments[1].variance, f32::INFINITY);
     }
 }

@@ -10,6 +10,17 @@ use crate::camera::{Camera, Refocus};
 use crate::error::Result;
 use crate::sample::{validate_sample, SampleBuffer};
 
+/// Whether samples moved by [`with_camera`] from a buffer of camera `from` to camera `to`
+/// stay exact samples of the new lens's light field: when only the focus changes (the same
+/// C0, the lens radius times the pixel scale), each sample's ray through its lens point
+/// reaches its new pixel. A new aperture moves samples to rays through other lens points,
+/// which see past occluders differently, so box integration of the moved samples is then
+/// biased at silhouettes (and is not blended into the reconstruction).
+pub fn keeps_rays(from: &Camera, to: &Camera) -> bool {
+    let (a, b) = (from.coc.c0, to.coc.c0);
+    (a - b).abs() <= 1e-9 * a.abs().max(b.abs())
+}
+
 /// `buffer` as seen through `camera`'s lens: every sample moved to where the new circle of
 /// confusion puts it, samples that leave the image dropped (with their channel values).
 pub fn with_camera(buffer: &SampleBuffer, camera: Camera) -> SampleBuffer {

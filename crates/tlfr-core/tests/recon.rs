@@ -9,6 +9,7 @@ use tlfr_core::box_filter::box_integrate;
 use tlfr_core::camera::CocCoefficients;
 use tlfr_core::image::Image;
 use tlfr_core::metrics::{mse, psnr};
+use tlfr_core::recon::blend::WINDOW_RADIUS;
 use tlfr_core::recon::gather::{gather_point, Candidates, Hit, Location, ModelList};
 use tlfr_core::recon::hierarchy::QueryBox;
 use tlfr_core::recon::location::Scratch;
@@ -56,6 +57,29 @@ fn beats_box_filtering_of_the_same_samples() {
 }
 
 #[test]
+fn blending_with_box_lowers_the_error_where_the_locations_are_few() {
+    let scene = mixed_scene(96, 64);
+    let reference = scene.render(1024, 1);
+    for (spp, rps, gain) in [(4u32, 64u32, 1.01f64), (64, 32, 0.5)] {
+        let buffer = scene.buffer(spp, 7);
+        let error = |blend_with_box| {
+            let options = ReconstructOptions {
+                blend_with_box,
+                ..options(rps)
+            };
+            let image = reconstruct(&buffer, &options, &silent).unwrap().0;
+            mse(&image, &reference).unwrap()
+        };
+        let (blended, alone) = (error(true), error(false));
+        eprintln!("{spp} spp, {rps} locations: blended {blended:.3e}, alone {alone:.3e}");
+        assert!(
+            blended < gain * alone,
+            "{spp} spp: {blended:.3e} vs {alone:.3e}"
+        );
+    }
+}
+
+#[test]
 fn image_is_identical_for_any_thread_count() {
     let scene = mixed_scene(40, 28);
     let buffer = scene.buffer(4, 3);
@@ -72,7 +96,12 @@ fn image_is_identical_for_any_thread_count() {
 fn display_window_reconstructs_only_its_pixels_and_the_same_values() {
     let scene = mixed_scene(40, 28);
     let mut buffer = scene.buffer(4, 5);
-    let full = reconstruct(&buffer, &options(8), &silent).unwrap().0;
+    let unblended = ReconstructOptions {
+        blend_with_box: false,
+        ..options(8)
+    };
+    let full = reconstruct(&buffer, &unblended, &silent).unwrap().0;
+    let full_blended = reconstruct(&buffer, &options(8), &silent).unwrap().0;
     let full_box = box_integrate(&buffer);
     let window = PixelWindow {
         x: 5,
@@ -81,12 +110,28 @@ fn display_window_reconstructs_only_its_pixels_and_the_same_values() {
         height: 19,
     };
     buffer.camera.display_window = Some(window);
-    let (image, stats) = reconstruct(&buffer, &options(8), &silent).unwrap();
+    let (image, stats) = reconstruct(&buffer, &unblended, &silent).unwrap();
     assert_eq!((image.width, image.height), (29, 19));
     assert_eq!(stats.queries, 29 * 19 * 8);
     let crop = |img: &Image| img.crop(window.x, window.y, window.width, window.height);
     assert_eq!(image.pixels, crop(&full).pixels);
     assert_eq!(box_integrate(&buffer).pixels, crop(&full_box).pixels);
+    // The blend's weights come from the pixels around each one; away from the window's
+    // edges they are those of the full image.
+    let blended = reconstruct(&buffer, &options(8), &silent).unwrap().0;
+    let cropped = crop(&full_blended);
+    let margin = WINDOW_RADIUS as u32;
+    for y in margin..window.height - margin {
+        for x in margin..window.width - margin {
+            let (a, b) = (blended.get(x, y), cropped.get(x, y));
+            for c in 0..3 {
+                assert!(
+                    (a[c] - b[c]).abs() <= 1e-6 * b[c].abs().max(1.0),
+                    "({x}, {y})"
+                );
+            }
+        }
+    }
     buffer.camera.display_window = Some(PixelWindow { x: 20, ..window });
     let error = reconstruct(&buffer, &options(8), &silent).unwrap_err();
     assert!(error.to_string().contains("does not fit"), "{error}");
@@ -153,6 +198,7 @@ fn pinhole_image_at_one_lens_point_and_time_is_sharp() {
             rps: 64,
             at: Some(at),
             seed: 1,
+            ..Default::default()
         },
         &silent,
     )
@@ -347,6 +393,7 @@ fn dense_reconstruction_is_the_mean_of_its_locations_reconstructed_one_by_one() 
         rps: 16,
         at: None,
         seed: 3,
+        blend_with_box: false,
     };
     let (image, stats) = rec.reconstruct(&opts, &silent).unwrap();
     assert!(stats.regathers * 20 > stats.queries, "{stats:?}");

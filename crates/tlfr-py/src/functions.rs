@@ -121,6 +121,7 @@ fn reconstruct<'py>(
             let options = ReconstructOptions {
                 rps,
                 seed,
+                blend_with_box: tlfr_core::refocus::keeps_rays(&source.camera, &target.camera),
                 ..Default::default()
             };
             py.detach(|| {

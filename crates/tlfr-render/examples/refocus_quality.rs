@@ -47,6 +47,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             rps,
             at: None,
             seed: 0,
+            ..Default::default()
         };
         Ok(reconstruct(buffer, &o, &|_, _| ())?.0)
     };

@@ -86,6 +86,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         rps,
         at: None,
         seed: 0,
+        ..Default::default()
     };
     let tlfr = reconstruct_shadowed(&shadowed, &recon_options, &|_, _| ())?;
     let recon_s = start.elapsed().as_secs_f64();

@@ -30,6 +30,7 @@ fn recon(buffer: &SampleBuffer, rps: u32) -> Image {
         rps,
         at: None,
         seed: 0,
+        ..Default::default()
     };
     reconstruct(buffer, &options, &|_, _| ()).unwrap().0
 }
@@ -203,6 +204,7 @@ fn equal_budget_errors(name: &str, w: u32, h: u32, spp: u32) -> (f64, f64) {
         rps: 16,
         at: None,
         seed: 0,
+        ..Default::default()
     };
     let tlfr = reconstruct_shadowed(&buffer, &options_7d, &|_, _| ()).unwrap();
     let box_samples = render_samples(&scene, &options(w, h, spp, 2), &|_| ()).unwrap();
@@ -234,6 +236,7 @@ fn soft_shadows_are_independent_of_the_thread_count_and_need_their_channels() {
         rps: 4,
         at: None,
         seed: 3,
+        ..Default::default()
     };
     let on = |threads| {
         let pool = rayon::ThreadPoolBuilder::new()

@@ -49,6 +49,10 @@ pub struct Args {
     /// radiance instead of soft shadows.
     #[arg(long)]
     pub no_shadows: bool,
+    /// Keep the mean of the reconstructed locations as it is, without blending in each
+    /// pixel's box estimate by the two estimates' variances (method `tlfr`).
+    #[arg(long)]
+    pub no_box_blend: bool,
 }
 
 /// How a sample buffer becomes an image.
@@ -134,7 +138,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         );
         let image = match &input.shadow {
             Some(_) => reconstruct_shadowed(input, args)?,
-            None => reconstruct(&input.camera, args)?,
+            None => reconstruct(&input.camera, input.keeps_rays, args)?,
         };
         timer.report();
         Ok(image)
@@ -173,6 +177,7 @@ fn reconstruct_shadowed(input: Input, args: &Args) -> anyhow::Result<Image> {
         rps: args.rps,
         at: args.at.map(|at| [at.u, at.v, at.t]),
         seed: 0,
+        ..Default::default()
     };
     let bar = ProgressBar::with_draw_target(
         None,
@@ -192,7 +197,9 @@ fn reconstruct_shadowed(input: Input, args: &Args) -> anyhow::Result<Image> {
     image
 }
 
-fn reconstruct(buffer: &SampleBuffer, args: &Args) -> anyhow::Result<Image> {
+/// `buffer` reconstructed as `args` ask; its box estimate is blended in unless asked not to
+/// or the samples no longer carry their own lens's rays (`keeps_rays`).
+fn reconstruct(buffer: &SampleBuffer, keeps_rays: bool, args: &Args) -> anyhow::Result<Image> {
     match args.method {
         Method::Box => Ok(box_filter::box_integrate(buffer)),
         Method::Tlfr => {
@@ -200,6 +207,7 @@ fn reconstruct(buffer: &SampleBuffer, args: &Args) -> anyhow::Result<Image> {
                 rps: args.rps,
                 at: args.at.map(|at| [at.u, at.v, at.t]),
                 seed: 0,
+                blend_with_box: keeps_rays && !args.no_box_blend,
             };
             Ok(tlfr_with_progress(buffer, &options, args.quiet)?.0)
         }

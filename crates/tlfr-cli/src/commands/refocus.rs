@@ -77,6 +77,9 @@ pub struct Input {
     pub camera: SampleBuffer,
     /// The shadow light field, if any and not disabled.
     pub shadow: Option<ShadowBuffer>,
+    /// Whether the samples are still those of their own lens (refocused at most, see
+    /// [`refocus::keeps_rays`]), so that their box estimate may be blended in.
+    pub keeps_rays: bool,
 }
 
 impl Input {
@@ -89,8 +92,11 @@ impl Input {
         } else {
             (format::load(path)?, None)
         };
+        let rendered = camera.camera.clone();
+        let camera = focus.apply(camera)?;
         Ok(Input {
-            camera: focus.apply(camera)?,
+            keeps_rays: refocus::keeps_rays(&rendered, &camera.camera),
+            camera,
             shadow,
         })
     }
@@ -181,15 +187,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             .collect::<tlfr_core::Result<Vec<Camera>>>()
             .context("cannot refocus")?;
         let bar = progress_bar(args.frames as u64, args.quiet);
-        let options = ReconstructOptions {
-            rps: args.rps,
-            at: None,
-            seed: args.seed,
-        };
         let write = WriteOptions {
             exposure: args.exposure,
         };
         for (index, camera) in cameras.into_iter().enumerate() {
+            let options = ReconstructOptions {
+                rps: args.rps,
+                at: None,
+                seed: args.seed,
+                blend_with_box: refocus::keeps_rays(&buffer.camera, &camera),
+            };
             let frame =
                 input.reconstruct(refocus::with_camera(buffer, camera), &options, &|_, _| ())?;
             let stem = args.output.join(format!("frame_{index:04}"));

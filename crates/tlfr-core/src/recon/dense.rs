@@ -150,6 +150,8 @@ struct TileLocations {
     values: Vec<[f32; 3]>,
     /// Sum of each pixel's values.
     sums: Vec<[f32; 3]>,
+    /// Sum over each pixel's values and channels of the squared deviation from its mean.
+    spreads: Vec<f32>,
 }
 
 /// How a tile's locations are bucketed: cells of (u, v, t).
@@ -233,7 +235,7 @@ impl TileLocations {
 
     /// Sums each pixel's values into `sums`, cell by cell, so that the sums do not depend on
     /// the order in which the cells were reconstructed.
-    fn sum(&mut self) {
+    fn sum(&mut self, rps: u32) {
         let (_, _, width, height) = self.rect;
         self.sums.clear();
         self.sums.resize((width * height) as usize, [0.0; 3]);
@@ -244,7 +246,24 @@ impl TileLocations {
                 sum[k] += value[k];
             }
         }
+        self.spreads.clear();
+        self.spreads.resize((width * height) as usize, 0.0);
+        for &m in &self.order {
+            let (value, pixel) = (self.values[m as usize], self.queries[m as usize].1);
+            let mean = self.sums[pixel as usize].map(|s| s / rps as f32);
+            self.spreads[pixel as usize] +=
+                (0..3).map(|k| (value[k] - mean[k]).powi(2)).sum::<f32>();
+        }
     }
+}
+
+/// A pixel's value and the variance of its locations' mean.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Estimate {
+    /// Mean of the pixel's location values.
+    pub rgb: [f32; 3],
+    /// Variance of that mean, per channel, estimated from the spread of the values.
+    pub variance: f32,
 }
 
 /// Reconstructs the block whose top-left pixel is `(bx, by)`, clipped to the columns and rows
@@ -257,12 +276,12 @@ pub fn reconstruct_block(
     end: (u32, u32),
     (bx, by): (u32, u32),
     scratch: &mut DenseScratch,
-    out: &mut Vec<[f32; 3]>,
+    out: &mut Vec<Estimate>,
 ) {
     let bw = BLOCK.min(end.0 - bx);
     let bh = BLOCK.min(end.1 - by);
     out.clear();
-    out.resize((bw * bh) as usize, [0.0; 3]);
+    out.resize((bw * bh) as usize, Estimate::default());
     let t = grouping.tile;
     let cells = Cells::new(pattern, grouping);
     let mut used = 0;
@@ -278,13 +297,22 @@ pub fn reconstruct_block(
     }
     reconstruct_tiles(ctx, &cells, used, scratch);
     for tile in &mut scratch.tiles[..used] {
-        tile.sum();
+        tile.sum(pattern.rps);
         let (x0, y0, tw, th) = tile.rect;
+        let n = pattern.rps as f32;
         for j in 0..th {
             for i in 0..tw {
-                let sum = tile.sums[(j * tw + i) as usize];
+                let p = (j * tw + i) as usize;
                 let at = ((y0 - by + j) * bw + x0 - bx + i) as usize;
-                out[at] = sum.map(|s| s / pattern.rps as f32);
+                let variance = if pattern.rps > 1 {
+                    tile.spreads[p] / (3.0 * n * (n - 1.0))
+                } else {
+                    0.0
+                };
+                out[at] = Estimate {
+                    rgb: tile.sums[p].map(|s| s / n),
+                    variance,
+                };
             }
         }
     }

@@ -9,6 +9,7 @@
 //! samples ([`location`] chains these for one location); [`dense`] averages many locations per
 //! pixel, in parallel on the current rayon pool.
 
+pub mod blend;
 pub mod coverage;
 pub mod dense;
 pub mod dispersion;
@@ -23,6 +24,7 @@ pub mod sharp;
 pub mod sheared;
 pub mod surfaces;
 
+use crate::box_filter::{box_moments, BoxMoment};
 use crate::camera::PixelWindow;
 use crate::error::{Error, Result};
 use crate::image::Image;
@@ -52,6 +54,9 @@ pub struct ReconstructOptions {
     pub at: Option<[f32; 3]>,
     /// Seed of the per-pixel scrambling of the locations.
     pub seed: u32,
+    /// Blend each pixel with box integration of its own samples by inverse-variance weights
+    /// ([`blend`]); never with `at`, whose image box integration does not estimate.
+    pub blend_with_box: bool,
 }
 
 impl Default for ReconstructOptions {
@@ -60,6 +65,7 @@ impl Default for ReconstructOptions {
             rps: 128,
             at: None,
             seed: 0,
+            blend_with_box: true,
         }
     }
 }
@@ -81,7 +87,7 @@ pub struct ReconstructStats {
     pub radius: f32,
     /// Samples whose trajectories could not be bounded (scanned by every gather).
     pub unbounded_samples: u64,
-    /// Bytes held by the hierarchy and the pre-processed samples.
+    /// Bytes held by the hierarchy, the pre-processed samples and the per-pixel box estimates.
     pub hierarchy_bytes: u64,
     /// Gathers repeated at a doubled radius.
     pub regathers: u64,
@@ -124,6 +130,8 @@ pub struct Reconstructor {
     dropped: u64,
     nominal_spp: u32,
     build_seconds: f64,
+    /// Each pixel's box estimate, blended into the reconstruction.
+    boxes: Vec<BoxMoment>,
 }
 
 impl Reconstructor {
@@ -202,6 +210,7 @@ impl Reconstructor {
             dropped,
             nominal_spp,
             build_seconds: start.elapsed().as_secs_f64(),
+            boxes: box_moments(buffer),
         };
         Ok((reconstructor, order))
     }
@@ -311,7 +320,7 @@ impl Reconstructor {
         let blocks_y = w.height.div_ceil(BLOCK);
         let total = blocks_x as u64 * blocks_y as u64;
         let done = AtomicU64::new(0);
-        let results: Vec<(Vec<[f32; 3]>, Counters)> = (0..total)
+        let results: Vec<(Vec<dense::Estimate>, Counters)> = (0..total)
             .into_par_iter()
             .map_init(DenseScratch::default, |scratch, b| {
                 let origin = (
@@ -336,6 +345,7 @@ impl Reconstructor {
             })
             .collect();
         let mut image = Image::new(w.width, w.height);
+        let mut variances = vec![0.0f32; (w.width * w.height) as usize];
         let mut stats = self.base_stats();
         for (b, (pixels, counters)) in results.iter().enumerate() {
             let bx = (b as u32 % blocks_x) * BLOCK;
@@ -343,9 +353,14 @@ impl Reconstructor {
             let bw = BLOCK.min(w.width - bx);
             for (i, value) in pixels.iter().enumerate() {
                 let (x, y) = (bx + i as u32 % bw, by + i as u32 / bw);
-                image.pixels[(y * w.width + x) as usize] = *value;
+                let at = (y * w.width + x) as usize;
+                image.pixels[at] = value.rgb;
+                variances[at] = value.variance;
             }
             stats.add_counters(counters);
+        }
+        if options.blend_with_box && options.at.is_none() {
+            blend::blend_with_box(&mut image, &variances, &self.boxes);
         }
         stats.reconstruct_seconds = start.elapsed().as_secs_f64();
         Ok((image, stats))
@@ -358,7 +373,9 @@ impl Reconstructor {
             nominal_spp: self.nominal_spp,
             radius: self.params.radius,
             unbounded_samples: self.hierarchy.unbounded_count() as u64,
-            hierarchy_bytes: (self.hierarchy.memory_bytes() + self.sharp.memory_bytes()) as u64,
+            hierarchy_bytes: (self.hierarchy.memory_bytes()
+                + self.sharp.memory_bytes()
+                + std::mem::size_of_val(self.boxes.as_slice())) as u64,
             ..Default::default()
         }
     }
