@@ -94,6 +94,7 @@ def reconstruct(
     aperture: Optional[float] = None,
     seed: int = 0,
     stats: Literal[False] = False,
+    box_blend: bool = True,
 ) -> _Image: ...
 @overload
 def reconstruct(
@@ -106,6 +107,7 @@ def reconstruct(
     seed: int = 0,
     *,
     stats: Literal[True],
+    box_blend: bool = True,
 ) -> Tuple[_Image, Dict[str, float]]: ...
 def render(
     scene: str,

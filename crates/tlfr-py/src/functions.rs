@@ -92,10 +92,12 @@ fn stats_dict<'py>(py: Python<'py>, stats: &ReconstructStats) -> PyResult<Bound<
 /// Reconstructs an image from a sample buffer.
 ///
 /// Returns a `(height, width, 3)` float32 array, or `(image, stats)` with `stats=True`.
+/// `box_blend=False` keeps the mean of the reconstructed locations without blending in each
+/// pixel's box estimate (never blended after a change of aperture).
 #[pyfunction]
 #[pyo3(signature = (
     buffer, rps=128, method="tlfr", threads=None, focus_distance=None, aperture=None, seed=0,
-    stats=false
+    stats=false, box_blend=true
 ))]
 #[allow(clippy::too_many_arguments)]
 fn reconstruct<'py>(
@@ -108,6 +110,7 @@ fn reconstruct<'py>(
     aperture: Option<f64>,
     seed: u32,
     stats: bool,
+    box_blend: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
     let source = &buffer.inner;
     let target: Cow<'_, SampleBuffer> = if focus_distance.is_some() || aperture.is_some() {
@@ -121,7 +124,8 @@ fn reconstruct<'py>(
             let options = ReconstructOptions {
                 rps,
                 seed,
-                blend_with_box: tlfr_core::refocus::keeps_rays(&source.camera, &target.camera),
+                blend_with_box: box_blend
+                    && tlfr_core::refocus::keeps_rays(&source.camera, &target.camera),
                 ..Default::default()
             };
             py.detach(|| {
