@@ -142,4 +142,19 @@ mod tests {
         .unwrap();
         assert_eq!(same, b);
     }
+
+    #[test]
+    fn only_a_change_of_focus_keeps_the_samples_rays() {
+        let b = buffer();
+        let refocus = |focus_scale, aperture_scale| {
+            let focus = Refocus::Scale {
+                focus_scale,
+                aperture_scale,
+            };
+            refocus_buffer(&b, focus).unwrap().camera
+        };
+        assert!(keeps_rays(&b.camera, &refocus(0.5, 1.0)));
+        assert!(!keeps_rays(&b.camera, &refocus(1.0, 0.5)));
+        assert!(!keeps_rays(&b.camera, &refocus(1.0, 0.0)));
+    }
 }

@@ -262,7 +262,8 @@ impl TileLocations {
 pub struct Estimate {
     /// Mean of the pixel's location values.
     pub rgb: [f32; 3],
-    /// Variance of that mean, per channel, estimated from the spread of the values.
+    /// Variance of that mean, averaged over the channels: the values' spread over
+    /// `rps (rps - 1)` (0 for a single location).
     pub variance: f32,
 }
 
