@@ -5,6 +5,7 @@
 //! gives the same bits for any thread count, and a [`BoxAccumulator`] fed the samples in
 //! storage order gives the same bits as [`box_integrate`].
 
+use crate::camera::PixelWindow;
 use crate::image::Image;
 use crate::sample::{Sample, SampleBuffer};
 use rayon::prelude::*;
@@ -22,9 +23,21 @@ pub fn box_integrate(buffer: &SampleBuffer) -> Image {
     if !integrate_if_sorted(&mut image, &buffer.samples) {
         integrate_bucketed(&mut image, &buffer.samples);
     }
+    let window = integrated_window(buffer);
+    if window == PixelWindow::full(width, height) {
+        image
+    } else {
+        image.crop(window.x, window.y, window.width, window.height)
+    }
+}
+
+/// The pixels box integration outputs: the display window when it fits the image, else the
+/// whole image.
+fn integrated_window(buffer: &SampleBuffer) -> PixelWindow {
+    let (width, height) = (buffer.width, buffer.height);
     match buffer.camera.display_window {
-        Some(w) if w.fits(width, height) => image.crop(w.x, w.y, w.width, w.height),
-        _ => image,
+        Some(w) if w.fits(width, height) => w,
+        _ => PixelWindow::full(width, height),
     }
 }
 
@@ -299,12 +312,9 @@ pub fn box_moments(buffer: &SampleBuffer) -> Vec<BoxMoment> {
             *count += 1;
         }
     }
-    let (x0, y0, w, h) = match buffer.camera.display_window {
-        Some(win) if win.fits(width, height) => (win.x, win.y, win.width, win.height),
-        _ => (0, 0, width, height),
-    };
-    (y0..y0 + h)
-        .flat_map(|y| (x0..x0 + w).map(move |x| (x, y)))
+    let w = integrated_window(buffer);
+    (w.y..w.y + w.height)
+        .flat_map(|y| (w.x..w.x + w.width).map(move |x| (x, y)))
         .map(|(x, y)| {
             let (sum, squares, count) = sums[y as usize * width as usize + x as usize];
             moment(sum, squares, count)
