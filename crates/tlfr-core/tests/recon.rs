@@ -9,7 +9,7 @@ use tlfr_core::box_filter::box_integrate;
 use tlfr_core::camera::CocCoefficients;
 use tlfr_core::image::Image;
 use tlfr_core::metrics::{mse, psnr};
-use tlfr_core::recon::blend::WINDOW_RADIUS;
+use tlfr_core::recon::blend::{BIAS_RADIUS, SHRINK_RADIUS, WINDOW_RADIUS};
 use tlfr_core::recon::gather::{gather_point, Candidates, Hit, Location, ModelList};
 use tlfr_core::recon::hierarchy::QueryBox;
 use tlfr_core::recon::location::Scratch;
@@ -94,7 +94,7 @@ fn image_is_identical_for_any_thread_count() {
 
 #[test]
 fn display_window_reconstructs_only_its_pixels_and_the_same_values() {
-    let scene = mixed_scene(40, 28);
+    let scene = mixed_scene(64, 48);
     let mut buffer = scene.buffer(4, 5);
     let unblended = ReconstructOptions {
         blend_with_box: false,
@@ -106,21 +106,21 @@ fn display_window_reconstructs_only_its_pixels_and_the_same_values() {
     let window = PixelWindow {
         x: 5,
         y: 3,
-        width: 29,
-        height: 19,
+        width: 45,
+        height: 33,
     };
     buffer.camera.display_window = Some(window);
     let (image, stats) = reconstruct(&buffer, &unblended, &silent).unwrap();
-    assert_eq!((image.width, image.height), (29, 19));
-    assert_eq!(stats.queries, 29 * 19 * 8);
+    assert_eq!((image.width, image.height), (45, 33));
+    assert_eq!(stats.queries, 45 * 33 * 8);
     let crop = |img: &Image| img.crop(window.x, window.y, window.width, window.height);
     assert_eq!(image.pixels, crop(&full).pixels);
     assert_eq!(box_integrate(&buffer).pixels, crop(&full_box).pixels);
-    // The blend's weights come from the pixels around each one; away from the window's
-    // edges they are those of the full image.
+    // The blend's weights and the bias correction come from the pixels around each one; away
+    // from the window's edges they are those of the full image.
     let blended = reconstruct(&buffer, &options(8), &silent).unwrap().0;
     let cropped = crop(&full_blended);
-    let margin = WINDOW_RADIUS as u32;
+    let margin = (WINDOW_RADIUS + BIAS_RADIUS + SHRINK_RADIUS) as u32;
     for y in margin..window.height - margin {
         for x in margin..window.width - margin {
             let (a, b) = (blended.get(x, y), cropped.get(x, y));

@@ -54,8 +54,9 @@ pub struct ReconstructOptions {
     pub at: Option<[f32; 3]>,
     /// Seed of the per-pixel scrambling of the locations.
     pub seed: u32,
-    /// Blend each pixel with box integration of its own samples by inverse-variance weights
-    /// ([`blend`]); never with `at`, whose image box integration does not estimate.
+    /// Combine each pixel with box integration of its own samples ([`blend`]: blended by
+    /// inverse-variance weights, then corrected by the local bias box reveals); never with
+    /// `at`, whose image box integration does not estimate.
     pub blend_with_box: bool,
 }
 
@@ -347,7 +348,7 @@ impl Reconstructor {
         let mut image = Image::new(w.width, w.height);
         let mut variances = vec![0.0f32; (w.width * w.height) as usize];
         let mut stats = self.base_stats();
-        for (b, (pixels, counters)) in results.iter().enumerate() {
+        for (b, (pixels, counters)) in results.into_iter().enumerate() {
             let bx = (b as u32 % blocks_x) * BLOCK;
             let by = (b as u32 / blocks_x) * BLOCK;
             let bw = BLOCK.min(w.width - bx);
@@ -357,10 +358,11 @@ impl Reconstructor {
                 image.pixels[at] = value.rgb;
                 variances[at] = value.variance;
             }
-            stats.add_counters(counters);
+            stats.add_counters(&counters);
         }
         if options.blend_with_box && options.at.is_none() {
             blend::blend_with_box(&mut image, &variances, &self.boxes);
+            blend::correct_bias(&mut image, &self.boxes);
         }
         stats.reconstruct_seconds = start.elapsed().as_secs_f64();
         Ok((image, stats))
