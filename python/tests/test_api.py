@@ -116,13 +116,13 @@ def test_reconstruct_shape_dtype_and_stats():
 
 def test_box_blend_can_be_left_out():
     buf = tlfr.render("chairs", 16, 48, 27, seed=3)
-    blended = tlfr.reconstruct(buf, rps=16)
+    combined = tlfr.reconstruct(buf, rps=16)
     alone = tlfr.reconstruct(buf, rps=16, box_blend=False)
     box = tlfr.reconstruct(buf, method="box")
-    assert not np.array_equal(blended, alone)
-    # The blend moves each pixel from the locations' mean towards box, never past it.
-    low, high = np.minimum(alone, box), np.maximum(alone, box)
-    assert ((blended >= low - 1e-6) & (blended <= high + 1e-6)).all()
+    assert not np.array_equal(combined, alone)
+    # Blended by weight, then corrected by the local bias box reveals: both move the image
+    # from the locations' mean towards box.
+    assert np.mean((combined - box) ** 2) < np.mean((alone - box) ** 2)
 
 
 def test_reconstruct_options_are_checked(columns):

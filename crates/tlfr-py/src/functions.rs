@@ -92,8 +92,9 @@ fn stats_dict<'py>(py: Python<'py>, stats: &ReconstructStats) -> PyResult<Bound<
 /// Reconstructs an image from a sample buffer.
 ///
 /// Returns a `(height, width, 3)` float32 array, or `(image, stats)` with `stats=True`.
-/// `box_blend=False` keeps the mean of the reconstructed locations without blending in each
-/// pixel's box estimate (never blended after a change of aperture).
+/// `box_blend=False` keeps the mean of the reconstructed locations without combining it with
+/// each pixel's box estimate (a blend by their variances, then a correction of the local bias
+/// box reveals; never after a change of aperture).
 #[pyfunction]
 #[pyo3(signature = (
     buffer, rps=128, method="tlfr", threads=None, focus_distance=None, aperture=None, seed=0,

@@ -49,8 +49,9 @@ pub struct Args {
     /// radiance instead of soft shadows.
     #[arg(long)]
     pub no_shadows: bool,
-    /// Keep the mean of the reconstructed locations as it is, without blending in each
-    /// pixel's box estimate by the two estimates' variances (method `tlfr`).
+    /// Keep the mean of the reconstructed locations as it is, without combining it with each
+    /// pixel's box estimate (a blend by the two estimates' variances, then a correction of
+    /// the local bias that box reveals; method `tlfr`).
     #[arg(long)]
     pub no_box_blend: bool,
 }
@@ -197,7 +198,7 @@ fn reconstruct_shadowed(input: Input, args: &Args) -> anyhow::Result<Image> {
     image
 }
 
-/// `buffer` reconstructed as `args` ask; its box estimate is blended in unless asked not to
+/// `buffer` reconstructed as `args` ask; its box estimate is combined in unless asked not to
 /// or the samples no longer carry their own lens's rays (`keeps_rays`).
 fn reconstruct(buffer: &SampleBuffer, keeps_rays: bool, args: &Args) -> anyhow::Result<Image> {
     match args.method {
