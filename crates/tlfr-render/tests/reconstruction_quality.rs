@@ -100,3 +100,28 @@ fn chairs() {
 fn foliage() {
     check_scene("foliage");
 }
+
+#[test]
+fn samples_rendered_with_the_reconstructions_seed_still_gain_from_box() {
+    let scene = load_scene("chairs").unwrap();
+    let sized = |spp, seed| RenderOptions {
+        width: 96,
+        height: 64,
+        ..options(spp, seed)
+    };
+    let reference = render_image(&scene, &sized(256, 1000), &|_| {}).unwrap();
+    let defaults = ReconstructOptions::default();
+    let buffer = render_samples(&scene, &sized(4, defaults.seed), &|_| {}).unwrap();
+    let error = |blend_with_box| {
+        let options = ReconstructOptions {
+            rps: 8,
+            blend_with_box,
+            ..defaults.clone()
+        };
+        let image = reconstruct(&buffer, &options, &|_, _| {}).unwrap().0;
+        mse(&image, &reference).unwrap()
+    };
+    let (combined, alone) = (error(true), error(false));
+    eprintln!("chairs 4 spp, 8 locations: combined {combined:.3e}, alone {alone:.3e}");
+    assert!(combined < 0.95 * alone, "{combined:.3e} vs {alone:.3e}");
+}

@@ -18,6 +18,13 @@ pub struct Pattern {
     pub seed: u32,
 }
 
+/// Mixed into every pixel's scrambling seed, so that the locations never repeat the pattern
+/// of a renderer that scrambles the same Sobol sequence by `hash(px, py, seed)`, as the
+/// built-in one does: with equal seeds the first `spp` locations of each pixel would sit on
+/// its samples and the rest fill their gaps, and the reconstruction's error would follow box
+/// integration's, which the blend with box takes to be independent of it.
+pub const LOCATION_STREAM: u32 = 0x6c6f_6361;
+
 /// Dimensions of a location: x, y, u, v, t.
 const DIMENSIONS: usize = 5;
 
@@ -56,9 +63,9 @@ pub struct PixelPattern {
 }
 
 impl Pattern {
-    /// The scrambling of pixel `(px, py)`: seed `hash(px, py, options.seed)`.
+    /// The scrambling of pixel `(px, py)`: seed `hash(px, py, seed, LOCATION_STREAM)`.
     pub fn pixel(&self, px: u32, py: u32) -> PixelPattern {
-        let seed = hash_words(&[px, py, self.seed]);
+        let seed = hash_words(&[px, py, self.seed, LOCATION_STREAM]);
         PixelPattern {
             px,
             py,
@@ -68,8 +75,8 @@ impl Pattern {
     }
 
     /// Location `index` of a pixel: Owen-scrambled Sobol over (x, y, u, v, t) exactly as
-    /// `sampling::sample(index, dim, hash(px, py, seed))`, the lens coordinates mapped to the
-    /// unit disk.
+    /// `sampling::sample(index, dim, hash(px, py, seed, LOCATION_STREAM))`, the lens
+    /// coordinates mapped to the unit disk.
     pub fn location(&self, pixel: &PixelPattern, index: u32) -> Location {
         self.location_of_bits(pixel, location_bits(&REVERSED_SOBOL, pixel, index))
     }
@@ -263,13 +270,37 @@ mod tests {
         };
         for (px, py) in [(0, 0), (17, 3), (1279, 719)] {
             let pixel = pattern.pixel(px, py);
-            let seed = hash_words(&[px, py, 9]);
+            let seed = hash_words(&[px, py, 9, LOCATION_STREAM]);
             for i in 0..64 {
                 let q = pattern.location(&pixel, i);
                 assert_eq!(q.x, px as f32 + sample(i, 0, seed));
                 assert_eq!(q.y, py as f32 + sample(i, 1, seed));
                 let (u, v) = square_to_disk(sample(i, 2, seed), sample(i, 3, seed));
                 assert_eq!((q.u, q.v, q.t), (u, v, sample(i, 4, seed)));
+            }
+        }
+    }
+
+    #[test]
+    fn locations_never_sit_on_samples_scrambled_by_the_same_seed() {
+        for seed in [0, 1] {
+            let pattern = Pattern {
+                rps: 16,
+                at: None,
+                seed,
+            };
+            for (px, py) in [(0, 0), (17, 3)] {
+                let pixel = pattern.pixel(px, py);
+                let renderer = hash_words(&[px, py, seed]);
+                for i in 0..16 {
+                    let q = pattern.location(&pixel, i);
+                    let sample_x = px as f32 + sample(i, 0, renderer);
+                    let sample_y = py as f32 + sample(i, 1, renderer);
+                    assert!(
+                        (q.x, q.y) != (sample_x, sample_y),
+                        "seed {seed}, location {i}"
+                    );
+                }
             }
         }
     }
