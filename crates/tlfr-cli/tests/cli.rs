@@ -410,6 +410,29 @@ fn reconstruction_does_not_depend_on_the_thread_count() {
 }
 
 #[test]
+fn the_location_seed_changes_the_image_and_nothing_else() {
+    let dir = tempfile::tempdir().unwrap();
+    let binary = dir.path().join("scene.bin");
+    write_v13_binary(&binary, &make_records());
+    let reconstruct = |seed: &[&str], name: &str| {
+        let output = dir.path().join(name);
+        let mut args = vec!["reconstruct", path_str(&binary), "-o", path_str(&output)];
+        args.extend(["--rps", "8", "--quiet"]);
+        args.extend(seed);
+        assert_success(&tlfr(&args));
+        read_pfm(&output).2
+    };
+    let default = reconstruct(&[], "default.pfm");
+    assert_eq!(default, reconstruct(&["--seed", "0"], "seed0.pfm"));
+    let other = reconstruct(&["--seed", "7"], "seed7.pfm");
+    assert_ne!(default, other);
+    // Another integration of the same light field: the image's mean barely moves.
+    let mean =
+        |image: &[[f32; 3]]| image.iter().map(|p| p[0] as f64).sum::<f64>() / image.len() as f64;
+    assert!((mean(&default) - mean(&other)).abs() < 0.05 * mean(&default).abs().max(1e-3));
+}
+
+#[test]
 fn convert_rejects_unknown_extensions_before_writing() {
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("scene.bin");

@@ -28,6 +28,10 @@ pub struct Args {
     /// (512 cut the error of 64-spp `chairs` 2.4x).
     #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u32).range(1..))]
     pub rps: u32,
+    /// Seed of the per-pixel scrambling of the reconstructed locations (method `tlfr`):
+    /// another seed gives another, equally good, integration of the same light field.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u32,
     /// Worker threads (default: all cores). The image does not depend on it.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub threads: Option<u32>,
@@ -177,7 +181,7 @@ fn reconstruct_shadowed(input: Input, args: &Args) -> anyhow::Result<Image> {
     let options = ReconstructOptions {
         rps: args.rps,
         at: args.at.map(|at| [at.u, at.v, at.t]),
-        seed: 0,
+        seed: args.seed,
         ..Default::default()
     };
     let bar = ProgressBar::with_draw_target(
@@ -207,7 +211,7 @@ fn reconstruct(buffer: &SampleBuffer, keeps_rays: bool, args: &Args) -> anyhow::
             let options = ReconstructOptions {
                 rps: args.rps,
                 at: args.at.map(|at| [at.u, at.v, at.t]),
-                seed: 0,
+                seed: args.seed,
                 blend_with_box: keeps_rays && !args.no_box_blend,
             };
             Ok(tlfr_with_progress(buffer, &options, args.quiet)?.0)
