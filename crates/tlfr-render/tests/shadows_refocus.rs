@@ -44,7 +44,12 @@ fn focused(name: &str, focus: f32) -> Scene {
 #[test]
 fn refocused_reconstruction_matches_one_rendered_at_that_focus() {
     let (w, h) = (64, 36);
-    let original = render_samples(&focused("foliage", 7.8), &options(w, h, 8, 1), &|_| ()).unwrap();
+    // With the guard band a nearer focus needs (the last test shows what it supplies).
+    let guarded = RenderOptions {
+        overscan: 6,
+        ..options(w, h, 8, 1)
+    };
+    let original = render_samples(&focused("foliage", 7.8), &guarded, &|_| ()).unwrap();
     for focus in [2.5f32, 4.5] {
         let scene = focused("foliage", focus);
         let reference = render_image(&scene, &options(w, h, 256, 9), &|_| ()).unwrap();
@@ -80,8 +85,9 @@ fn overscan_supplies_the_rays_a_nearer_focus_brings_into_the_image() {
     assert_eq!((wide.width, wide.height), (w + 12, h + 12));
     let scene = focused("foliage", 2.5);
     let reference = render_image(&scene, &options(w, h, 256, 9), &|_| ()).unwrap();
+    // 64 locations: at 16 the border band's error moves by 20% with the locations' seed.
     let refocus = |buffer: &SampleBuffer| {
-        let image = recon(&focus_buffer_at(buffer, 2.5, None).unwrap(), 16);
+        let image = recon(&focus_buffer_at(buffer, 2.5, None).unwrap(), 64);
         assert_eq!((image.width, image.height), (w, h));
         image
     };
@@ -100,7 +106,7 @@ fn overscan_supplies_the_rays_a_nearer_focus_brings_into_the_image() {
     };
     let (without, with) = (border(&refocus(&plain)), border(&refocus(&wide)));
     let direct = render_samples(&scene, &options(w, h, 8, 1), &|_| ()).unwrap();
-    let rendered = border(&recon(&direct, 16));
+    let rendered = border(&recon(&direct, 64));
     eprintln!(
         "border MSE: without overscan {without:.3e}, with {with:.3e}, rendered there \
          {rendered:.3e}"
