@@ -177,3 +177,39 @@ fn overscan_renders_a_guard_band_and_outputs_only_the_image() {
     let refused = tlfr(&[&render[..], &["--overscan", "3", "--image", path(&image)]].concat());
     assert!(!refused.status.success() && !image.exists());
 }
+
+#[test]
+fn refocusing_past_the_guard_band_prints_the_band_it_needs() {
+    let dir = tempfile::tempdir().unwrap();
+    let render = [
+        "render", "foliage", "--spp", "1", "--width", "64", "--height", "36", "-q",
+    ];
+    let note_for = |overscan: &str| {
+        let buffer = dir.path().join(format!("f{overscan}.tlfr"));
+        let args = ["--overscan", overscan, "-o", path(&buffer)];
+        assert_success(&tlfr(&[&render[..], &args[..]].concat()));
+        let image = dir.path().join(format!("f{overscan}.pfm"));
+        let run = tlfr(&[
+            "reconstruct",
+            path(&buffer),
+            "--focus-distance",
+            "2.5",
+            "--rps",
+            "1",
+            "-o",
+            path(&image),
+        ]);
+        assert_success(&run);
+        let stderr = String::from_utf8_lossy(&run.stderr).into_owned();
+        stderr
+            .lines()
+            .find(|l| l.contains("guard band"))
+            .map(str::to_owned)
+    };
+    let note = note_for("0").expect("a pull to 2.5 moves foliage's samples by pixels");
+    assert!(
+        note.contains("guard band is 0 px") && note.contains("--overscan"),
+        "{note}"
+    );
+    assert_eq!(note_for("8"), None);
+}

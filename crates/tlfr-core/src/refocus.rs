@@ -21,6 +21,30 @@ pub fn keeps_rays(from: &Camera, to: &Camera) -> bool {
     (a - b).abs() <= 1e-9 * a.abs().max(b.abs())
 }
 
+/// The farthest, in pixels, that seeing `buffer`'s samples through lens `to` instead of
+/// `from` moves a sample ([`with_camera`]): `|coc_to(w) - coc_from(w)|` over the samples'
+/// depths, the move of a sample seen through the lens edge.
+pub fn largest_shift(buffer: &SampleBuffer, from: &Camera, to: &Camera) -> f64 {
+    buffer
+        .samples
+        .iter()
+        .filter(|s| s.w > 0.0)
+        .map(|s| (to.coc.coc(s.w) - from.coc.coc(s.w)).abs() as f64)
+        .fold(0.0, f64::max)
+}
+
+/// The narrowest margin, in pixels, between `buffer`'s display window and the edge of the
+/// film its samples cover: the guard band `tlfr render --overscan` leaves (0 without a
+/// display window). Refocusing moves samples; past this margin the image's border lacks the
+/// rays that would have come from beyond the film.
+pub fn guard_band(buffer: &SampleBuffer) -> u32 {
+    buffer.camera.display_window.map_or(0, |w| {
+        let right = buffer.width.saturating_sub(w.x + w.width);
+        let bottom = buffer.height.saturating_sub(w.y + w.height);
+        w.x.min(w.y).min(right).min(bottom)
+    })
+}
+
 /// `buffer` as seen through `camera`'s lens: every sample moved to where the new circle of
 /// confusion puts it, samples that leave the image dropped (with their channel values).
 pub fn with_camera(buffer: &SampleBuffer, camera: Camera) -> SampleBuffer {
@@ -124,6 +148,29 @@ mod tests {
         // The sample in focus before moves by the new CoC.
         let moved = out.samples.last().unwrap();
         assert!((moved.x - (10.0 - 0.5 * new.coc(5.0))).abs() < 1e-4);
+    }
+
+    #[test]
+    fn the_largest_shift_is_the_change_of_coc_over_the_depths() {
+        let b = buffer();
+        let to = b.camera.focused_at(64, 64, 2.0, None).unwrap();
+        let shift = |w: f32| (to.coc.coc(w) - b.camera.coc.coc(w)).abs() as f64;
+        let expected = shift(1.0).max(shift(2.0)).max(shift(5.0));
+        assert_eq!(largest_shift(&b, &b.camera, &to), expected);
+        assert_eq!(largest_shift(&b, &b.camera, &b.camera), 0.0);
+    }
+
+    #[test]
+    fn the_guard_band_is_the_display_windows_narrowest_margin() {
+        let mut b = buffer();
+        assert_eq!(guard_band(&b), 0);
+        b.camera.display_window = Some(crate::camera::PixelWindow {
+            x: 6,
+            y: 5,
+            width: 52,
+            height: 50,
+        });
+        assert_eq!(guard_band(&b), 5);
     }
 
     #[test]

@@ -137,6 +137,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         let progress = spinner(&format!("reading {}", args.input.display()), args.quiet);
         let input = Input::load(&args.input, &args.focus, args.no_shadows)?;
         progress.finish_and_clear();
+        if let Some(note) = input.guard_band_note.as_ref().filter(|_| !args.quiet) {
+            eprintln!("{note}");
+        }
         let timer = Timer::start(
             &format!("{} reconstruction", args.method.name()),
             args.quiet,

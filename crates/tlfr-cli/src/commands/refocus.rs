@@ -80,6 +80,8 @@ pub struct Input {
     /// Whether the samples are still those of their own lens (refocused at most, see
     /// [`refocus::keeps_rays`]), so that their box estimate may be blended in.
     pub keeps_rays: bool,
+    /// A note when refocusing moved samples further than the buffer's guard band reaches.
+    pub guard_band_note: Option<String>,
 }
 
 impl Input {
@@ -93,9 +95,12 @@ impl Input {
             (format::load(path)?, None)
         };
         let rendered = camera.camera.clone();
+        let band = refocus::guard_band(&camera);
         let camera = focus.apply(camera)?;
+        let shift = refocus::largest_shift(&camera, &rendered, &camera.camera);
         Ok(Input {
             keeps_rays: refocus::keeps_rays(&rendered, &camera.camera),
+            guard_band_note: guard_band_note(shift, band),
             camera,
             shadow,
         })
@@ -124,6 +129,26 @@ impl Input {
             }
         })
     }
+}
+
+/// Refocused samples may move by this many pixels more than the guard band before the
+/// border's missing rays are worth a note (the border's error is then of the order of the
+/// samples' own; 1.0 px cost foliage 0.3 dB over the whole image at 160x90).
+const NEGLIGIBLE_SHIFT: f64 = 1.0;
+
+/// A note for a refocus that moves samples seen through the lens edge by up to `shift`
+/// pixels when the buffer's guard band is `band` pixels: the image's border then lacks the
+/// rays from beyond the film. `None` when the band covers the shift.
+pub fn guard_band_note(shift: f64, band: u32) -> Option<String> {
+    let needed = shift.ceil() as u32;
+    (shift > band as f64 + NEGLIGIBLE_SHIFT).then(|| {
+        format!(
+            "note: the new focus moves samples by up to {needed} px but the buffer's guard \
+             band is {band} px, so the image's outer {} px lack the rays from beyond it \
+             (tlfr render --overscan {needed} supplies them)",
+            needed - band
+        )
+    })
 }
 
 /// Arguments of `tlfr refocus`.
@@ -186,6 +211,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             })
             .collect::<tlfr_core::Result<Vec<Camera>>>()
             .context("cannot refocus")?;
+        let shift = cameras
+            .iter()
+            .map(|camera| refocus::largest_shift(buffer, &buffer.camera, camera))
+            .fold(0.0, f64::max);
+        if let Some(note) = guard_band_note(shift, refocus::guard_band(buffer)) {
+            if !args.quiet {
+                eprintln!("{note}");
+            }
+        }
         let bar = progress_bar(args.frames as u64, args.quiet);
         let write = WriteOptions {
             exposure: args.exposure,
@@ -244,5 +278,21 @@ mod tests {
             })
         );
         assert!(!FocusArgs::default().is_set());
+    }
+
+    #[test]
+    fn a_shift_past_the_guard_band_gets_a_note_naming_the_band_it_needs() {
+        assert_eq!(guard_band_note(0.0, 0), None);
+        assert_eq!(guard_band_note(6.5, 6), None);
+        let note = guard_band_note(6.4, 0).expect("6.4 px without a band");
+        assert!(
+            note.contains("--overscan 7") && note.contains("outer 7 px"),
+            "{note}"
+        );
+        let note = guard_band_note(12.2, 6).expect("12.2 px with a 6 px band");
+        assert!(
+            note.contains("--overscan 13") && note.contains("outer 7 px"),
+            "{note}"
+        );
     }
 }
