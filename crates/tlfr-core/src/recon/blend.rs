@@ -35,7 +35,8 @@ pub const SHRINK_RADIUS: usize = 2;
 /// variance of the reconstruction's mean at each pixel, `variances`: weight
 /// `V / (V + B)` for box, with `V` and `B` the means of the reconstruction's and box's
 /// variances over the [`WINDOW_RADIUS`] window (box's over the pixels with at least two
-/// samples; none at all leaves the pixel as it is).
+/// samples). A pixel of fewer than two samples stays as it is: its box value's variance is
+/// unknown, and without samples that value is black.
 pub fn blend_with_box(image: &mut Image, variances: &[f32], boxes: &[BoxMoment]) {
     let (width, height) = (image.width as usize, image.height as usize);
     let box_variances: Vec<f32> = boxes.iter().map(|b| b.variance).collect();
@@ -43,7 +44,7 @@ pub fn blend_with_box(image: &mut Image, variances: &[f32], boxes: &[BoxMoment])
     let boxed = local_means(&box_variances, width, height, WINDOW_RADIUS);
     for (i, pixel) in image.pixels.iter_mut().enumerate() {
         let weight = box_weight(recon[i], boxed[i]);
-        if weight > 0.0 {
+        if weight > 0.0 && boxes[i].variance.is_finite() {
             let mean = boxes[i].mean;
             *pixel = [0, 1, 2].map(|c| (1.0 - weight) * pixel[c] + weight * mean[c]);
         }
@@ -70,8 +71,10 @@ pub fn correct_bias(image: &mut Image, boxes: &[BoxMoment]) {
         .collect();
     let size = local_means(&size, width, height, SHRINK_RADIUS);
     for (i, pixel) in image.pixels.iter_mut().enumerate() {
+        // The averaged size and noise can be known next to pixels whose own windows hold no
+        // box variance; those have no bias estimate.
         let keep = kept_fraction(size[i], noise[i]);
-        if keep > 0.0 {
+        if keep > 0.0 && bias[0][i].is_finite() {
             for (c, value) in pixel.iter_mut().enumerate() {
                 *value += keep * bias[c][i];
             }
@@ -255,6 +258,14 @@ mod tests {
         };
         blend_with_box(&mut image, &[0.0, 0.0], &[known, known]);
         assert_eq!(image.pixels, vec![[1.0; 3], [0.5; 3]]);
+        // A pixel without samples (black box value) beside one with a known variance.
+        let empty = BoxMoment {
+            mean: [0.0; 3],
+            variance: f32::INFINITY,
+        };
+        blend_with_box(&mut image, &[1.0, 1.0], &[known, empty]);
+        assert_eq!(image.pixels[1], [0.5; 3]);
+        assert_ne!(image.pixels[0], [1.0; 3]);
     }
 
     fn uniform_boxes(count: usize, mean: f32, variance: f32) -> Vec<BoxMoment> {
@@ -287,6 +298,30 @@ mod tests {
         // Without any box variance (one sample per pixel) box's noise is unknown.
         correct_bias(&mut image, &uniform_boxes(240, 0.6, f32::INFINITY));
         assert_eq!(image.pixels, vec![[0.5; 3]; 240]);
+    }
+
+    #[test]
+    fn pixels_far_from_any_box_variance_keep_their_value_beside_corrected_ones() {
+        // Columns 0..12 hold one sample per pixel (no variance), 12..24 a biased box.
+        let (width, height) = (24, 8);
+        let mut image = Image::new(width, height);
+        image.pixels = vec![[0.5; 3]; 192];
+        let boxes: Vec<BoxMoment> = (0..192)
+            .map(|i| BoxMoment {
+                mean: [0.6; 3],
+                variance: if i % 24 < 12 { f32::INFINITY } else { 1e-4 },
+            })
+            .collect();
+        correct_bias(&mut image, &boxes);
+        for (i, p) in image.pixels.iter().enumerate() {
+            assert!(p[0].is_finite(), "pixel {i}");
+            if i % 24 < 12 - BIAS_RADIUS {
+                assert_eq!(p[0], 0.5, "pixel {i}");
+            }
+            if i % 24 >= 12 + SHRINK_RADIUS {
+                assert!((p[0] - 0.6).abs() < 1e-3, "pixel {i}: {}", p[0]);
+            }
+        }
     }
 
     #[test]
