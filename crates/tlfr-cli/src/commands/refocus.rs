@@ -132,8 +132,8 @@ impl Input {
 }
 
 /// Refocused samples may move by this many pixels more than the guard band before the
-/// border's missing rays are worth a note (the border's error is then of the order of the
-/// samples' own; 1.0 px cost foliage 0.3 dB over the whole image at 160x90).
+/// border's missing rays are worth a note (foliage at 160x90, refocused with a change of 1 px,
+/// came out no worse without a band than with one; with 2 px and more, worse).
 const NEGLIGIBLE_SHIFT: f64 = 1.0;
 
 /// A note for a refocus that moves samples seen through the lens edge by up to `shift`
@@ -215,10 +215,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             .iter()
             .map(|camera| refocus::largest_shift(buffer, &buffer.camera, camera))
             .fold(0.0, f64::max);
-        if let Some(note) = guard_band_note(shift, refocus::guard_band(buffer)) {
-            if !args.quiet {
-                eprintln!("{note}");
-            }
+        let band = refocus::guard_band(buffer);
+        if let Some(note) = guard_band_note(shift, band).filter(|_| !args.quiet) {
+            eprintln!("{note}");
         }
         let bar = progress_bar(args.frames as u64, args.quiet);
         let write = WriteOptions {
