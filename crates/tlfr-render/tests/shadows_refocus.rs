@@ -44,7 +44,7 @@ fn focused(name: &str, focus: f32) -> Scene {
 #[test]
 fn refocused_reconstruction_matches_one_rendered_at_that_focus() {
     let (w, h) = (64, 36);
-    // With the guard band a nearer focus needs (the last test shows what it supplies).
+    // With the guard band a nearer focus needs (what it supplies: the next test).
     let guarded = RenderOptions {
         overscan: 6,
         ..options(w, h, 8, 1)
