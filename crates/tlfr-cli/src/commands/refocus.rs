@@ -97,10 +97,14 @@ impl Input {
         let rendered = camera.camera.clone();
         let band = refocus::guard_band(&camera);
         let camera = focus.apply(camera)?;
-        let shift = refocus::largest_shift(&camera, &rendered, &camera.camera);
+        // Without a focus option nothing moved: no pass over the samples for a note.
+        let guard_band_note = focus
+            .is_set()
+            .then(|| refocus::largest_shift(&camera, &rendered, &camera.camera))
+            .and_then(|shift| guard_band_note(shift, band));
         Ok(Input {
             keeps_rays: refocus::keeps_rays(&rendered, &camera.camera),
-            guard_band_note: guard_band_note(shift, band),
+            guard_band_note,
             camera,
             shadow,
         })

@@ -31,17 +31,33 @@ pub const BIAS_RADIUS: usize = 3;
 /// compared to decide how much of it to keep: 5x5 pixels.
 pub const SHRINK_RADIUS: usize = 2;
 
-/// Blends each pixel of `image` (the reconstruction) with its box estimate `boxes`, given the
-/// variance of the reconstruction's mean at each pixel, `variances`: weight
+/// Combines each pixel of `image` (the reconstruction) with its box estimate `boxes`, given
+/// the variance of the reconstruction's mean at each pixel, `variances`: the blend, then the
+/// correction of the local bias, both reading one summed-area table of box's variances.
+pub fn combine_with_box(image: &mut Image, variances: &[f32], boxes: &[BoxMoment]) {
+    let box_variances: Vec<f32> = boxes.iter().map(|b| b.variance).collect();
+    let table = SummedArea::new(&box_variances, image.width as usize, image.height as usize);
+    drop(box_variances);
+    blend_with_box(image, variances, boxes, &table);
+    correct_bias(image, boxes, &table);
+}
+
+/// Blends each pixel of `image` with its box estimate `boxes` (`box_variances` the table of
+/// their variances), given the variance of the reconstruction's mean at each pixel,
+/// `variances`: weight
 /// `V / (V + B)` for box, with `V` and `B` the means of the reconstruction's and box's
 /// variances over the [`WINDOW_RADIUS`] window (box's over the pixels with at least two
 /// samples). A pixel of fewer than two samples stays as it is: its box value's variance is
 /// unknown, and without samples that value is black.
-pub fn blend_with_box(image: &mut Image, variances: &[f32], boxes: &[BoxMoment]) {
+fn blend_with_box(
+    image: &mut Image,
+    variances: &[f32],
+    boxes: &[BoxMoment],
+    box_variances: &SummedArea,
+) {
     let (width, height) = (image.width as usize, image.height as usize);
-    let box_variances: Vec<f32> = boxes.iter().map(|b| b.variance).collect();
     let recon = local_means(variances, width, height, WINDOW_RADIUS);
-    let boxed = local_means(&box_variances, width, height, WINDOW_RADIUS);
+    let boxed = box_variances.map_windows(WINDOW_RADIUS, window_mean);
     for (i, pixel) in image.pixels.iter_mut().enumerate() {
         let weight = box_weight(recon[i], boxed[i]);
         if weight > 0.0 && boxes[i].variance.is_finite() {
@@ -56,16 +72,14 @@ pub fn blend_with_box(image: &mut Image, variances: &[f32], boxes: &[BoxMoment])
 /// the pixels with a box variance), `n` the variance of that mean (their box variances summed,
 /// over their count squared) and `keep = max(0, 1 - n / |d|^2)` (`|d|^2` the mean over the
 /// channels of `d^2`), `n` and `|d|^2` averaged over the
-/// [`SHRINK_RADIUS`] window first. Pixels whose windows hold no box variance stay as they are.
-pub fn correct_bias(image: &mut Image, boxes: &[BoxMoment]) {
+/// [`SHRINK_RADIUS`] window first (`box_variances` the table of the boxes' variances).
+/// Pixels whose windows hold no box variance stay as they are.
+fn correct_bias(image: &mut Image, boxes: &[BoxMoment], box_variances: &SummedArea) {
     let (width, height) = (image.width as usize, image.height as usize);
     let bias = local_bias(image, boxes);
-    let noise = local_means(
-        &bias_noise(boxes, width, height),
-        width,
-        height,
-        SHRINK_RADIUS,
-    );
+    // The variance of each pixel's bias estimate that box's noise alone would give.
+    let noise = box_variances.map_windows(BIAS_RADIUS, mean_variance);
+    let noise = local_means(&noise, width, height, SHRINK_RADIUS);
     let size: Vec<f32> = (0..image.pixels.len())
         .map(|i| bias.iter().map(|d| d[i] * d[i]).sum::<f32>() / 3.0)
         .collect();
@@ -98,12 +112,6 @@ fn local_bias(image: &Image, boxes: &[BoxMoment]) -> [Vec<f32>; 3] {
             .collect();
         local_means(&differences, width, height, BIAS_RADIUS)
     })
-}
-
-/// The variance of each pixel's [`local_bias`] that box's noise alone would give.
-fn bias_noise(boxes: &[BoxMoment], width: usize, height: usize) -> Vec<f32> {
-    let box_variances: Vec<f32> = boxes.iter().map(|b| b.variance).collect();
-    SummedArea::new(&box_variances, width, height).map_windows(BIAS_RADIUS, mean_variance)
 }
 
 /// The variance of the mean of `count` independent estimates whose variances sum to `sum`;
@@ -140,13 +148,16 @@ fn box_weight(recon: f32, boxed: f32) -> f32 {
 /// `(2 radius + 1)^2` window around each pixel, clipped to the image; infinite where the
 /// window holds none.
 fn local_means(values: &[f32], width: usize, height: usize, radius: usize) -> Vec<f32> {
-    SummedArea::new(values, width, height).map_windows(radius, |sum, count| {
-        if count > 0 {
-            (sum / count as f64) as f32
-        } else {
-            f32::INFINITY
-        }
-    })
+    SummedArea::new(values, width, height).map_windows(radius, window_mean)
+}
+
+/// The mean of `count` values summing to `sum`; infinite without any.
+fn window_mean(sum: f64, count: u32) -> f32 {
+    if count > 0 {
+        (sum / count as f64) as f32
+    } else {
+        f32::INFINITY
+    }
 }
 
 /// Summed-area tables of the finite values of an image and of their count, so that the cost
@@ -223,6 +234,21 @@ mod tests {
         assert_eq!(local_means(&[inf; 4], 2, 2, 5), vec![inf; 4]);
     }
 
+    fn table(boxes: &[BoxMoment], width: usize, height: usize) -> SummedArea {
+        let variances: Vec<f32> = boxes.iter().map(|b| b.variance).collect();
+        SummedArea::new(&variances, width, height)
+    }
+
+    fn blend(image: &mut Image, variances: &[f32], boxes: &[BoxMoment]) {
+        let box_variances = table(boxes, image.width as usize, image.height as usize);
+        blend_with_box(image, variances, boxes, &box_variances);
+    }
+
+    fn correct(image: &mut Image, boxes: &[BoxMoment]) {
+        let box_variances = table(boxes, image.width as usize, image.height as usize);
+        correct_bias(image, boxes, &box_variances);
+    }
+
     #[test]
     fn weights_follow_the_variances() {
         let mut image = Image::new(2, 1);
@@ -238,7 +264,7 @@ mod tests {
             },
         ];
         // Reconstruction variance 1 against box's 3: a quarter of box.
-        blend_with_box(&mut image, &[1.0, 1.0], &boxes);
+        blend(&mut image, &[1.0, 1.0], &boxes);
         assert_eq!(image.pixels, vec![[0.75; 3], [0.75; 3]]);
     }
 
@@ -250,20 +276,20 @@ mod tests {
             mean: [0.0; 3],
             variance: f32::INFINITY,
         };
-        blend_with_box(&mut image, &[1.0, 1.0], &[single, single]);
+        blend(&mut image, &[1.0, 1.0], &[single, single]);
         assert_eq!(image.pixels, vec![[1.0; 3], [0.5; 3]]);
         let known = BoxMoment {
             mean: [0.0; 3],
             variance: 1.0,
         };
-        blend_with_box(&mut image, &[0.0, 0.0], &[known, known]);
+        blend(&mut image, &[0.0, 0.0], &[known, known]);
         assert_eq!(image.pixels, vec![[1.0; 3], [0.5; 3]]);
         // A pixel without samples (black box value) beside one with a known variance.
         let empty = BoxMoment {
             mean: [0.0; 3],
             variance: f32::INFINITY,
         };
-        blend_with_box(&mut image, &[1.0, 1.0], &[known, empty]);
+        blend(&mut image, &[1.0, 1.0], &[known, empty]);
         assert_eq!(image.pixels[1], [0.5; 3]);
         assert_ne!(image.pixels[0], [1.0; 3]);
     }
@@ -283,7 +309,7 @@ mod tests {
         let mut image = Image::new(20, 12);
         image.pixels = vec![[0.5; 3]; 240];
         // Box 0.1 above everywhere, its noise over a 7x7 window 1e-4 / 49: kept nearly whole.
-        correct_bias(&mut image, &uniform_boxes(240, 0.6, 1e-4));
+        correct(&mut image, &uniform_boxes(240, 0.6, 1e-4));
         for p in &image.pixels {
             assert!((p[0] - 0.6).abs() < 1e-4, "{p:?}");
         }
@@ -293,10 +319,10 @@ mod tests {
     fn a_difference_within_box_noise_changes_nothing() {
         let mut image = Image::new(20, 12);
         image.pixels = vec![[0.5; 3]; 240];
-        correct_bias(&mut image, &uniform_boxes(240, 0.6, 49.0));
+        correct(&mut image, &uniform_boxes(240, 0.6, 49.0));
         assert_eq!(image.pixels, vec![[0.5; 3]; 240]);
         // Without any box variance (one sample per pixel) box's noise is unknown.
-        correct_bias(&mut image, &uniform_boxes(240, 0.6, f32::INFINITY));
+        correct(&mut image, &uniform_boxes(240, 0.6, f32::INFINITY));
         assert_eq!(image.pixels, vec![[0.5; 3]; 240]);
     }
 
@@ -312,7 +338,7 @@ mod tests {
                 variance: if i % 24 < 12 { f32::INFINITY } else { 1e-4 },
             })
             .collect();
-        correct_bias(&mut image, &boxes);
+        correct(&mut image, &boxes);
         for (i, p) in image.pixels.iter().enumerate() {
             assert!(p[0].is_finite(), "pixel {i}");
             if i % 24 < 12 - BIAS_RADIUS {

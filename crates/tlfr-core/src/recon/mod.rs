@@ -361,8 +361,7 @@ impl Reconstructor {
             stats.add_counters(&counters);
         }
         if options.blend_with_box && options.at.is_none() {
-            blend::blend_with_box(&mut image, &variances, &self.boxes);
-            blend::correct_bias(&mut image, &self.boxes);
+            blend::combine_with_box(&mut image, &variances, &self.boxes);
         }
         stats.reconstruct_seconds = start.elapsed().as_secs_f64();
         Ok((image, stats))
