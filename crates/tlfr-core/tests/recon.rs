@@ -457,3 +457,54 @@ fn nearly_sharp_static_surfaces_with_shading_noise_filter_below_box() {
         assert!(r < 0.9 * b, "{spp} spp: tlfr {r:.3e}, box {b:.3e}");
     }
 }
+
+#[test]
+fn a_tile_with_its_guard_band_holds_every_sample_its_locations_gather() {
+    let scene = mixed_scene(48, 32);
+    let buffer = scene.buffer(4, 7);
+    let rec = Reconstructor::new(&buffer).unwrap();
+    let constants = rec.constants();
+    let pattern = options(8).pattern();
+    let rect = PixelWindow {
+        x: 20,
+        y: 8,
+        width: 6,
+        height: 5,
+    };
+    let tile = rec.tile_work(rect, &pattern);
+    let samples = rec.hierarchy().samples();
+    let n = tile.slots();
+    assert!(n < samples.len(), "the tile holds a part of the samples");
+    assert_eq!(tile.samples.len(), 9 * n);
+    for (slot, &index) in tile.hierarchy.slots.iter().enumerate() {
+        if let Some(p) = samples.get(index as usize) {
+            assert_eq!(
+                (tile.samples[slot], tile.samples[8 * n + slot]),
+                (p.hx, p.rgb[2])
+            );
+        }
+    }
+    assert_eq!(tile.sharp.offsets.len(), 31);
+    let coc = constants.coc;
+    let mut direct = Vec::<Hit>::new();
+    let mut total = 0;
+    for py in rect.y..rect.y + rect.height {
+        for px in rect.x..rect.x + rect.width {
+            let pixel = pattern.pixel(px, py);
+            for i in 0..pattern.rps {
+                let q = pattern.location(&pixel, i);
+                for radius in [constants.radius, constants.largest_radius()] {
+                    gather_point(rec.hierarchy(), coc, &q, radius, &mut direct);
+                    let mut listed: Vec<u32> = Vec::new();
+                    let point = QueryBox::point(q.x, q.y, q.u, q.v, q.t, radius);
+                    tile.hierarchy.for_each_candidate(&point, |slot| {
+                        listed.push(tile.hierarchy.slots[slot as usize])
+                    });
+                    assert!(direct.iter().all(|h| listed.contains(&h.index)));
+                    total += direct.len();
+                }
+            }
+        }
+    }
+    assert!(total > 1000, "{total} hits");
+}

@@ -3,20 +3,15 @@
 //! Work is split into square blocks of pixels, reconstructed in parallel and independently
 //! (so the image does not depend on the thread count). Inside a block, pixels are grouped in
 //! small tiles, and the tile's locations are bucketed by cells of (u, v, t). The hierarchy is
-//! walked once per block and time cell (the whole lens); the candidates are binned by slope
-//! and position once for all its locations, each of which reads only the bins near it, and
-//! each (tile, cell) gets a conservative list of the few the bins leave out, which each
-//! location of the bucket scans with a few vector operations per candidate. The walks reach
-//! twice the gather radius, so that a location's first regather reads the same bins.
+//! walked once per block and time cell (the whole lens) and each (tile, cell) group of
+//! locations gathers from that walk's candidates ([`gather::cell`](super::gather::cell)).
 
-use super::gather::{
-    gather_point, Candidates, CurvedCandidates, Hit, LinearCandidates, Location, ModelList,
-};
+use super::gather::cell::{TimeCellLists, LIST_REACH};
+use super::gather::Location;
 use super::hierarchy::QueryBox;
-use super::location::{resolve, Context, Scratch};
+use super::location::{reconstruct_with, Context, Scratch};
 use super::pattern::Pattern;
 use super::preprocess::Prepared;
-use super::sheared::ShearedList;
 use crate::camera::{CocCoefficients, PixelWindow};
 
 /// Pixels per side of a parallel work block.
@@ -111,23 +106,12 @@ pub fn block_groupings(
         .collect()
 }
 
-/// The walks and bins serve gathers up to this multiple of the base radius:
-/// the first regather of a location, at the doubled radius, reads them too instead of
-/// walking the hierarchy (the walks reach a little further, the bins are read as before).
-const LIST_REACH: f32 = 2.0;
-
 /// Per-thread working memory of dense reconstruction.
 #[derive(Default)]
 pub struct DenseScratch {
     /// Location reconstruction scratch.
     pub location: Scratch,
-    models: ModelList,
-    rest: ModelList,
-    sheared: ShearedList<LinearCandidates>,
-    sheared_curved: ShearedList<CurvedCandidates>,
-    candidates: Candidates,
-    /// The candidate list of a (tile, cell) for its locations' regathers.
-    wide: Candidates,
+    lists: TimeCellLists,
     tiles: Vec<TileLocations>,
 }
 
@@ -320,23 +304,15 @@ pub fn reconstruct_block(
 }
 
 /// Reconstructs every location of the first `used` tiles of the scratch, which make one
-/// block: one hierarchy walk per time cell, over the whole lens; its candidates are binned
-/// once for all the locations of the time cell ([`ShearedList`]), and the candidate lists of
-/// those the bins leave out for each (tile, cell) group are split from that walk's
-/// list, which tests a candidate's model in a few vector instructions where the walk spends
-/// several nanoseconds. (The bins serve a location the few square pixels around it whatever
-/// the box's size, so the larger the box, the fewer walks and binnings: at 1280x720 this is
-/// faster than walks for 8x8 pixels and a quarter of the lens, or for the whole shutter.)
+/// block: one hierarchy walk per time cell, over the whole lens, whose candidates serve the
+/// locations of every (tile, cell) group of that time cell. (The bins serve a location the
+/// few square pixels around it whatever the box's size, so the larger the box, the fewer
+/// walks and binnings: at 1280x720 this is faster than walks for 8x8 pixels and a quarter of
+/// the lens, or for the whole shutter.)
 fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut DenseScratch) {
-    let (hierarchy, params) = (ctx.hierarchy, ctx.params);
     let DenseScratch {
         location,
-        models,
-        rest,
-        sheared,
-        sheared_curved,
-        candidates,
-        wide,
+        lists,
         tiles,
     } = scratch;
     let tiles = &mut tiles[..used];
@@ -348,38 +324,16 @@ fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut De
                 extent.union(&tile.extents[c]);
             }
         }
-        let Some(reach) = extent.query(LIST_REACH * params.radius) else {
+        let Some(reach) = extent.query(LIST_REACH * ctx.params.radius) else {
             continue;
         };
-        models.fill(hierarchy, &reach);
-        rest.clear();
-        sheared.fill(models, hierarchy.samples(), &reach, rest);
-        sheared_curved.fill(models, hierarchy.samples(), &reach, rest);
-        rest.pad();
-        let mut lists = Lists {
-            rest,
-            sheared,
-            sheared_curved,
-            candidates,
-            wide,
-        };
+        lists.fill(ctx.hierarchy, &reach);
         for tile in tiles.iter_mut() {
             for c in group.clone() {
-                reconstruct_cell(ctx, tile, c, &mut lists, location);
+                reconstruct_cell(ctx, tile, c, lists, location);
             }
         }
     }
-}
-
-/// The candidates of a block's time cell, for gathers up to [`LIST_REACH`] times the base
-/// radius: most in sheared bins, the others (`rest`) to be split into the candidate lists of
-/// each (tile, cell) inside, one for the base radius and one (`wide`) for regathers.
-struct Lists<'a> {
-    rest: &'a ModelList,
-    sheared: &'a mut ShearedList<LinearCandidates>,
-    sheared_curved: &'a mut ShearedList<CurvedCandidates>,
-    candidates: &'a mut Candidates,
-    wide: &'a mut Candidates,
 }
 
 /// Reconstructs the locations of `tile` in `cell` from its time cell's `lists`.
@@ -387,10 +341,10 @@ fn reconstruct_cell(
     ctx: &Context,
     tile: &mut TileLocations,
     cell: usize,
-    lists: &mut Lists,
+    lists: &mut TimeCellLists,
     location: &mut Scratch,
 ) {
-    let (hierarchy, params) = (ctx.hierarchy, ctx.params);
+    let params = ctx.params;
     let range = tile.cell_start[cell] as usize..tile.cell_start[cell + 1] as usize;
     if range.is_empty() {
         return;
@@ -398,59 +352,19 @@ fn reconstruct_cell(
     let members = &tile.order[range];
     let extent = tile.extents[cell];
     let cell_reach = |radius: f32| extent.query(radius).expect("the cell has locations");
-    let Lists {
-        rest,
-        sheared,
-        sheared_curved,
-        candidates,
-        wide,
-    } = lists;
-    let coc = params.coc;
-    candidates.fill(rest, hierarchy, coc, &cell_reach(params.radius));
-    location.counters.candidates += (candidates.len() * members.len()) as u64;
-    let lists_radius = LIST_REACH * params.radius;
-    let mut wide_filled = false;
+    let mut gather = lists.cell(
+        ctx.hierarchy,
+        params.coc,
+        params.radius,
+        &cell_reach(params.radius),
+        cell_reach(LIST_REACH * params.radius),
+    );
+    location.counters.candidates += (gather.listed() * members.len()) as u64;
     for &m in members {
         let q = tile.queries[m as usize].0;
-        let hits = &mut location.hits;
-        let scanned = gather_listed(
-            ctx,
-            candidates,
-            sheared,
-            sheared_curved,
-            &q,
-            params.radius,
-            hits,
-        );
-        location.counters.candidates += scanned as u64;
-        let regather = |radius: f32, hits: &mut Vec<Hit>| {
-            if radius > lists_radius {
-                return gather_point(hierarchy, coc, &q, radius, hits);
-            }
-            if !wide_filled {
-                wide.fill(rest, hierarchy, coc, &cell_reach(lists_radius));
-                wide_filled = true;
-            }
-            gather_listed(ctx, wide, sheared, sheared_curved, &q, radius, hits);
-        };
-        tile.values[m as usize] = resolve(ctx, &q, location, regather);
+        tile.values[m as usize] = reconstruct_with(ctx, &q, location, &mut gather);
+        location.counters.candidates += gather.take_scanned();
     }
-}
-
-/// Every sample within `radius` of `q` from `list` and the bins `linear` and `curved`, into
-/// `hits` (cleared first); returns how many candidates the bins read.
-fn gather_listed(
-    ctx: &Context,
-    list: &mut Candidates,
-    linear: &mut ShearedList<LinearCandidates>,
-    curved: &mut ShearedList<CurvedCandidates>,
-    q: &Location,
-    radius: f32,
-    hits: &mut Vec<Hit>,
-) -> usize {
-    let (hierarchy, coc) = (ctx.hierarchy, ctx.params.coc);
-    list.gather(hierarchy, coc, q, radius, hits);
-    linear.gather(hierarchy, coc, q, radius, hits) + curved.gather(hierarchy, coc, q, radius, hits)
 }
 
 /// The extent of a group of locations in (u, v, t - 0.5, x, y).

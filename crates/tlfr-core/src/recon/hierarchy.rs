@@ -528,6 +528,194 @@ impl Hierarchy {
     }
 }
 
+/// Words of a node of [`FlatHierarchy::nodes`]: for each of the quantities x0, y0, k, mx,
+/// my, the [`WIDTH`] children's lower bounds, then their upper bounds; the children's error
+/// bounds; the children (a node index, or a leaf number with [`LEAF_BIT`] set; `u32::MAX`
+/// where a lane has no child, whose bounds are NaN). Floats are stored as their bits.
+pub const NODE_WORDS: usize = 12 * WIDTH;
+
+/// Words of a leaf of [`FlatHierarchy::leaves`]: the [`LEAF_SIZE`] samples' x0, then y0, k,
+/// mx, my and err (see [`ModelLanes`]), as float bits.
+pub const LEAF_WORDS: usize = 6 * LEAF_SIZE;
+
+/// Children per node of the flattened hierarchy.
+pub const NODE_WIDTH: usize = WIDTH;
+
+/// The bit of a child reference that marks a leaf.
+pub const FLAT_LEAF_BIT: u32 = LEAF_BIT;
+
+/// The part of a hierarchy that some query inside a box can visit, in flat arrays of words:
+/// the tree walked by every back end. Its samples are the leaves' samples, [`LEAF_SIZE`]
+/// slots per leaf in leaf order, then the unbounded samples; slots keep the order of the
+/// hierarchy's sample indices, so that ties broken by index break the same way.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FlatHierarchy {
+    /// Nodes, [`NODE_WORDS`] each, the root first (none without bounded samples).
+    pub nodes: Vec<u32>,
+    /// Leaves, [`LEAF_WORDS`] each.
+    pub leaves: Vec<u32>,
+    /// For each sample slot, its index in [`Hierarchy::samples`]; `u32::MAX` for the slots
+    /// of a partial last leaf, whose lanes reach nothing.
+    pub slots: Vec<u32>,
+    /// Slots of the leaves; the unbounded samples follow.
+    pub bounded_slots: u32,
+}
+
+impl FlatHierarchy {
+    /// Number of nodes.
+    pub fn node_count(&self) -> usize {
+        self.nodes.len() / NODE_WORDS
+    }
+
+    /// Number of leaves.
+    pub fn leaf_count(&self) -> usize {
+        self.leaves.len() / LEAF_WORDS
+    }
+
+    /// Calls `found(slot)` for the slot of every sample whose trajectory may reach the
+    /// query's rectangle, as [`Hierarchy::for_each_candidate`] finds them (the same tests on
+    /// the same values): the walk every back end makes over these arrays.
+    pub fn for_each_candidate(&self, q: &QueryBox, mut found: impl FnMut(u32)) {
+        let mut stack = [0u32; 32 * (WIDTH - 1) + WIDTH];
+        let mut depth = usize::from(!self.nodes.is_empty());
+        while depth > 0 {
+            depth -= 1;
+            let reference = stack[depth];
+            if reference & LEAF_BIT != 0 {
+                let leaf = (reference & !LEAF_BIT) as usize;
+                let models =
+                    ModelLanes::from_words(&self.leaves[leaf * LEAF_WORDS..][..LEAF_WORDS]);
+                for_each_bit(models.reach_mask(q), |j| {
+                    found(leaf as u32 * LEAF_SIZE as u32 + j)
+                });
+                continue;
+            }
+            let at = reference as usize * NODE_WORDS;
+            let node = WideNode::from_words(&self.nodes[at..at + NODE_WORDS]);
+            let mut mask = node.reach_mask(q);
+            while mask != 0 {
+                let lane = 31 - mask.leading_zeros();
+                stack[depth] = node.child[lane as usize];
+                depth += 1;
+                mask &= !(1 << lane);
+            }
+        }
+        (self.bounded_slots..self.slots.len() as u32).for_each(found);
+    }
+}
+
+impl WideNode {
+    fn to_words(self, out: &mut Vec<u32>) {
+        for bounds in [self.x0, self.y0, self.k, self.mx, self.my] {
+            for side in bounds {
+                out.extend(side.map(f32::to_bits));
+            }
+        }
+        out.extend(self.err.map(f32::to_bits));
+        out.extend(self.child);
+    }
+
+    fn from_words(words: &[u32]) -> WideNode {
+        let lanes =
+            |at: usize| -> [f32; WIDTH] { std::array::from_fn(|j| f32::from_bits(words[at + j])) };
+        let bounds = |q: usize| [lanes(2 * q * WIDTH), lanes((2 * q + 1) * WIDTH)];
+        WideNode {
+            x0: bounds(0),
+            y0: bounds(1),
+            k: bounds(2),
+            mx: bounds(3),
+            my: bounds(4),
+            err: lanes(10 * WIDTH),
+            child: std::array::from_fn(|j| words[11 * WIDTH + j]),
+        }
+    }
+}
+
+impl ModelLanes {
+    fn to_words(self, out: &mut Vec<u32>) {
+        for lanes in [self.x0, self.y0, self.k, self.mx, self.my, self.err] {
+            out.extend(lanes.map(f32::to_bits));
+        }
+    }
+
+    fn from_words(words: &[u32]) -> ModelLanes {
+        let lanes = |q: usize| -> [f32; LEAF_SIZE] {
+            std::array::from_fn(|j| f32::from_bits(words[q * LEAF_SIZE + j]))
+        };
+        ModelLanes {
+            x0: lanes(0),
+            y0: lanes(1),
+            k: lanes(2),
+            mx: lanes(3),
+            my: lanes(4),
+            err: lanes(5),
+        }
+    }
+}
+
+impl Hierarchy {
+    /// The part of the hierarchy that queries inside `reach` can visit: its nodes with the
+    /// children `reach` cannot reach left out (the bounds tests are monotonic in the box, so
+    /// no query inside it reaches them), its reached leaves whole, and every unbounded sample.
+    pub fn flatten(&self, reach: &QueryBox) -> FlatHierarchy {
+        let mut flat = FlatHierarchy::default();
+        if !self.nodes.is_empty() {
+            self.flatten_node(0, reach, &mut flat);
+        }
+        flat.bounded_slots = flat.slots.len() as u32;
+        flat.slots.extend(self.unbounded());
+        flat
+    }
+
+    /// Appends node `index` and the part of its sub-tree that `reach` reaches to `flat`;
+    /// returns the node's index there.
+    fn flatten_node(&self, index: usize, reach: &QueryBox, flat: &mut FlatHierarchy) -> u32 {
+        let node = &self.nodes[index];
+        let slot = flat.node_count();
+        flat.nodes.resize(flat.nodes.len() + NODE_WORDS, 0);
+        let mut kept = WideNode::EMPTY;
+        for_each_bit(node.reach_mask(reach), |lane| {
+            let lane = lane as usize;
+            let child = node.child[lane];
+            kept.child[lane] = if child & LEAF_BIT != 0 {
+                LEAF_BIT | self.flatten_leaf(child & !LEAF_BIT, flat)
+            } else {
+                self.flatten_node(child as usize, reach, flat)
+            };
+            for (to, from) in [
+                (&mut kept.x0, &node.x0),
+                (&mut kept.y0, &node.y0),
+                (&mut kept.k, &node.k),
+                (&mut kept.mx, &node.mx),
+                (&mut kept.my, &node.my),
+            ] {
+                to[0][lane] = from[0][lane];
+                to[1][lane] = from[1][lane];
+            }
+            kept.err[lane] = node.err[lane];
+        });
+        let mut words = Vec::with_capacity(NODE_WORDS);
+        kept.to_words(&mut words);
+        flat.nodes[slot * NODE_WORDS..(slot + 1) * NODE_WORDS].copy_from_slice(&words);
+        slot as u32
+    }
+
+    /// Appends leaf `leaf` and its sample slots to `flat`; returns its number there.
+    fn flatten_leaf(&self, leaf: u32, flat: &mut FlatHierarchy) -> u32 {
+        let number = flat.leaf_count() as u32;
+        self.leaves[leaf as usize].to_words(&mut flat.leaves);
+        let first = leaf as usize * LEAF_SIZE;
+        flat.slots.extend((first..first + LEAF_SIZE).map(|i| {
+            if i < self.bounded {
+                i as u32
+            } else {
+                u32::MAX
+            }
+        }));
+        number
+    }
+}
+
 /// Calls `found(j)` for every set bit `j` of `mask`, lowest first.
 #[inline]
 pub(super) fn for_each_bit(mut mask: u32, mut found: impl FnMut(u32)) {
@@ -736,6 +924,45 @@ pub(super) mod tests {
                         assert!(found.contains(&(i as u32)));
                     }
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn flattened_parts_offer_the_candidates_of_the_whole() {
+        let coc = CocCoefficients { c0: -20.0, c1: 5.0 };
+        let hierarchy = Hierarchy::build(samples(3000, &coc), &coc);
+        let whole = QueryBox {
+            u: [-1.0, 1.0],
+            v: [-1.0, 1.0],
+            s: [-0.5, 0.5],
+            x: [-1e9, 1e9],
+            y: [-1e9, 1e9],
+        };
+        let tile = QueryBox {
+            x: [20.0, 36.0],
+            y: [10.0, 26.0],
+            ..whole
+        };
+        let full = hierarchy.flatten(&whole);
+        let part = hierarchy.flatten(&tile);
+        assert_eq!(full.node_count(), hierarchy.node_count());
+        assert!(part.leaf_count() < full.leaf_count());
+        assert!(part
+            .slots
+            .windows(2)
+            .all(|p| p[0] < p[1] || p[1] == u32::MAX || p[0] == u32::MAX));
+        for q in 0..300u32 {
+            let r = |d: u32| random(hash_words(&[q, d, 31]));
+            let (x, y) = (20.0 + 16.0 * r(0), 10.0 + 16.0 * r(1));
+            let (u, v, t) = (2.0 * r(2) - 1.0, 2.0 * r(3) - 1.0, r(4));
+            let query = QueryBox::point(x, y, u, v, t, 2.0 * r(5));
+            let mut direct = Vec::new();
+            hierarchy.for_each_candidate(&query, |i| direct.push(i));
+            for flat in [&full, &part] {
+                let mut walked = Vec::new();
+                flat.for_each_candidate(&query, |slot| walked.push(flat.slots[slot as usize]));
+                assert_eq!(walked, direct, "query {q}");
             }
         }
     }

@@ -1,9 +1,10 @@
 //! Reconstruction of one location (x, y, u, v, t): gather, separate apparent surfaces, find
-//! the front-most one that covers the location, filter it.
+//! the front-most one that covers the location, filter it. The hits come from any
+//! [`Gather`]: this is the per-location query of every back end.
 
 use super::coverage::{covering_triangle, fills_quadrants, outside_quadrants};
 use super::filter;
-use super::gather::{gather_point, Hit, Location};
+use super::gather::{Gather, Hit, Location, Walk};
 use super::hierarchy::Hierarchy;
 use super::sharp::{Footprint, SharpIndex};
 use super::surfaces::{Neighbourhood, Surfaces};
@@ -78,37 +79,29 @@ pub struct Scratch {
     pub counters: Counters,
 }
 
-/// Reconstructs location `q` from scratch: gathers at the base radius through the hierarchy,
-/// then resolves it.
+/// Reconstructs location `q`, gathering through the hierarchy.
 pub fn reconstruct_location(ctx: &Context, q: &Location, scratch: &mut Scratch) -> [f32; 3] {
-    let params = ctx.params;
-    gather_point(
-        ctx.hierarchy,
-        params.coc,
-        q,
-        params.radius,
-        &mut scratch.hits,
-    );
-    resolve(ctx, q, scratch, through_hierarchy(ctx, q))
+    reconstruct_with(ctx, q, scratch, &mut walk(ctx))
 }
 
-/// Regathers of location `q` walking the hierarchy: `(radius, hits)` replaces `hits` with
-/// every sample within `radius` of `q`.
-fn through_hierarchy<'a>(ctx: &'a Context, q: &'a Location) -> impl FnMut(f32, &mut Vec<Hit>) + 'a {
-    move |radius, hits| gather_point(ctx.hierarchy, ctx.params.coc, q, radius, hits)
+/// The gather that walks the context's hierarchy.
+fn walk<'a>(ctx: &Context<'a>) -> Walk<'a> {
+    Walk {
+        hierarchy: ctx.hierarchy,
+        coc: ctx.params.coc,
+    }
 }
 
-/// Reconstructs location `q` given the samples already gathered at the base radius in
-/// `scratch.hits` (in any order); `regather(radius, hits)` replaces `hits` with every sample
-/// within a larger radius of `q`, as [`gather_point`] finds them (in any order).
-pub fn resolve(
+/// Reconstructs location `q` with the hits that `gather` finds at the base radius and, as
+/// needed, at doubled radii.
+pub fn reconstruct_with(
     ctx: &Context,
     q: &Location,
     scratch: &mut Scratch,
-    regather: impl FnMut(f32, &mut Vec<Hit>),
+    gather: &mut impl Gather,
 ) -> [f32; 3] {
     let samples = ctx.hierarchy.samples();
-    match cover_with(ctx, q, scratch, regather) {
+    match cover_with(ctx, q, scratch, gather) {
         Some(covering) => covering.filter(ctx.sharp, q, &scratch.hits, |i| samples[i as usize].rgb),
         None => [0.0; 3],
     }
@@ -149,21 +142,21 @@ impl Covering {
     }
 }
 
-/// Finds the surface covering location `q` given the samples already gathered at the base
-/// radius in `scratch.hits` (in any order): apparent surfaces, coverage, regathers at doubled
-/// radii through the hierarchy. `None` when no sample lies within the largest radius.
+/// Finds the surface covering location `q`, gathering through the hierarchy; its samples
+/// stay in `scratch.hits`. `None` when no sample lies within the largest radius.
 pub fn cover(ctx: &Context, q: &Location, scratch: &mut Scratch) -> Option<Covering> {
-    cover_with(ctx, q, scratch, through_hierarchy(ctx, q))
+    cover_with(ctx, q, scratch, &mut walk(ctx))
 }
 
-/// [`cover`] with the regathers from `regather(radius, hits)`, which replaces `hits` with
-/// every sample within `radius` of `q`, as [`gather_point`] finds them (in any order).
-fn cover_with(
+/// Finds the surface covering location `q` with the hits `gather` finds: apparent surfaces
+/// and coverage at the base radius, then at doubled radii.
+pub fn cover_with(
     ctx: &Context,
     q: &Location,
     scratch: &mut Scratch,
-    mut regather: impl FnMut(f32, &mut Vec<Hit>),
+    gather: &mut impl Gather,
 ) -> Option<Covering> {
+    gather.gather(q, ctx.params.radius, &mut scratch.hits);
     let params = ctx.params;
     scratch.counters.queries += 1;
     scratch.counters.hits += scratch.hits.len() as u64;
@@ -172,7 +165,7 @@ fn cover_with(
         if round > 0 {
             radius *= 2.0;
             scratch.counters.regathers += 1;
-            regather(radius, &mut scratch.hits);
+            gather.gather(q, radius, &mut scratch.hits);
         }
         if scratch.hits.is_empty() {
             continue;

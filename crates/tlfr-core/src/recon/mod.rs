@@ -6,8 +6,9 @@
 //! location (x, y, u, v, t), every sample that reprojects within the gather radius
 //! ([`dispersion`]); [`surfaces`] separates the gathered samples into apparent surfaces,
 //! [`coverage`] picks the front-most surface covering the location and [`filter`] averages its
-//! samples ([`location`] chains these for one location); [`dense`] averages many locations per
-//! pixel, in parallel on the current rayon pool.
+//! samples ([`location`] chains these for one location); [`pattern`] places the locations of
+//! each pixel, [`dense`] averages them per pixel, in parallel on the current rayon pool, and
+//! [`blend`] combines the result with box integration.
 
 pub mod blend;
 pub mod coverage;
@@ -21,8 +22,8 @@ pub mod pattern;
 pub mod preprocess;
 pub mod shadow;
 pub mod sharp;
-pub mod sheared;
 pub mod surfaces;
+pub mod work;
 
 use crate::box_filter::{box_moments, BoxMoment};
 use crate::camera::PixelWindow;
@@ -30,17 +31,18 @@ use crate::error::{Error, Result};
 use crate::image::Image;
 use crate::sample::SampleBuffer;
 use dense::{DenseScratch, Grouping, BLOCK};
-use gather::gather_point;
 use gather::Location;
 use hierarchy::Hierarchy;
 use location::{Context, Counters, Covering, Params, Scratch};
 use pattern::Pattern;
 use preprocess::Prepared;
 use rayon::prelude::*;
+use sharp::FlatSharp;
 use sharp::SharpIndex;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 use surfaces::Neighbourhood;
+use work::{Constants, Estimate, TileWork};
 
 /// Largest number of reconstruction locations per pixel accepted.
 pub const MAX_RPS: u32 = 1 << 16;
@@ -58,6 +60,23 @@ pub struct ReconstructOptions {
     /// inverse-variance weights, then corrected by the local bias box reveals); never with
     /// `at`, whose image box integration does not estimate.
     pub blend_with_box: bool,
+}
+
+impl ReconstructOptions {
+    /// Where the locations of each pixel lie.
+    pub fn pattern(&self) -> Pattern {
+        Pattern {
+            rps: self.rps,
+            at: self.at,
+            seed: self.seed,
+        }
+    }
+
+    /// Whether the image is combined with box integration: asked for, and not a pinhole
+    /// image at one lens point and time.
+    pub fn blends(&self) -> bool {
+        self.blend_with_box && self.at.is_none()
+    }
 }
 
 impl Default for ReconstructOptions {
@@ -236,14 +255,6 @@ impl Reconstructor {
     /// stay in `scratch` for [`Reconstructor::filter`] and [`Reconstructor::filter_payload`];
     /// `None` when no sample lies within the largest radius.
     pub fn cover_location(&self, q: &Location, scratch: &mut Scratch) -> Option<Covering> {
-        let params = &self.params;
-        gather_point(
-            &self.hierarchy,
-            params.coc,
-            q,
-            params.radius,
-            &mut scratch.hits,
-        );
         location::cover(&self.context(), q, scratch)
     }
 
@@ -310,18 +321,14 @@ impl Reconstructor {
     ) -> Result<(Image, ReconstructStats)> {
         validate_options(options)?;
         let start = Instant::now();
-        let pattern = Pattern {
-            rps: options.rps,
-            at: options.at,
-            seed: options.seed,
-        };
+        let pattern = options.pattern();
         let w = self.window;
         let end = (w.x + w.width, w.y + w.height);
         let blocks_x = w.width.div_ceil(BLOCK);
         let blocks_y = w.height.div_ceil(BLOCK);
         let total = blocks_x as u64 * blocks_y as u64;
         let done = AtomicU64::new(0);
-        let results: Vec<(Vec<dense::Estimate>, Counters)> = (0..total)
+        let results: Vec<(Vec<Estimate>, Counters)> = (0..total)
             .into_par_iter()
             .map_init(DenseScratch::default, |scratch, b| {
                 let origin = (
@@ -345,29 +352,110 @@ impl Reconstructor {
                 (out, counters)
             })
             .collect();
-        let mut image = Image::new(w.width, w.height);
-        let mut variances = vec![0.0f32; (w.width * w.height) as usize];
-        let mut stats = self.base_stats();
+        let mut estimates = vec![Estimate::default(); (w.width * w.height) as usize];
+        let mut stats = self.preparation_stats();
         for (b, (pixels, counters)) in results.into_iter().enumerate() {
             let bx = (b as u32 % blocks_x) * BLOCK;
             let by = (b as u32 / blocks_x) * BLOCK;
             let bw = BLOCK.min(w.width - bx);
             for (i, value) in pixels.iter().enumerate() {
                 let (x, y) = (bx + i as u32 % bw, by + i as u32 / bw);
-                let at = (y * w.width + x) as usize;
-                image.pixels[at] = value.rgb;
-                variances[at] = value.variance;
+                estimates[(y * w.width + x) as usize] = *value;
             }
             stats.add_counters(&counters);
         }
-        if options.blend_with_box && options.at.is_none() {
-            blend::combine_with_box(&mut image, &variances, &self.boxes);
-        }
+        let image = self.finish(&estimates, options);
         stats.reconstruct_seconds = start.elapsed().as_secs_f64();
         Ok((image, stats))
     }
 
-    fn base_stats(&self) -> ReconstructStats {
+    /// The image of the window from each pixel's estimate (row-major over the window), as
+    /// every back end ends: the means, combined with box integration when `options` ask
+    /// ([`ReconstructOptions::blends`]).
+    pub fn finish(&self, estimates: &[Estimate], options: &ReconstructOptions) -> Image {
+        let w = self.window;
+        let mut image = Image::new(w.width, w.height);
+        for (pixel, estimate) in image.pixels.iter_mut().zip(estimates) {
+            *pixel = estimate.rgb;
+        }
+        if options.blends() {
+            let variances: Vec<f32> = estimates.iter().map(|e| e.variance).collect();
+            blend::combine_with_box(&mut image, &variances, &self.boxes);
+        }
+        image
+    }
+
+    /// The pixels reconstructed: the buffer's display window, or the whole buffer.
+    pub fn window(&self) -> PixelWindow {
+        self.window
+    }
+
+    /// The constants of this reconstruction ([`work`]).
+    pub fn constants(&self) -> Constants {
+        let p = &self.params;
+        Constants {
+            radius: p.radius,
+            coc: p.coc,
+            neighbourhood: p.neighbourhood,
+            size: p.size,
+            window: self.window,
+            max_doublings: location::MAX_DOUBLINGS,
+            min_surface_samples: location::MIN_SURFACE_SAMPLES as u32,
+        }
+    }
+
+    /// Everything a back end reads to reconstruct the pixels of `rect` (inside the window)
+    /// with `pattern`'s locations ([`work`]).
+    pub fn tile_work(&self, rect: PixelWindow, pattern: &Pattern) -> TileWork {
+        let reach = work::tile_reach(rect, pattern, self.constants().largest_radius());
+        let hierarchy = self.hierarchy.flatten(&reach);
+        let samples = self.hierarchy.samples();
+        let n = hierarchy.slots.len();
+        let mut planes = vec![f32::NAN; work::SAMPLE_PLANES * n];
+        for (slot, &index) in hierarchy.slots.iter().enumerate() {
+            if let Some(p) = samples.get(index as usize) {
+                let values = [
+                    p.hx,
+                    p.hy,
+                    p.hw,
+                    p.motion[0],
+                    p.motion[1],
+                    p.motion[2],
+                    p.rgb[0],
+                    p.rgb[1],
+                    p.rgb[2],
+                ];
+                for (plane, value) in values.into_iter().enumerate() {
+                    planes[plane * n + slot] = value;
+                }
+            }
+        }
+        TileWork {
+            rect,
+            sharp: self.sharp.flatten(rect),
+            hierarchy,
+            samples: planes,
+        }
+    }
+
+    /// The values of `payload` for the sample slots of `tile` (three planes, NaN in unused
+    /// slots) and its sharp samples of the tile's pixels: what a back end filters over the
+    /// surfaces it finds in that tile instead of the radiance.
+    pub fn payload_tile(&self, payload: &Payload, tile: &TileWork) -> (Vec<f32>, FlatSharp) {
+        let n = tile.slots();
+        let mut planes = vec![f32::NAN; 3 * n];
+        for (slot, &index) in tile.hierarchy.slots.iter().enumerate() {
+            if let Some(value) = payload.values.get(index as usize) {
+                for (c, &v) in value.iter().enumerate() {
+                    planes[c * n + slot] = v;
+                }
+            }
+        }
+        (planes, payload.sharp.flatten(tile.rect))
+    }
+
+    /// What pre-processing did: the statistics of a reconstruction before any location.
+    pub fn preparation_stats(&self) -> ReconstructStats {
         ReconstructStats {
             dropped_behind_camera: self.dropped,
             hierarchy_seconds: self.build_seconds,

@@ -26,13 +26,13 @@ pub struct Pattern {
 pub const LOCATION_STREAM: u32 = 0x6c6f_6361;
 
 /// Dimensions of a location: x, y, u, v, t.
-const DIMENSIONS: usize = 5;
+pub const DIMENSIONS: usize = 5;
 
 /// Locations generated together by [`Pattern::locations`].
 const LANES: usize = 8;
 
 /// One 256-entry table per byte of a 32-bit word, for each dimension.
-type ByteTables = [[[u32; 256]; 4]; DIMENSIONS];
+pub type ByteTables = [[[u32; 256]; 4]; DIMENSIONS];
 
 /// `sampling::sample` scrambles the bit-reversed Sobol point of a shuffled index that is
 /// itself a bit-reversed hash. The Sobol matrix is linear over GF(2), so the reversed point
@@ -51,6 +51,13 @@ static REVERSED_SOBOL: LazyLock<Box<ByteTables>> = LazyLock::new(|| {
     }
     tables
 });
+
+/// The tables from which every location's unscrambled Sobol fractions follow (see
+/// [`REVERSED_SOBOL`]): entry `[dim][p][b]`, XORed over the four bytes `b` of the shuffled,
+/// bit-reversed index, gives the bit-reversed fraction of dimension `dim`.
+pub fn reversed_sobol_tables() -> &'static ByteTables {
+    &REVERSED_SOBOL
+}
 
 /// The scrambling seeds of one pixel's pattern: the same values `sampling::sample` derives
 /// on every call, computed once per pixel.

@@ -16,7 +16,7 @@
 
 use super::gather::Hit;
 use super::preprocess::{LinearTrajectory, Prepared};
-use crate::camera::CocCoefficients;
+use crate::camera::{CocCoefficients, PixelWindow};
 use crate::sample::Sample;
 use rayon::prelude::*;
 
@@ -25,7 +25,7 @@ use rayon::prelude::*;
 pub const SHARP_REACH: f32 = 0.3;
 
 /// Depth tolerance, relative, of the depth window selecting a surface's samples.
-const DEPTH_TOLERANCE: f32 = 0.02;
+pub const DEPTH_TOLERANCE: f32 = 0.02;
 
 /// How far, in pixels, the defocus and motion slopes of a gathered sample at the query time
 /// move it over the whole lens and shutter.
@@ -47,6 +47,16 @@ pub struct Footprint {
 struct Entry {
     w: f32,
     rgb: [f32; 3],
+}
+
+/// The sharp samples of the pixels of a rectangle in flat arrays (see
+/// [`SharpIndex::flatten`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FlatSharp {
+    /// Start of each pixel's entries, and the end of the last.
+    pub offsets: Vec<u32>,
+    /// `[depth, r, g, b]` of each entry.
+    pub entries: Vec<[f32; 4]>,
 }
 
 /// The sharp samples of every pixel, for footprint filtering.
@@ -113,6 +123,27 @@ impl SharpIndex {
     /// Bytes held.
     pub fn memory_bytes(&self) -> usize {
         self.offsets.len() * 4 + self.entries.len() * std::mem::size_of::<Entry>()
+    }
+
+    /// The entries of the pixels of `rect` (which must lie inside the index's image), row by
+    /// row: `offsets[p]..offsets[p + 1]` are the entries of the rectangle's pixel `p`, each
+    /// `[depth, r, g, b]` in the index's order.
+    pub fn flatten(&self, rect: PixelWindow) -> FlatSharp {
+        let mut flat = FlatSharp {
+            offsets: vec![0],
+            entries: Vec::new(),
+        };
+        for y in rect.y..rect.y + rect.height {
+            for x in rect.x..rect.x + rect.width {
+                let pixel = y as usize * self.width as usize + x as usize;
+                let range = self.offsets[pixel] as usize..self.offsets[pixel + 1] as usize;
+                let entries = self.entries[range].iter();
+                flat.entries
+                    .extend(entries.map(|e| [e.w, e.rgb[0], e.rgb[1], e.rgb[2]]));
+                flat.offsets.push(flat.entries.len() as u32);
+            }
+        }
+        flat
     }
 
     /// The footprint of a sharp surface at pixel `(x, y)`: the mean of the pixel's sharp

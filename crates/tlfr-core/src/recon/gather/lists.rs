@@ -1,118 +1,11 @@
-//! Gathering: the samples whose reprojection to a query's (u, v, t) lands within a radius.
-//!
-//! A gather either walks the hierarchy for one location, or scans a candidate list that the
-//! hierarchy produced once for a whole group of queries (a pixel tile and a box of lens
-//! positions and times). Candidate lists are stored as structure-of-arrays so the
-//! reprojection of every candidate compiles to a few vector instructions.
+//! Candidate lists: the hierarchy's candidates for a whole group of locations (a pixel tile
+//! and a box of lens positions and times), gathered once and scanned by each location.
+//! Candidate lists are stored as structure-of-arrays so the reprojection of every candidate
+//! compiles to a few vector instructions.
 
-use super::hierarchy::{for_each_bit, Hierarchy, ModelLanes, QueryBox, LEAF_SIZE};
-use super::preprocess::{Prepared, MIN_DEPTH};
-use super::sheared::Runs;
-
-/// A reconstruction location in the 5D light field.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Location {
-    /// Pixel x (continuous).
-    pub x: f32,
-    /// Pixel y (continuous).
-    pub y: f32,
-    /// Lens u on the unit disk.
-    pub u: f32,
-    /// Lens v on the unit disk.
-    pub v: f32,
-    /// Time in [0, 1].
-    pub t: f32,
-}
-
-/// A gathered sample, reprojected to the query's lens point and time.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Hit {
-    /// Index of the sample in the hierarchy's sample array.
-    pub index: u32,
-    /// Offset from the query to the reprojected sample, in pixels.
-    pub dx: f32,
-    /// Offset from the query to the reprojected sample, in pixels.
-    pub dy: f32,
-    /// Squared distance to the query.
-    pub d2: f32,
-    /// Depth at the query time.
-    pub w: f32,
-    /// Defocus slope dx/du = dy/dv at the query time.
-    pub coc: f32,
-    /// Motion slope dx/dt at the query time.
-    pub mx: f32,
-    /// Motion slope dy/dt at the query time.
-    pub my: f32,
-}
-
-impl Hit {
-    /// Sample `p` (index `index`) reprojected to `q`, or `None` when it is then behind the
-    /// camera.
-    #[inline]
-    pub(super) fn new(index: u32, p: &Prepared, coc: (f32, f32), q: &Location) -> Option<Hit> {
-        let pr = p.project(coc, q.u, q.v, q.t);
-        let (dx, dy) = (pr.x - q.x, pr.y - q.y);
-        if pr.w <= MIN_DEPTH {
-            return None;
-        }
-        let inv = 1.0 / pr.w;
-        let s = q.t - 0.5;
-        let pin_x = (p.hx + s * p.motion[0]) * inv;
-        let pin_y = (p.hy + s * p.motion[1]) * inv;
-        Some(Hit {
-            index,
-            dx,
-            dy,
-            d2: dx * dx + dy * dy,
-            w: pr.w,
-            coc: coc.0 * inv + coc.1,
-            mx: (p.motion[0] - pin_x * p.motion[2]) * inv,
-            my: (p.motion[1] - pin_y * p.motion[2]) * inv,
-        })
-    }
-}
-
-/// Appends sample `index` of `samples`, reprojected to `q`, to `hits` if it lies within a
-/// squared distance `r2` of `q` (and in front of the camera): the decision every gather
-/// makes, whatever preselected the sample.
-#[inline]
-pub(super) fn keep_within(
-    hits: &mut Vec<Hit>,
-    samples: &[Prepared],
-    index: u32,
-    coc: (f32, f32),
-    q: &Location,
-    r2: f32,
-) {
-    if let Some(hit) = Hit::new(index, &samples[index as usize], coc, q) {
-        if hit.d2 <= r2 {
-            hits.push(hit);
-        }
-    }
-}
-
-/// The squared distance a candidate scan preselects within for a gather at `radius`: the
-/// radius with a margin for the scan's own rounding.
-#[inline]
-pub(super) fn scan_bound(radius: f32) -> f32 {
-    (radius + 1e-3).powi(2)
-}
-
-/// Gathers from the hierarchy directly: every sample within `radius` of `q`, into `hits`
-/// (cleared first), in the hierarchy's order.
-pub fn gather_point(
-    hierarchy: &Hierarchy,
-    coc: (f32, f32),
-    q: &Location,
-    radius: f32,
-    hits: &mut Vec<Hit>,
-) {
-    hits.clear();
-    let samples = hierarchy.samples();
-    let r2 = radius * radius;
-    let query = QueryBox::point(q.x, q.y, q.u, q.v, q.t, radius);
-    hierarchy.for_each_candidate(&query, |i| keep_within(hits, samples, i, coc, q, r2));
-}
+use super::{keep_within, scan_bound, Hit, Location};
+use crate::recon::hierarchy::{for_each_bit, Hierarchy, ModelLanes, QueryBox, LEAF_SIZE};
+use crate::recon::preprocess::{Prepared, MIN_DEPTH};
 
 /// Calls `found(i)`, in increasing order, for every `i` with `values[i] <= bound`.
 ///
@@ -296,6 +189,36 @@ impl LinearCandidates {
         self.index.len()
     }
 
+    /// Makes the list `n` candidates long, to be written by [`LinearCandidates::set`].
+    pub(super) fn resize(&mut self, n: usize) {
+        self.index.resize(n, 0);
+        for v in self.models_mut() {
+            v.resize(n, 0.0);
+        }
+    }
+
+    /// Writes candidate `index` with its model `[x0, y0, k, mx, my]` at position `i`.
+    #[inline]
+    pub(super) fn set(&mut self, i: usize, index: u32, model: [f32; 5]) {
+        self.index[i] = index;
+        for (v, value) in self.models_mut().into_iter().zip(model) {
+            v[i] = value;
+        }
+    }
+
+    /// Appends unused entries after the last candidate, so that runs scan in whole groups.
+    pub(super) fn pad(&mut self) {
+        for v in self.models_mut() {
+            v.extend([f32::NAN; LEAF_SIZE]);
+        }
+    }
+
+    /// Sample index of candidate `i`.
+    #[inline]
+    pub(super) fn sample(&self, i: usize) -> u32 {
+        self.index[i]
+    }
+
     /// [`LinearCandidates::scan`] of a list padded by [`LinearCandidates::pad`]: eight
     /// candidates at a time up to the end of the range, the lanes past it masked off, so that
     /// a short range costs no candidate-by-candidate remainder.
@@ -392,6 +315,41 @@ impl CurvedCandidates {
     /// Number of candidates.
     pub(super) fn len(&self) -> usize {
         self.index.len()
+    }
+
+    /// Makes the list `n` candidates long, to be written by [`CurvedCandidates::set`].
+    pub(super) fn resize(&mut self, n: usize) {
+        self.index.resize(n, 0);
+        for v in self.values_mut() {
+            v.resize(n, 0.0);
+        }
+    }
+
+    /// Writes candidate `index`, sample `p`, at position `i`.
+    #[inline]
+    pub(super) fn set(&mut self, i: usize, index: u32, p: &Prepared) {
+        self.index[i] = index;
+        let [vx, vy, vw] = p.motion;
+        for (v, value) in self
+            .values_mut()
+            .into_iter()
+            .zip([p.hx, p.hy, p.hw, vx, vy, vw])
+        {
+            v[i] = value;
+        }
+    }
+
+    /// Appends unused entries after the last candidate, so that runs scan in whole groups.
+    pub(super) fn pad(&mut self) {
+        for v in self.values_mut() {
+            v.extend([f32::NAN; LEAF_SIZE]);
+        }
+    }
+
+    /// Sample index of candidate `i`.
+    #[inline]
+    pub(super) fn sample(&self, i: usize) -> u32 {
+        self.index[i]
     }
 
     /// [`CurvedCandidates::scan`] of the candidates of `range` of a list padded by
@@ -567,109 +525,6 @@ impl CurvedCandidates {
             }
         }
         count
-    }
-}
-
-impl Runs for LinearCandidates {
-    fn takes(lanes: &ModelLanes) -> u32 {
-        lanes.valid_mask() & lanes.straight_mask()
-    }
-
-    fn count(&self) -> usize {
-        self.len()
-    }
-
-    fn resize(&mut self, n: usize) {
-        self.index.resize(n, 0);
-        for v in self.models_mut() {
-            v.resize(n, 0.0);
-        }
-    }
-
-    #[inline]
-    fn set(&mut self, i: usize, index: u32, model: [f32; 5], _: &Prepared) {
-        self.index[i] = index;
-        for (v, value) in self.models_mut().into_iter().zip(model) {
-            v[i] = value;
-        }
-    }
-
-    fn pad(&mut self) {
-        for v in self.models_mut() {
-            v.extend([f32::NAN; LEAF_SIZE]);
-        }
-    }
-
-    #[inline]
-    fn sample(&self, i: usize) -> u32 {
-        self.index[i]
-    }
-
-    #[inline]
-    fn scan(
-        &self,
-        q: &Location,
-        _: (f32, f32),
-        bound: f32,
-        range: std::ops::Range<usize>,
-        _: &mut [f32],
-        found: &mut [u32],
-    ) -> usize {
-        self.scan_padded(q, bound, range, found)
-    }
-}
-
-impl Runs for CurvedCandidates {
-    fn takes(lanes: &ModelLanes) -> u32 {
-        lanes.valid_mask() & !lanes.straight_mask()
-    }
-
-    fn count(&self) -> usize {
-        self.len()
-    }
-
-    fn resize(&mut self, n: usize) {
-        self.index.resize(n, 0);
-        for v in self.values_mut() {
-            v.resize(n, 0.0);
-        }
-    }
-
-    #[inline]
-    fn set(&mut self, i: usize, index: u32, _: [f32; 5], p: &Prepared) {
-        self.index[i] = index;
-        let [vx, vy, vw] = p.motion;
-        for (v, value) in self
-            .values_mut()
-            .into_iter()
-            .zip([p.hx, p.hy, p.hw, vx, vy, vw])
-        {
-            v[i] = value;
-        }
-    }
-
-    fn pad(&mut self) {
-        for v in self.values_mut() {
-            v.extend([f32::NAN; LEAF_SIZE]);
-        }
-    }
-
-    #[inline]
-    fn sample(&self, i: usize) -> u32 {
-        self.index[i]
-    }
-
-    #[inline]
-    fn scan(
-        &self,
-        q: &Location,
-        coc: (f32, f32),
-        bound: f32,
-        range: std::ops::Range<usize>,
-        d2: &mut [f32],
-        found: &mut [u32],
-    ) -> usize {
-        self.scan_padded(q, coc, bound, range, d2, found)
     }
 }
 
@@ -1042,8 +897,9 @@ impl Candidates {
 
 #[cfg(test)]
 mod tests {
-    use super::super::hierarchy::tests::samples_of_kinds;
     use super::*;
+    use crate::recon::gather::gather_point;
+    use crate::recon::hierarchy::tests::samples_of_kinds;
 
     #[test]
     fn grouped_comparison_finds_exactly_the_values_at_most_the_bound() {
@@ -1165,7 +1021,7 @@ mod tests {
                 let mut padded = CurvedCandidates::default();
                 padded.resize(n);
                 for i in 0..n {
-                    padded.set(i, list.index[i], [0.0; 5], &sample_of(&list, i));
+                    padded.set(i, list.index[i], &sample_of(&list, i));
                 }
                 padded.pad();
                 let run = n / 3..n - n / 5;

@@ -15,9 +15,10 @@
 //! [`ShearedList`] of `LinearCandidates` or of `CurvedCandidates`), scanned with their own
 //! arithmetic.
 
-use super::gather::{keep_within, scan_bound, Hit, Location, ModelList};
-use super::hierarchy::{for_each_bit, Hierarchy, ModelLanes, QueryBox, LEAF_SIZE};
-use super::preprocess::Prepared;
+use super::lists::{CurvedCandidates, LinearCandidates, ModelList};
+use super::{keep_within, scan_bound, Hit, Location};
+use crate::recon::hierarchy::{for_each_bit, Hierarchy, ModelLanes, QueryBox, LEAF_SIZE};
+use crate::recon::preprocess::Prepared;
 
 /// Candidates stored bin by bin and scanned a run of bins at a time.
 pub trait Runs: Default {
@@ -399,7 +400,7 @@ impl<R: Runs> ShearedList<R> {
     /// Appends to `hits` every candidate within `radius` of `q`, a location inside the box
     /// the list was filled for; returns how many candidates were reprojected.
     ///
-    /// The hits are exactly those of the same samples in a [`super::gather::Candidates`]
+    /// The hits are exactly those of the same samples in a [`super::lists::Candidates`]
     /// list: the bins only preselect, and every hit is decided by the same arithmetic.
     pub fn gather(
         &mut self,
@@ -444,6 +445,88 @@ impl<R: Runs> ShearedList<R> {
             }
         }
         scanned
+    }
+}
+
+impl Runs for LinearCandidates {
+    fn takes(lanes: &ModelLanes) -> u32 {
+        lanes.valid_mask() & lanes.straight_mask()
+    }
+
+    fn count(&self) -> usize {
+        self.len()
+    }
+
+    fn resize(&mut self, n: usize) {
+        LinearCandidates::resize(self, n);
+    }
+
+    #[inline]
+    fn set(&mut self, i: usize, index: u32, model: [f32; 5], _: &Prepared) {
+        LinearCandidates::set(self, i, index, model);
+    }
+
+    fn pad(&mut self) {
+        LinearCandidates::pad(self);
+    }
+
+    #[inline]
+    fn sample(&self, i: usize) -> u32 {
+        LinearCandidates::sample(self, i)
+    }
+
+    #[inline]
+    fn scan(
+        &self,
+        q: &Location,
+        _: (f32, f32),
+        bound: f32,
+        range: std::ops::Range<usize>,
+        _: &mut [f32],
+        found: &mut [u32],
+    ) -> usize {
+        self.scan_padded(q, bound, range, found)
+    }
+}
+
+impl Runs for CurvedCandidates {
+    fn takes(lanes: &ModelLanes) -> u32 {
+        lanes.valid_mask() & !lanes.straight_mask()
+    }
+
+    fn count(&self) -> usize {
+        self.len()
+    }
+
+    fn resize(&mut self, n: usize) {
+        CurvedCandidates::resize(self, n);
+    }
+
+    #[inline]
+    fn set(&mut self, i: usize, index: u32, _: [f32; 5], p: &Prepared) {
+        CurvedCandidates::set(self, i, index, p);
+    }
+
+    fn pad(&mut self) {
+        CurvedCandidates::pad(self);
+    }
+
+    #[inline]
+    fn sample(&self, i: usize) -> u32 {
+        CurvedCandidates::sample(self, i)
+    }
+
+    #[inline]
+    fn scan(
+        &self,
+        q: &Location,
+        coc: (f32, f32),
+        bound: f32,
+        range: std::ops::Range<usize>,
+        d2: &mut [f32],
+        found: &mut [u32],
+    ) -> usize {
+        self.scan_padded(q, coc, bound, range, d2, found)
     }
 }
 
@@ -559,10 +642,11 @@ fn horizontal_max(v: std::arch::x86_64::__m256) -> f32 {
 
 #[cfg(test)]
 mod tests {
-    use super::super::gather::{gather_point, Candidates, CurvedCandidates, LinearCandidates};
-    use super::super::hierarchy::tests::samples_of_kinds;
     use super::*;
     use crate::camera::CocCoefficients;
+    use crate::recon::gather::gather_point;
+    use crate::recon::gather::lists::Candidates;
+    use crate::recon::hierarchy::tests::samples_of_kinds;
 
     /// Locations inside a box of `size` pixels at `(x, y)`, lens points within `lens` of
     /// `(u, v)` (clamped to the disk's square) and times within `time` of `t`.
