@@ -118,6 +118,7 @@ def render(
     extra_channels: bool = False,
     threads: Optional[int] = None,
     overscan: int = 0,
+    sampler: str = "sobol",
 ) -> SampleBuffer: ...
 def render_reference(
     scene: str,

@@ -13,7 +13,7 @@ use tlfr_core::image::Image;
 use tlfr_core::recon::{ReconstructOptions, ReconstructStats};
 use tlfr_core::refocus::focus_buffer_at;
 use tlfr_core::SampleBuffer;
-use tlfr_render::RenderOptions;
+use tlfr_render::{RenderOptions, Sampler};
 
 /// Adds the functions to the extension module.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -171,14 +171,16 @@ fn render_options(
         seed,
         extra_channels,
         overscan: 0,
+        sampler: Sampler::Sobol,
     }
 }
 
 /// Renders a sample buffer of a built-in preset or a JSON scene file with the built-in ray
 /// tracer; `extra_channels` adds albedo, normal, direct and indirect channels; `overscan`
-/// renders a guard band of that many pixels around the image (its display window).
+/// renders a guard band of that many pixels around the image (its display window);
+/// `sampler` is `"sobol"` (stratified, the default) or `"independent"` (uniform random).
 #[pyfunction]
-#[pyo3(signature = (scene, spp, width=320, height=180, seed=0, extra_channels=false, threads=None, overscan=0))]
+#[pyo3(signature = (scene, spp, width=320, height=180, seed=0, extra_channels=false, threads=None, overscan=0, sampler="sobol"))]
 #[allow(clippy::too_many_arguments)]
 fn render(
     py: Python<'_>,
@@ -190,9 +192,16 @@ fn render(
     extra_channels: bool,
     threads: Option<usize>,
     overscan: u32,
+    sampler: &str,
 ) -> PyResult<PySampleBuffer> {
+    let sampler = Sampler::from_name(sampler).ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "sampler must be \"sobol\" or \"independent\", got {sampler:?}"
+        ))
+    })?;
     let options = RenderOptions {
         overscan,
+        sampler,
         ..render_options(spp, width, height, seed, extra_channels)
     };
     let inner = py

@@ -63,7 +63,30 @@ impl SamplePoint {
     }
 }
 
-/// Sample `index` of pixel `(px, py)` for `global_seed`.
+/// How the renderer places a pixel's samples in the 5D domain (and on the light).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Sampler {
+    /// Owen-scrambled Sobol, one pattern per pixel: stratified in every dimension and every
+    /// projection (the default).
+    #[default]
+    Sobol,
+    /// Independent uniform random numbers in every dimension: no stratification at all, as
+    /// a renderer's independent sampler gives (Mitsuba's `independent`, pbrt's `random`).
+    Independent,
+}
+
+impl Sampler {
+    /// The sampler of a name: `sobol` or `independent`.
+    pub fn from_name(name: &str) -> Option<Sampler> {
+        match name {
+            "sobol" => Some(Sampler::Sobol),
+            "independent" => Some(Sampler::Independent),
+            _ => None,
+        }
+    }
+}
+
+/// Sample `index` of pixel `(px, py)` for `global_seed`, from the Sobol sampler.
 ///
 /// Dimension `d` equals `tlfr_core::sampling::sample(index, d, seed)`; the index shuffle it
 /// starts with is shared by all dimensions here.
@@ -71,6 +94,34 @@ pub fn sample_point(px: u32, py: u32, index: u32, global_seed: u32) -> SamplePoi
     let seed = pixel_seed(px, py, global_seed);
     let bits = sobol_bits_all(owen_scramble(index, hash_u32(seed)));
     let d = |dim: usize| bits_to_unit(owen_scramble(bits[dim], hash_words(&[seed, dim as u32])));
+    point_of(px, py, d)
+}
+
+/// Sample `index` of pixel `(px, py)` for `global_seed`, from `sampler`.
+pub fn sample_point_from(
+    sampler: Sampler,
+    px: u32,
+    py: u32,
+    index: u32,
+    global_seed: u32,
+) -> SamplePoint {
+    match sampler {
+        Sampler::Sobol => sample_point(px, py, index, global_seed),
+        Sampler::Independent => {
+            let seed = hash_words(&[pixel_seed(px, py, global_seed), index]);
+            point_of(px, py, |dim| {
+                bits_to_unit(hash_words(&[seed, dim as u32, INDEPENDENT_STREAM]))
+            })
+        }
+    }
+}
+
+/// Mixed into the independent sampler's hashes, so that its numbers share nothing with the
+/// Sobol pattern's scrambling seeds.
+const INDEPENDENT_STREAM: u32 = 0x696e_6470;
+
+/// The sample point of pixel `(px, py)` whose seven unit coordinates are `d(0..7)`.
+fn point_of(px: u32, py: u32, d: impl Fn(usize) -> f32) -> SamplePoint {
     let (u, v) = square_to_disk(d(2), d(3));
     SamplePoint {
         x: pixel_coordinate(px, d(0)),

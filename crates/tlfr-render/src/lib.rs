@@ -32,6 +32,7 @@ pub mod shadow_field;
 pub mod texture;
 
 pub use error::RenderError;
+pub use integrator::Sampler;
 pub use presets::{load_scene, preset_names};
 pub use render::{render_image, render_samples, render_to_native, RenderOptions};
 pub use scene::{Scene, SceneDesc};

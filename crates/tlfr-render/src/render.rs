@@ -6,7 +6,7 @@
 
 use crate::camera::RenderCamera;
 use crate::error::RenderError;
-use crate::integrator::{sample_point, shade, EXTRA_CHANNELS, EXTRA_VALUES};
+use crate::integrator::{sample_point_from, shade, Sampler, EXTRA_CHANNELS, EXTRA_VALUES};
 use crate::scene::Scene;
 use rayon::prelude::*;
 use std::path::Path;
@@ -32,6 +32,8 @@ pub struct RenderOptions {
     /// image as its display window, so that refocusing and reconstruction near the image
     /// edges find the samples that a new lens or a strong blur brings in from outside.
     pub overscan: u32,
+    /// How the samples are placed in each pixel.
+    pub sampler: Sampler,
 }
 
 impl Default for RenderOptions {
@@ -43,6 +45,7 @@ impl Default for RenderOptions {
             seed: 0,
             extra_channels: false,
             overscan: 0,
+            sampler: Sampler::Sobol,
         }
     }
 }
@@ -116,7 +119,7 @@ fn render_pixels(
         let x = (pixel % options.width as u64) as u32;
         let y = (pixel / options.width as u64) as u32;
         for i in 0..options.spp {
-            let p = sample_point(x, y, i, options.seed);
+            let p = sample_point_from(options.sampler, x, y, i, options.seed);
             samples.push(shade(scene, camera, &p, chunks.next()));
         }
     }
@@ -257,7 +260,7 @@ pub fn render_image(
                 .map(|x| {
                     let mut sum = [0.0f64; 3];
                     for i in 0..options.spp {
-                        let p = sample_point(x, y, i, options.seed);
+                        let p = sample_point_from(options.sampler, x, y, i, options.seed);
                         let s = shade(scene, &camera, &p, None);
                         for (a, b) in sum.iter_mut().zip(s.radiance) {
                             *a += b as f64;

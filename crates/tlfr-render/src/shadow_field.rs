@@ -12,7 +12,7 @@
 
 use crate::camera::RenderCamera;
 use crate::error::RenderError;
-use crate::integrator::{depth_gradient, motion_vector, sample_point, BACKGROUND_DEPTH};
+use crate::integrator::{depth_gradient, motion_vector, sample_point_from, BACKGROUND_DEPTH};
 use crate::light::RectLight;
 use crate::math::{Ray, Vec3};
 use crate::render::{prepare, split_channels, RenderOptions};
@@ -74,12 +74,10 @@ fn camera_sample(
     scene: &Scene,
     light: &RectLight,
     camera: &RenderCamera,
-    x: u32,
-    y: u32,
-    index: u32,
-    seed: u32,
+    (x, y, index): (u32, u32, u32),
+    options: &RenderOptions,
 ) -> (Sample, [f32; CHANNEL_VALUES]) {
-    let p = sample_point(x, y, index, seed);
+    let p = sample_point_from(options.sampler, x, y, index, options.seed);
     let ray = camera.generate_ray(p.x, p.y, p.u, p.v, p.t);
     let mut out = p.record();
     let mut extra = [0.0f32; CHANNEL_VALUES];
@@ -222,7 +220,7 @@ pub fn render_shadowed(
         .map(|y| {
             let row: (Vec<Sample>, Vec<[f32; CHANNEL_VALUES]>) = (0..options.width)
                 .flat_map(|x| (0..options.spp).map(move |i| (x, i)))
-                .map(|(x, i)| camera_sample(scene, &light, camera, x, y, i, options.seed))
+                .map(|(x, i)| camera_sample(scene, &light, camera, (x, y, i), options))
                 .unzip();
             progress(row.0.len() as u64);
             row

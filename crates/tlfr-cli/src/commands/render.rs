@@ -10,7 +10,7 @@ use tlfr_core::format::{self, native, FormatKind};
 use tlfr_core::image::{self, WriteOptions};
 use tlfr_render::shadow_field::{render_shadowed, ShadowOptions};
 use tlfr_render::{
-    load_scene, render_image, render_samples, render_to_native, RenderOptions, Scene,
+    load_scene, render_image, render_samples, render_to_native, RenderOptions, Sampler, Scene,
 };
 
 /// Arguments of `tlfr render`.
@@ -30,6 +30,10 @@ pub struct Args {
     /// Seed of the sampling patterns.
     #[arg(long, default_value_t = 0)]
     pub seed: u32,
+    /// How samples are placed in each pixel: `sobol` (Owen-scrambled Sobol, stratified) or
+    /// `independent` (uniform random numbers, as many renderers' default samplers give).
+    #[arg(long, default_value = "sobol", value_parser = ["sobol", "independent"])]
+    pub sampler: String,
     /// Sample buffer to write (.tlfr, .bin or .txt); .tlfr is streamed to disk.
     #[arg(
         short,
@@ -76,6 +80,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         seed: args.seed,
         extra_channels: args.extra_channels,
         overscan: args.overscan,
+        sampler: Sampler::from_name(&args.sampler).expect("clap checked the name"),
     };
     // Check output names before the (possibly long) render.
     let target = match (&args.output, &args.image) {
