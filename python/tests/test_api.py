@@ -106,6 +106,23 @@ def test_box_reconstruction_is_the_pixel_mean(columns):
     np.testing.assert_allclose(image, expected, rtol=1e-6)
 
 
+def test_tent_reconstruction_borrows_from_the_neighbours(columns):
+    buf = make(columns)
+    tent = tlfr.reconstruct(buf, method="tent")
+    box = tlfr.reconstruct(buf, method="box")
+    assert tent.shape == box.shape and np.isfinite(tent).all()
+    # Pixel (0, 0): the samples within 2 px of its centre, weighted by 1 - d / 2.
+    x, y, radiance = columns["x"], columns["y"], columns["radiance"]
+    weight = np.maximum(0.0, 1.0 - np.hypot(x - 0.5, y - 0.5) / 2.0)
+    expected = (weight[:, None] * radiance).sum(axis=0) / weight.sum()
+    np.testing.assert_allclose(tent[0, 0], expected, rtol=1e-5)
+    # A tent wide enough to reach every sample smooths the image towards one colour.
+    wide = tlfr.reconstruct(buf, method="tent", tent_radius=32.0)
+    assert wide.std(axis=(0, 1)).max() < 0.5 * tent.std(axis=(0, 1)).min()
+    with pytest.raises(ValueError, match="tent radius"):
+        tlfr.reconstruct(buf, method="tent", tent_radius=0.0)
+
+
 def test_reconstruct_shape_dtype_and_stats():
     buf = tlfr.render("chairs", 2, 48, 27, seed=3)
     image, stats = tlfr.reconstruct(buf, rps=16, stats=True)

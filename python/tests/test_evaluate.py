@@ -99,3 +99,64 @@ def test_report_renders_in_headless_chromium_without_console_errors(report, tmp_
     count = (report / "index.html").read_text().count("<img ")
     assert messages and all(f"checked {count} images" in m for m in messages), messages
     assert "<table>" in dom and "tlfr against OIDN and brute force" in dom
+
+
+def test_pfm_round_trip(tmp_path):
+    import numpy as np
+
+    image = np.random.default_rng(1).random((5, 7, 3), dtype=np.float32)
+    path = tmp_path / "a.pfm"
+    evaluate.write_pfm(path, image)
+    np.testing.assert_array_equal(evaluate.read_pfm(path), image)
+    (tmp_path / "grey.pfm").write_bytes(b"Pf\n1 1\n-1.0\n\0\0\0\0")
+    with pytest.raises(ValueError, match="not a colour PFM"):
+        evaluate.read_pfm(tmp_path / "grey.pfm")
+
+
+def test_folders_of_scene_files_expand_and_unknown_scenes_are_named(tmp_path):
+    for name in ("b.json", "a.json", "notes.txt"):
+        (tmp_path / name).write_text("{}")
+    missing = str(tmp_path / "missing.json")
+    scenes, unknown = evaluate.expand_scenes(["chairs", str(tmp_path), "nope", missing])
+    assert scenes == ["chairs", str(tmp_path / "a.json"), str(tmp_path / "b.json")]
+    assert unknown == ["nope", missing]
+    assert evaluate.scene_name(scenes[1]) == "a"
+
+
+def test_table_with_baselines_cached_references_and_error_maps(tmp_path):
+    import numpy as np
+    import tlfr
+
+    out, cache, maps = tmp_path / "out", tmp_path / "cache", tmp_path / "maps"
+    argv = ["--out", str(out), "--scenes", "texture_checker", "--spp", "1,4", "--size", "48x27",
+            "--reference-spp", "16", "--rps", "8", "--methods", "tent,tlfr,tlfr_no_blend",
+            "--table-only", "--cache", str(cache), "--maps", str(maps)]
+    logs = []
+    assert evaluate.run(evaluate.parse_args(argv), log=logs.append) == out / "table.md"
+    assert not (out / "index.html").exists()
+    results = json.loads((out / "results.json").read_text())
+    first = {(r["scene"], r["spp"]): r for r in results["rows"]}
+    assert set(first) == {("texture_checker", 1), ("texture_checker", 4)}
+    for row in first.values():
+        assert {"box", "tent", "tlfr", "tlfr_no_blend"} <= set(row) and "oidn" not in row
+    falls = {(f["method"], f["from_spp"], f["to_spp"]) for f in results["mse_falls"]}
+    assert ("tlfr", 1, 4) in falls and ("box", 1, 4) in falls
+    table = "\n".join(logs)
+    assert "tlfr-tent" in table and "MSE fall per 4x samples" in table
+    # The cached reference is the render the report would make.
+    reference = evaluate.read_pfm(cache / "texture_checker_48x27_16spp_seed12345.pfm")
+    np.testing.assert_array_equal(
+        reference, tlfr.render_reference("texture_checker", 16, 48, 27, seed=12345))
+    for name in ("texture_checker_reference.png", "texture_checker_1spp_tent_error.png",
+                 "texture_checker_4spp_tlfr_no_blend.png"):
+        assert (maps / name).is_file(), name
+    logs.clear()
+    evaluate.run(evaluate.parse_args(argv), log=logs.append)
+    assert any("reference 16 spp from the cache" in line for line in logs), logs
+    again = json.loads((out / "results.json").read_text())["rows"]
+    assert [r["tlfr"]["psnr"] for r in again] == [r["tlfr"]["psnr"] for r in results["rows"]]
+
+
+def test_command_line_rejects_unknown_methods(tmp_path):
+    with pytest.raises(SystemExit):
+        evaluate.parse_args(["--out", str(tmp_path), "--methods", "tlfr,magic"])

@@ -88,19 +88,20 @@ def load(path: _Path) -> SampleBuffer: ...
 def reconstruct(
     buffer: SampleBuffer,
     rps: int = 128,
-    method: Literal["tlfr", "box"] = "tlfr",
+    method: Literal["tlfr", "box", "tent"] = "tlfr",
     threads: Optional[int] = None,
     focus_distance: Optional[float] = None,
     aperture: Optional[float] = None,
     seed: int = 0,
     stats: Literal[False] = False,
     box_blend: bool = True,
+    tent_radius: float = 2.0,
 ) -> _Image: ...
 @overload
 def reconstruct(
     buffer: SampleBuffer,
     rps: int = 128,
-    method: Literal["tlfr", "box"] = "tlfr",
+    method: Literal["tlfr", "box", "tent"] = "tlfr",
     threads: Optional[int] = None,
     focus_distance: Optional[float] = None,
     aperture: Optional[float] = None,
@@ -108,6 +109,7 @@ def reconstruct(
     *,
     stats: Literal[True],
     box_blend: bool = True,
+    tent_radius: float = 2.0,
 ) -> Tuple[_Image, Dict[str, float]]: ...
 def render(
     scene: str,

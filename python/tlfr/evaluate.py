@@ -5,11 +5,16 @@ each input sample rate, reconstructs it with box integration, tlfr and OIDN (on 
 image, colour only and with the albedo / normal averaged from the samples), measures PSNR,
 relMSE, NVIDIA FLIP and time against a high-spp reference, and writes ``DIR/index.html``
 (side-by-side images with zoomed crops, FLIP maps, PSNR-vs-spp and PSNR-vs-rps plots, a
-table), ``DIR/results.json`` and ``DIR/table.md``.
+table), ``DIR/results.json`` and ``DIR/table.md``, and prints the PSNR table.
 
-Scenes: the built-in presets (rendered by tlfr's ray tracer) and ``cornell`` (Mitsuba 3's
-Cornell box with a thin lens, sampled by :mod:`tlfr.mitsuba`; its reference is Mitsuba's own
-render with a box filter).
+Scenes: the built-in presets (rendered by tlfr's ray tracer), scene files (a ``.json`` path,
+or a folder of them) and ``cornell`` (Mitsuba 3's Cornell box with a thin lens, sampled by
+:mod:`tlfr.mitsuba`; its reference is Mitsuba's own render with a box filter).
+
+``--methods`` adds baselines to the four columns of the report: a tent filter over the
+samples (``tent``) and tlfr without the combination with box and/or at 512 locations per
+pixel. ``--table-only`` measures PSNR alone and writes no page; ``--cache DIR`` keeps the
+references between runs; ``--maps DIR`` writes error maps.
 """
 
 from __future__ import annotations
@@ -27,17 +32,40 @@ import numpy as np
 import tlfr
 from tlfr import metrics
 
+#: Presets of the kinds of scene to tune on: strong defocus over thin layers (``defocus_*``),
+#: one sample per pixel over static, in-focus texture (``texture_*``), defocus with motion
+#: (``dof_motion_*``). More scenes of each kind, kept out of all tuning, are the scene files
+#: of ``crates/tlfr-render/scenes/held_out/``.
+TUNING_SCENES = ("defocus_spheres", "defocus_pebbles", "texture_checker", "texture_waves",
+                 "dof_motion_toys")
 #: Scenes the report covers by default.
-DEFAULT_SCENES = ("butterflies", "chairs", "foliage", "shadows", "excavator", "cornell")
+DEFAULT_SCENES = ("butterflies", "chairs", "foliage", "shadows", "excavator", *TUNING_SCENES,
+                  "cornell")
 #: Name of the Mitsuba scene.
 MITSUBA_SCENE = "cornell"
+#: The report's columns.
 METHODS = ("box", "oidn", "oidn_aux", "tlfr")
+#: tlfr's variants: locations per pixel (None: the configured rate) and the blend with box.
+TLFR_VARIANTS = {
+    "tlfr": (None, True),
+    "tlfr_no_blend": (None, False),
+    "tlfr_512": (512, True),
+    "tlfr_512_no_blend": (512, False),
+}
+#: Every method ``--methods`` can name.
+ALL_METHODS = ("box", "tent", "oidn", "oidn_aux", *TLFR_VARIANTS)
 LABELS = {
     "box": "box (brute force)",
+    "tent": "tent (radius 2 px)",
     "oidn": "OIDN (colour)",
     "oidn_aux": "OIDN (+albedo, normal)",
     "tlfr": "tlfr",
+    "tlfr_no_blend": "tlfr, no box blend",
+    "tlfr_512": "tlfr, 512 rps",
+    "tlfr_512_no_blend": "tlfr, 512 rps, no box blend",
 }
+#: Seed of every reference render.
+REFERENCE_SEED = 12345
 
 
 @dataclass
@@ -56,6 +84,15 @@ class Config:
     sweep_spp: int = 4
     threads: Optional[int] = None
     seed: int = 1
+    methods: Sequence[str] = METHODS
+    #: Folder of cached references (``None``: render them every run).
+    cache: Optional[Path] = None
+    #: PSNR only: no FLIP, rps sweep, images or page.
+    table_only: bool = False
+    #: Folder for error maps (``None``: none).
+    maps: Optional[Path] = None
+    #: Error-map scale: an error of 1 / map_gain is white.
+    map_gain: float = 10.0
 
 
 @dataclass
@@ -113,39 +150,62 @@ def oidn_denoise(box: np.ndarray, albedo=None, normal=None) -> np.ndarray:
     return np.asarray(pyoidn.denoise(color, albedo, normal, hdr=True), dtype=np.float32)
 
 
-class SceneSource:
-    """Renders samples and references of one scene."""
+def scene_name(scene: str) -> str:
+    """The name a scene is reported under: a scene file's stem, else the preset's name."""
+    return Path(scene).stem if scene.endswith(".json") else scene
 
-    def __init__(self, name: str, config: Config):
-        self.name = name
+
+class SceneSource:
+    """Renders samples and references of one scene (a preset, a scene file or ``cornell``)."""
+
+    def __init__(self, scene: str, config: Config):
+        self.scene = scene
+        self.name = scene_name(scene)
         self.config = config
-        if name == MITSUBA_SCENE:
+        if scene == MITSUBA_SCENE:
             from tlfr import mitsuba as tm
 
             size = config.mitsuba_size
             self.width, self.height = size, size
-            self.scene = tm.load(tm.cornell_box(size, size))
+            self.mitsuba_scene = tm.load(tm.cornell_box(size, size))
         else:
             self.width, self.height = config.width, config.height
 
     def reference(self) -> np.ndarray:
+        """The reference, from the cache when it holds it (and into the cache otherwise)."""
+        path = self.cached_reference_path()
+        if path is not None and path.is_file():
+            return read_pfm(path)
+        image = self.render_reference()
+        if path is not None:
+            write_pfm(path, image)
+        return image
+
+    def cached_reference_path(self) -> Optional[Path]:
+        """Where the cache keeps this scene's reference (the name ``quality_5d`` uses too)."""
         c = self.config
-        if self.name == MITSUBA_SCENE:
+        if c.cache is None:
+            return None
+        name = f"{self.name}_{self.width}x{self.height}_{c.reference_spp}spp_seed{REFERENCE_SEED}"
+        return c.cache / f"{name}.pfm"
+
+    def render_reference(self) -> np.ndarray:
+        c = self.config
+        if self.scene == MITSUBA_SCENE:
             from tlfr import mitsuba as tm
 
-            return tm.render_reference(self.scene, c.reference_spp, seed=12345)
-        return tlfr.render_reference(
-            self.name, c.reference_spp, self.width, self.height, seed=12345, threads=c.threads
-        )
+            return tm.render_reference(self.mitsuba_scene, c.reference_spp, seed=REFERENCE_SEED)
+        return tlfr.render_reference(self.scene, c.reference_spp, self.width, self.height,
+                                     seed=REFERENCE_SEED, threads=c.threads)
 
     def samples(self, spp: int):
         c = self.config
-        if self.name == MITSUBA_SCENE:
+        if self.scene == MITSUBA_SCENE:
             from tlfr import mitsuba as tm
 
-            return tm.sample_scene(self.scene, spp, seed=c.seed)
+            return tm.sample_scene(self.mitsuba_scene, spp, seed=c.seed)
         return tlfr.render(
-            self.name,
+            self.scene,
             spp,
             self.width,
             self.height,
@@ -156,50 +216,63 @@ class SceneSource:
 
 
 def run_methods(buffer, config: Config) -> Dict[str, Outcome]:
-    """Box, OIDN (both ways) and tlfr on one buffer, timed."""
-    threads = config.threads
+    """Box and the other methods of ``config.methods`` on one buffer, timed."""
+    threads, wanted = config.threads, set(config.methods)
     box, box_s = timed(lambda: tlfr.reconstruct(buffer, method="box", threads=threads))
     out = {"box": Outcome(box, box_s)}
-    denoised, s = timed(lambda: oidn_denoise(box))
-    out["oidn"] = Outcome(denoised, box_s + s)
+    if "tent" in wanted:
+        image, s = timed(lambda: tlfr.reconstruct(buffer, method="tent", threads=threads))
+        out["tent"] = Outcome(image, s)
+    if "oidn" in wanted:
+        denoised, s = timed(lambda: oidn_denoise(box))
+        out["oidn"] = Outcome(denoised, box_s + s)
     names = set(buffer.channel_names)
-    if {"albedo", "normal"} <= names:
+    if "oidn_aux" in wanted and {"albedo", "normal"} <= names:
         albedo = pixel_mean(buffer, buffer.channel("albedo"))
         normal = pixel_mean(buffer, buffer.channel("normal"))
         denoised, s = timed(lambda: oidn_denoise(box, albedo, normal))
         out["oidn_aux"] = Outcome(denoised, box_s + s)
-    image, s = timed(
-        lambda: tlfr.reconstruct(buffer, rps=config.rps, seed=config.seed, threads=threads)
-    )
-    out["tlfr"] = Outcome(image, s)
+    for method, (rps, blend) in TLFR_VARIANTS.items():
+        if method in wanted:
+            image, s = timed(lambda: tlfr.reconstruct(
+                buffer, rps=rps or config.rps, seed=config.seed, threads=threads,
+                box_blend=blend))
+            out[method] = Outcome(image, s)
     return out
 
 
-def score(outcome: Outcome, reference: np.ndarray) -> None:
-    """Fills in the error figures of ``outcome``."""
+def score(outcome: Outcome, reference: np.ndarray, flip: bool = True) -> None:
+    """Fills in the error figures of ``outcome`` (FLIP only if ``flip``)."""
     outcome.psnr = metrics.psnr(outcome.image, reference)
     outcome.relmse = metrics.relmse(outcome.image, reference)
-    outcome.flip, outcome.flip_map = metrics.flip_map(outcome.image, reference)
+    if flip:
+        outcome.flip, outcome.flip_map = metrics.flip_map(outcome.image, reference)
 
 
-def evaluate_scene(name: str, config: Config, log: Callable[[str], None]) -> SceneResult:
+def evaluate_scene(scene: str, config: Config, log: Callable[[str], None]) -> SceneResult:
     """Renders, reconstructs and scores one scene at every input rate."""
-    source = SceneSource(name, config)
+    source = SceneSource(scene, config)
+    name = source.name
+    cached = source.cached_reference_path()
+    cached = cached is not None and cached.is_file()
     reference, ref_s = timed(source.reference)
-    log(f"{name}: reference {config.reference_spp} spp in {ref_s:.1f} s")
+    log(f"{name}: reference {config.reference_spp} spp "
+        + ("from the cache" if cached else f"in {ref_s:.1f} s"))
     result = SceneResult(name, source.width, source.height, ref_s, reference)
     for spp in config.spp:
         buffer, render_s = timed(lambda: source.samples(spp))
         result.render_seconds[spp] = render_s
         runs = run_methods(buffer, config)
         for outcome in runs.values():
-            score(outcome, reference)
+            score(outcome, reference, flip=not config.table_only)
         result.runs[spp] = runs
         log(
-            f"{name} {spp:>3} spp: "
+            f"{name} {spp:>3} spp (render {render_s:.1f} s): "
             + ", ".join(f"{m} {o.psnr:.2f} dB {o.seconds:.2f} s" for m, o in runs.items())
         )
-        if spp == config.sweep_spp:
+        if config.maps is not None:
+            write_error_maps(config.maps, result, spp, config.map_gain)
+        if spp == config.sweep_spp and not config.table_only:
             for rps in config.rps_sweep:
                 image = tlfr.reconstruct(buffer, rps=rps, seed=config.seed, threads=config.threads)
                 result.sweep[rps] = metrics.psnr(image, reference)
@@ -252,7 +325,7 @@ def plot_spp(path: Path, result: SceneResult) -> None:
 
     fig, ax = plt.subplots(figsize=(4.2, 3.0), dpi=100)
     spps = sorted(result.runs)
-    for method in METHODS:
+    for method in result_methods([result]):
         values = [result.runs[s][method].psnr for s in spps if method in result.runs[s]]
         if len(values) == len(spps):
             ax.plot(spps, values, marker="o", label=LABELS[method])
@@ -302,10 +375,7 @@ def write_scene_images(out: Path, result: SceneResult, config: Config) -> str:
         ref_zoom = f"{name}_reference_zoom{spp}.png"
         save_png(out / ref_zoom, zoom(result.reference, box))
         cells = [figure(f"{name}_reference.png", ref_zoom, None, f"reference {config.reference_spp} spp")]
-        for method in METHODS:
-            if method not in runs:
-                continue
-            o = runs[method]
+        for method, o in runs.items():
             stem = f"{name}_{spp}spp_{method}"
             save_png(out / f"{stem}.png", o.image)
             save_png(out / f"{stem}_zoom.png", zoom(o.image, box))
@@ -345,13 +415,25 @@ def table_rows(results: List[SceneResult]) -> List[dict]:
     return rows
 
 
+def result_methods(results: List[SceneResult]) -> List[str]:
+    """The methods measured on any of ``results``, in the order of :data:`ALL_METHODS`."""
+    measured = {m for r in results for runs in r.runs.values() for m in runs}
+    return [m for m in ALL_METHODS if m in measured]
+
+
+def row_methods(rows: List[dict]) -> List[str]:
+    """The methods of any of the table's ``rows``, in the order of :data:`ALL_METHODS`."""
+    return [m for m in ALL_METHODS if any(m in row for row in rows)]
+
+
 def markdown_table(rows: List[dict]) -> str:
     """The table as Markdown: PSNR (dB) / FLIP / time (s) per method."""
-    head = "| scene | spp | " + " | ".join(LABELS[m] for m in METHODS) + " |"
-    lines = [head, "|" + "---|" * (len(METHODS) + 2)]
+    methods = row_methods(rows)
+    head = "| scene | spp | " + " | ".join(LABELS[m] for m in methods) + " |"
+    lines = [head, "|" + "---|" * (len(methods) + 2)]
     for row in rows:
         cells = []
-        for m in METHODS:
+        for m in methods:
             o = row.get(m)
             cells.append("n/a" if o is None else
                          f"{o['psnr']:.2f} dB, FLIP {o['flip']:.3f}, {o['seconds']:.2f} s")
@@ -361,13 +443,14 @@ def markdown_table(rows: List[dict]) -> str:
 
 def html_table(rows: List[dict]) -> str:
     """The table as HTML: PSNR, relMSE, FLIP and time per method, best PSNR in bold."""
-    head = "".join(f"<th colspan=4>{html.escape(LABELS[m])}</th>" for m in METHODS)
-    sub = "<th>PSNR dB</th><th>relMSE</th><th>FLIP</th><th>s</th>" * len(METHODS)
+    methods = row_methods(rows)
+    head = "".join(f"<th colspan=4>{html.escape(LABELS[m])}</th>" for m in methods)
+    sub = "<th>PSNR dB</th><th>relMSE</th><th>FLIP</th><th>s</th>" * len(methods)
     body = []
     for row in rows:
-        best = max((row[m]["psnr"] for m in METHODS if m in row), default=0.0)
+        best = max((row[m]["psnr"] for m in methods if m in row), default=0.0)
         cells = []
-        for m in METHODS:
+        for m in methods:
             o = row.get(m)
             if o is None:
                 cells.append("<td colspan=4>n/a</td>")
@@ -393,20 +476,80 @@ td, th { border: 1px solid #bbb; padding: 2px 5px; text-align: right; }
 """
 
 
-def write_report(results: List[SceneResult], config: Config, total_seconds: float) -> Path:
-    """Writes index.html, results.json and table.md into ``config.out``."""
-    out = config.out
-    sections = [write_scene_images(out, r, config) for r in results]
-    rows = table_rows(results)
-    (out / "results.json").write_text(json.dumps(
+def psnr_table(rows: List[dict]) -> str:
+    """The PSNR of every method as a plain-text table, one line per scene and input rate, with
+    tlfr's margins over OIDN (colour) and the tent filter where both were measured."""
+    methods = row_methods(rows)
+    margins = [m for m in ("oidn", "tent") if m in methods and "tlfr" in methods]
+    width = max([len("scene")] + [len(row["scene"]) for row in rows])
+    columns = methods + [f"tlfr-{m}" for m in margins]
+    lines = [f"{'scene':<{width}}  spp  " + "  ".join(f"{c:>9}" for c in columns)]
+    for row in rows:
+        cells = [f"{row[m]['psnr']:9.2f}" if m in row else f"{'n/a':>9}" for m in methods]
+        cells += [f"{row['tlfr']['psnr'] - row[m]['psnr']:+9.2f}" if m in row else f"{'n/a':>9}"
+                  for m in margins]
+        lines.append(f"{row['scene']:<{width}}  {row['spp']:>3}  " + "  ".join(cells))
+    return "\n".join(lines)
+
+
+def mse_falls(results: List[SceneResult]) -> List[dict]:
+    """For each scene, method and pair of input rates 4x apart: how many times the MSE falls
+    (from the PSNR, so with values clipped to [0, 1] as it is)."""
+    falls = []
+    for r in results:
+        spps = sorted(r.runs)
+        for low in spps:
+            high = 4 * low
+            if high not in r.runs:
+                continue
+            for method in result_methods([r]):
+                a, b = r.runs[low].get(method), r.runs[high].get(method)
+                if a is not None and b is not None:
+                    falls.append({"scene": r.name, "method": method, "from_spp": low,
+                                  "to_spp": high, "fall": 10 ** ((b.psnr - a.psnr) / 10)})
+    return falls
+
+
+def falls_table(falls: List[dict]) -> str:
+    """The MSE falls as a plain-text table: one line per scene and method."""
+    steps = sorted({(f["from_spp"], f["to_spp"]) for f in falls})
+    if not steps:
+        return ""
+    width = max(len(f"{f['scene']} {f['method']}") for f in falls)
+    lines = [f"{'MSE fall per 4x samples':<{width}}  "
+             + "  ".join(f"{f'{a}->{b}':>8}" for a, b in steps)]
+    keys = list(dict.fromkeys((f["scene"], f["method"]) for f in falls))
+    by_key = {(f["scene"], f["method"], f["from_spp"], f["to_spp"]): f["fall"] for f in falls}
+    for scene, method in keys:
+        cells = [by_key.get((scene, method, a, b)) for a, b in steps]
+        lines.append(f"{f'{scene} {method}':<{width}}  "
+                     + "  ".join(f"{c:7.2f}x" if c is not None else f"{'':>8}" for c in cells))
+    return "\n".join(lines)
+
+
+def results_json(results: List[SceneResult], config: Config, total_seconds: float) -> str:
+    """What ``results.json`` holds: the configuration, the rows, the sweeps and the falls."""
+    return json.dumps(
         {"config": {"spp": list(config.spp), "rps": config.rps,
                     "reference_spp": config.reference_spp, "rps_sweep": list(config.rps_sweep),
                     "sweep_spp": config.sweep_spp},
-         "rows": rows,
+         "rows": table_rows(results),
          "sweeps": {r.name: r.sweep for r in results},
+         "mse_falls": mse_falls(results),
          "reference_seconds": {r.name: r.reference_seconds for r in results},
-         "total_seconds": total_seconds}, indent=1))
+         "total_seconds": total_seconds}, indent=1)
+
+
+def write_report(results: List[SceneResult], config: Config, total_seconds: float) -> Path:
+    """Writes results.json and table.md into ``config.out``, and index.html unless the
+    configuration asks for the table only; returns the path of the page or of table.md."""
+    out = config.out
+    rows = table_rows(results)
+    (out / "results.json").write_text(results_json(results, config, total_seconds))
     (out / "table.md").write_text(markdown_table(rows) + "\n")
+    if config.table_only:
+        return out / "table.md"
+    sections = [write_scene_images(out, r, config) for r in results]
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>tlfr evaluation</title>
 <link rel="icon" href="data:,">
@@ -429,16 +572,86 @@ integration errs most), FLIP error map. Times are wall-clock seconds of the reco
 
 
 def run(config: Config, log: Callable[[str], None] = print) -> Path:
-    """Runs the whole evaluation and writes the report; returns the index.html path."""
+    """Runs the whole evaluation, writes the report and logs the PSNR table and the falls of
+    the MSE; returns the path of index.html (table.md with ``table_only``)."""
     import matplotlib
 
     matplotlib.use("Agg")
-    config.out.mkdir(parents=True, exist_ok=True)
+    for folder in (config.out, config.cache, config.maps):
+        if folder is not None:
+            folder.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     results = [evaluate_scene(name, config, log) for name in config.scenes]
     path = write_report(results, config, time.perf_counter() - start)
+    log(f"PSNR (dB) against the {config.reference_spp}-spp reference:")
+    log(psnr_table(table_rows(results)))
+    falls = falls_table(mse_falls(results))
+    if falls:
+        log(falls)
     log(f"wrote {path} in {time.perf_counter() - start:.0f} s")
     return path
+
+
+# ---- references and error maps ----
+
+
+def write_pfm(path: Path, image: np.ndarray) -> None:
+    """Writes an (H, W, 3) float image as a little-endian colour PFM (what ``tlfr`` reads),
+    through a temporary file so that a reader never sees half of it."""
+    image = np.ascontiguousarray(image, dtype="<f4")
+    h, w = image.shape[:2]
+    partial = path.with_name(path.name + ".partial")
+    with open(partial, "wb") as f:
+        f.write(f"PF\n{w} {h}\n-1.0\n".encode())
+        f.write(image[::-1].tobytes())
+    partial.replace(path)
+
+
+def read_pfm(path: Path) -> np.ndarray:
+    """Reads a colour PFM (either byte order), as ``tlfr render --image X.pfm`` writes it."""
+    data = path.read_bytes()
+    tokens, offset = [], 0
+    while len(tokens) < 4:
+        while data[offset:offset + 1].isspace():
+            offset += 1
+        end = offset
+        while end < len(data) and not data[end:end + 1].isspace():
+            end += 1
+        tokens.append(data[offset:end].decode("ascii", "replace"))
+        offset = end
+    offset += 1
+    magic, w, h, scale = tokens
+    if magic != "PF":
+        raise ValueError(f"{path}: not a colour PFM (magic {magic!r})")
+    w, h = int(w), int(h)
+    dtype = "<f4" if float(scale) < 0 else ">f4"
+    pixels = np.frombuffer(data, dtype=dtype, offset=offset)
+    if pixels.size != w * h * 3:
+        raise ValueError(f"{path}: {pixels.size} values for a {w}x{h} colour image")
+    return pixels.reshape(h, w, 3)[::-1].astype(np.float32)
+
+
+def error_map(image: np.ndarray, reference: np.ndarray, gain: float) -> np.ndarray:
+    """|image - reference| averaged over the channels, both clipped to [0, 1] as PSNR sees
+    them, times ``gain`` and clipped to [0, 1]."""
+    error = np.abs(np.clip(image, 0.0, 1.0) - np.clip(reference, 0.0, 1.0)).mean(axis=2)
+    return np.clip(error * gain, 0.0, 1.0)
+
+
+def write_error_maps(folder: Path, result: SceneResult, spp: int, gain: float) -> None:
+    """Writes, for one scene and input rate, every method's image and error map (magma: black
+    no error, white an error of 1 / gain) as ``SCENE_SPPspp_METHOD[_error].png``, and the
+    reference as ``SCENE_reference.png``."""
+    import matplotlib.pyplot as plt
+
+    name = result.name
+    save_png(folder / f"{name}_reference.png", result.reference)
+    for method, outcome in result.runs[spp].items():
+        stem = folder / f"{name}_{spp}spp_{method}"
+        save_png(stem.with_name(stem.name + ".png"), outcome.image)
+        plt.imsave(stem.with_name(stem.name + "_error.png"),
+                   error_map(outcome.image, result.reference, gain),
+                   cmap="magma", vmin=0.0, vmax=1.0)
 
 
 def _int_list(text: str) -> List[int]:
@@ -463,7 +676,8 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> Config:
     parser = argparse.ArgumentParser(prog="python -m tlfr.evaluate", description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, required=True, help="report directory")
     parser.add_argument("--scenes", default=",".join(DEFAULT_SCENES),
-                        help=f"comma-separated presets and/or {MITSUBA_SCENE!r}")
+                        help=f"comma-separated presets, {MITSUBA_SCENE!r}, scene files (.json) "
+                             "and folders of scene files")
     parser.add_argument("--spp", type=_int_list, default=[1, 4, 16], help="input rates, e.g. 1,4,16")
     parser.add_argument("--size", type=_size, default=(160, 90), help="preset resolution WxH")
     parser.add_argument("--mitsuba-size", type=int, default=128, help="Cornell box side in pixels")
@@ -473,16 +687,53 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> Config:
     parser.add_argument("--sweep-spp", type=int, default=4, help="input rate of the rps sweep")
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--methods", default=",".join(METHODS),
+                        help=f"comma-separated, from {', '.join(ALL_METHODS)} (box is always "
+                             "measured)")
+    parser.add_argument("--table-only", action="store_true",
+                        help="PSNR only: no FLIP, rps sweep, images or page")
+    parser.add_argument("--cache", type=Path, default=None,
+                        help="folder that keeps the references between runs, as "
+                             "SCENE_WxH_SPPspp_seed12345.pfm (delete one when its scene changes)")
+    parser.add_argument("--maps", type=Path, default=None,
+                        help="folder for every method's image and error map per scene and spp")
+    parser.add_argument("--map-gain", type=float, default=10.0,
+                        help="error-map scale: an error of 1/GAIN is white")
     args = parser.parse_args(argv)
-    scenes = [s for s in args.scenes.split(",") if s]
-    known = set(tlfr.preset_names()) | {MITSUBA_SCENE}
-    unknown = [s for s in scenes if s not in known]
+    scenes, unknown = expand_scenes([s for s in args.scenes.split(",") if s])
     if unknown:
-        parser.error(f"unknown scenes {unknown}: choose from {sorted(known)}")
+        known = sorted(set(tlfr.preset_names()) | {MITSUBA_SCENE})
+        parser.error(f"unknown scenes {unknown}: choose from {known}, or name scene files")
+    methods = [m for m in args.methods.split(",") if m]
+    bad = [m for m in methods if m not in ALL_METHODS]
+    if bad or not methods:
+        parser.error(f"unknown methods {bad}: choose from {list(ALL_METHODS)}")
+    if not args.map_gain > 0:
+        parser.error(f"--map-gain {args.map_gain}: expected a positive number")
     return Config(out=args.out, scenes=scenes, spp=args.spp, width=args.size[0],
                   height=args.size[1], mitsuba_size=args.mitsuba_size,
                   reference_spp=args.reference_spp, rps=args.rps, rps_sweep=args.rps_sweep,
-                  sweep_spp=args.sweep_spp, threads=args.threads, seed=args.seed)
+                  sweep_spp=args.sweep_spp, threads=args.threads, seed=args.seed,
+                  methods=methods, cache=args.cache, table_only=args.table_only,
+                  maps=args.maps, map_gain=args.map_gain)
+
+
+def expand_scenes(tokens: Sequence[str]):
+    """``(scenes, unknown)``: presets, ``cornell`` and scene files as given, folders replaced
+    by their scene files (sorted); ``unknown`` lists the tokens that are none of these."""
+    known = set(tlfr.preset_names()) | {MITSUBA_SCENE}
+    scenes, unknown = [], []
+    for token in tokens:
+        path = Path(token)
+        if token in known:
+            scenes.append(token)
+        elif path.is_dir() and any(path.glob("*.json")):
+            scenes.extend(str(p) for p in sorted(path.glob("*.json")))
+        elif path.suffix == ".json" and path.is_file():
+            scenes.append(token)
+        else:
+            unknown.append(token)
+    return scenes, unknown
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

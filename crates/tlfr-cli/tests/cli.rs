@@ -226,6 +226,73 @@ fn box_reconstruction_is_the_per_pixel_mean() {
 }
 
 #[test]
+fn tent_reconstruction_weights_the_samples_near_each_pixel_centre() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("scene.bin");
+    let output = dir.path().join("tent.pfm");
+    let records = make_records();
+    write_v13_binary(&input, &records);
+    let radius = 1.5f64;
+    let run = tlfr(&[
+        "reconstruct",
+        path_str(&input),
+        "-o",
+        path_str(&output),
+        "--method",
+        "tent",
+        "--tent-radius",
+        "1.5",
+    ]);
+    assert_success(&run);
+    let (width, height, pixels) = read_pfm(&output);
+    assert_eq!((width, height), (WIDTH as usize, HEIGHT as usize));
+    for (i, pixel) in pixels.iter().enumerate() {
+        let centre = ((i % width) as f64 + 0.5, (i / width) as f64 + 0.5);
+        let (mut sum, mut total) = ([0f64; 3], 0f64);
+        for r in &records {
+            let d = (f64::from(r[0]) - centre.0).hypot(f64::from(r[1]) - centre.1);
+            let weight = 1.0 - d / radius;
+            if weight > 0.0 {
+                for c in 0..3 {
+                    sum[c] += weight * f64::from(r[7 + c]);
+                }
+                total += weight;
+            }
+        }
+        for c in 0..3 {
+            let expected = sum[c] / total;
+            let got = f64::from(pixel[c]);
+            assert!(
+                (got - expected).abs() <= 1e-5 * expected.abs().max(1.0),
+                "pixel {i} channel {c}: {got} != {expected}"
+            );
+        }
+    }
+    let refocus = tlfr(&[
+        "reconstruct",
+        path_str(&input),
+        "-o",
+        path_str(&output),
+        "--method",
+        "tent",
+        "--focus-scale",
+        "2",
+    ]);
+    assert_clean_error(&refocus, "refocusing needs --method tlfr: a tent filter");
+    let no_radius = tlfr(&[
+        "reconstruct",
+        path_str(&input),
+        "-o",
+        path_str(&dir.path().join("none.pfm")),
+        "--method",
+        "tent",
+        "--tent-radius",
+        "0",
+    ]);
+    assert_clean_error(&no_radius, "tent radius 0");
+}
+
+#[test]
 fn conversions_round_trip_exactly() {
     let dir = tempfile::tempdir().unwrap();
     let original = dir.path().join("original.bin");

@@ -33,7 +33,7 @@ pub fn box_integrate(buffer: &SampleBuffer) -> Image {
 
 /// The pixels box integration outputs: the display window when it fits the image, else the
 /// whole image.
-fn integrated_window(buffer: &SampleBuffer) -> PixelWindow {
+pub(crate) fn integrated_window(buffer: &SampleBuffer) -> PixelWindow {
     let (width, height) = (buffer.width, buffer.height);
     match buffer.camera.display_window {
         Some(w) if w.fits(width, height) => w,
@@ -43,7 +43,7 @@ fn integrated_window(buffer: &SampleBuffer) -> PixelWindow {
 
 /// The pixel `(column, row)` a sample at `(x, y)` falls in, or `None` outside the image
 /// (NaN included).
-fn pixel_of(x: f32, y: f32, width: u32, height: u32) -> Option<(u32, u32)> {
+pub(crate) fn pixel_of(x: f32, y: f32, width: u32, height: u32) -> Option<(u32, u32)> {
     let inside = x >= 0.0 && y >= 0.0 && x < width as f32 && y < height as f32;
     let (px, py) = (x as u32, y as u32);
     (inside && px < width && py < height).then_some((px, py))

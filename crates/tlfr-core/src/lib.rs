@@ -14,6 +14,7 @@ pub mod refocus;
 pub mod sample;
 pub mod sampling;
 pub mod shadow;
+pub mod tent_filter;
 
 pub use camera::{Camera, CocCoefficients, MotionModel, PixelWindow, Refocus, ThinLens};
 pub use error::{Error, Result};

@@ -94,11 +94,12 @@ fn stats_dict<'py>(py: Python<'py>, stats: &ReconstructStats) -> PyResult<Bound<
 /// Returns a `(height, width, 3)` float32 array, or `(image, stats)` with `stats=True`.
 /// `box_blend=False` keeps the mean of the reconstructed locations without combining it with
 /// each pixel's box estimate (a blend by their variances, then a correction of the local bias
-/// box reveals; never after a change of aperture).
+/// box reveals; never after a change of aperture). `method="tent"` weights the samples within
+/// `tent_radius` pixels of each pixel centre by `1 - distance / tent_radius`.
 #[pyfunction]
 #[pyo3(signature = (
     buffer, rps=128, method="tlfr", threads=None, focus_distance=None, aperture=None, seed=0,
-    stats=false, box_blend=true
+    stats=false, box_blend=true, tent_radius=tlfr_core::tent_filter::DEFAULT_RADIUS
 ))]
 #[allow(clippy::too_many_arguments)]
 fn reconstruct<'py>(
@@ -112,6 +113,7 @@ fn reconstruct<'py>(
     seed: u32,
     stats: bool,
     box_blend: bool,
+    tent_radius: f32,
 ) -> PyResult<Bound<'py, PyAny>> {
     let source = &buffer.inner;
     let target: Cow<'_, SampleBuffer> = if focus_distance.is_some() || aperture.is_some() {
@@ -141,9 +143,19 @@ fn reconstruct<'py>(
                 py.detach(|| on_pool(threads, || tlfr_core::box_filter::box_integrate(target)))?;
             (image, ReconstructStats::default())
         }
+        "tent" => {
+            let image = py
+                .detach(|| {
+                    on_pool(threads, || {
+                        tlfr_core::tent_filter::tent_filter(target, tent_radius)
+                    })
+                })?
+                .map_err(core_error)?;
+            (image, ReconstructStats::default())
+        }
         other => {
             return Err(PyValueError::new_err(format!(
-                "unknown method {other:?}: expected \"tlfr\" or \"box\""
+                "unknown method {other:?}: expected \"tlfr\", \"box\" or \"tent\""
             )))
         }
     };

@@ -7,20 +7,59 @@
 //! | `foliage` | many thin overlapping leaves, heavily defocused foreground over a sharp background |
 //! | `shadows` | static objects casting soft shadows from a large area light on textured ground |
 //! | `excavator` | a moving arm on an out-of-focus machine under an area light |
+//! | `defocus_spheres` | small in-focus spheres over a far, finely textured wall 10 px out of focus, with strongly defocused spheres nearer and farther |
+//! | `defocus_pebbles` | two rows of small in-focus spheres over a fine checker 12 px out of focus, with defocused spheres in front and behind |
+//! | `texture_checker` | pinhole camera, fast-moving objects over a static 8 px checkerboard and a ground of wavy stripes |
+//! | `texture_waves` | pinhole camera, chairs and a ball moving fast over a ground of wavy stripes, a checkered block |
+//! | `dof_motion_toys` | moderate defocus and motion together: toys moving and turning on a checkered floor |
+//!
+//! More scenes of the kinds of the last five, kept apart to check that what was tuned on the
+//! presets holds elsewhere, are scene files under `scenes/held_out/` (not built in).
 
 use crate::error::RenderError;
 use crate::scene::{parse_scene, Scene};
 use std::path::Path;
 
-const PRESETS: [(&str, &str); 5] = [
+const PRESETS: [(&str, &str); 10] = [
     ("butterflies", include_str!("../scenes/butterflies.json")),
     ("chairs", include_str!("../scenes/chairs.json")),
     ("foliage", include_str!("../scenes/foliage.json")),
     ("shadows", include_str!("../scenes/shadows.json")),
     ("excavator", include_str!("../scenes/excavator.json")),
+    (
+        "defocus_spheres",
+        include_str!("../scenes/defocus_spheres.json"),
+    ),
+    (
+        "defocus_pebbles",
+        include_str!("../scenes/defocus_pebbles.json"),
+    ),
+    (
+        "texture_checker",
+        include_str!("../scenes/texture_checker.json"),
+    ),
+    (
+        "texture_waves",
+        include_str!("../scenes/texture_waves.json"),
+    ),
+    (
+        "dof_motion_toys",
+        include_str!("../scenes/dof_motion_toys.json"),
+    ),
 ];
 
-const NAMES: [&str; 5] = ["butterflies", "chairs", "foliage", "shadows", "excavator"];
+const NAMES: [&str; 10] = [
+    "butterflies",
+    "chairs",
+    "foliage",
+    "shadows",
+    "excavator",
+    "defocus_spheres",
+    "defocus_pebbles",
+    "texture_checker",
+    "texture_waves",
+    "dof_motion_toys",
+];
 
 /// Names of the built-in scenes.
 pub fn preset_names() -> &'static [&'static str] {

@@ -24,7 +24,9 @@ pub enum TextureDesc {
         /// Squares per uv unit.
         scale: f32,
     },
-    /// Parallel bands of `a` and `b` across u, `width` the fraction taken by `b`.
+    /// Bands of `a` and `b` across u, `width` the fraction taken by `b`; with a
+    /// `wave_amplitude` they wave along v: each band is shifted across u by
+    /// `wave_amplitude * sin(2 pi wave_scale v)` stripe periods.
     Stripes {
         /// Background colour.
         a: Vec3,
@@ -34,6 +36,12 @@ pub enum TextureDesc {
         scale: f32,
         /// Fraction of each period taken by the stripe, in (0, 1).
         width: f32,
+        /// Amplitude of the bands' waving, in stripe periods (0: straight bands).
+        #[serde(default)]
+        wave_amplitude: f32,
+        /// Waves per uv unit along v.
+        #[serde(default)]
+        wave_scale: f32,
     },
     /// Fractal value noise blending `a` (low) to `b` (high).
     Noise {
@@ -161,8 +169,16 @@ fn eval_procedural(desc: &TextureDesc, uv: [f32; 2]) -> Vec3 {
                 b
             }
         }
-        TextureDesc::Stripes { a, b, scale, width } => {
-            if (uv[0] * scale).rem_euclid(1.0) < width {
+        TextureDesc::Stripes {
+            a,
+            b,
+            scale,
+            width,
+            wave_amplitude,
+            wave_scale,
+        } => {
+            let wave = wave_amplitude * (std::f32::consts::TAU * wave_scale * uv[1]).sin();
+            if (uv[0] * scale + wave).rem_euclid(1.0) < width {
                 b
             } else {
                 a
@@ -234,6 +250,24 @@ mod tests {
         assert_eq!(t.eval([0.1, 0.1]), Vec3::splat(0.0));
         assert_eq!(t.eval([0.6, 0.1]), Vec3::splat(1.0));
         assert_eq!(t.eval([-0.1, 0.1]), Vec3::splat(1.0));
+    }
+
+    #[test]
+    fn stripes_wave_along_v() {
+        let stripes = |wave_amplitude| {
+            Texture::Procedural(TextureDesc::Stripes {
+                a: Vec3::splat(0.0),
+                b: Vec3::splat(1.0),
+                scale: 1.0,
+                width: 0.5,
+                wave_amplitude,
+                wave_scale: 1.0,
+            })
+        };
+        // At v = 0.25 the bands are shifted by the full amplitude, at v = 0 not at all.
+        assert_eq!(stripes(0.0).eval([0.25, 0.25]), Vec3::splat(1.0));
+        assert_eq!(stripes(0.5).eval([0.25, 0.25]), Vec3::splat(0.0));
+        assert_eq!(stripes(0.5).eval([0.25, 0.0]), Vec3::splat(1.0));
     }
 
     #[test]

@@ -155,6 +155,67 @@ fn presets_exercise_motion_and_defocus() {
     }
 }
 
+/// The scene files kept out of all tuning, `scenes/held_out/*.json`, sorted.
+fn held_out_scenes() -> Vec<String> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/held_out");
+    let mut paths: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|entry| entry.unwrap().path())
+        .filter(|path| path.extension().is_some_and(|e| e == "json"))
+        .map(|path| path.to_string_lossy().into_owned())
+        .collect();
+    paths.sort();
+    paths
+}
+
+#[test]
+fn reprojected_samples_see_the_same_surface_point_in_the_held_out_scenes() {
+    let scenes = held_out_scenes();
+    assert_eq!(scenes.len(), 3, "{scenes:?}");
+    for path in &scenes {
+        let t = check_preset(path);
+        println!("{path}: {t:?}");
+        assert!(t.checked > 1000, "{path}: {t:?}");
+        assert!(t.same_surface > t.occluded, "{path}: {t:?}");
+    }
+}
+
+/// Whether `scene` (a preset name or a scene file's path) has the share of defocused and of
+/// moving samples (at the test's low resolution) its kind asks: strong defocus and nothing
+/// moving (`defocus_*`), a pinhole and motion (`texture_*`), or both (`dof_motion_*`).
+fn check_kind(scene: &str) {
+    let t = check_preset(scene);
+    let stem = std::path::Path::new(scene)
+        .file_stem()
+        .unwrap()
+        .to_string_lossy();
+    let (defocused, moving) = (t.defocused * 100 / t.checked, t.moving * 100 / t.checked);
+    match stem.split('_').next() {
+        Some("defocus") => assert!(defocused > 60 && t.moving == 0, "{scene}: {t:?}"),
+        Some("texture") => assert!(t.defocused == 0 && moving >= 2, "{scene}: {t:?}"),
+        Some("dof") => assert!(defocused >= 10 && moving >= 2, "{scene}: {t:?}"),
+        _ => panic!("{scene}: not a scene of the three kinds"),
+    }
+}
+
+#[test]
+fn scenes_of_each_kind_have_its_defocus_and_motion() {
+    let presets = [
+        "defocus_spheres",
+        "defocus_pebbles",
+        "texture_checker",
+        "texture_waves",
+        "dof_motion_toys",
+    ];
+    for scene in presets
+        .iter()
+        .map(|s| s.to_string())
+        .chain(held_out_scenes())
+    {
+        check_kind(&scene);
+    }
+}
+
 #[test]
 fn depth_gradient_matches_neighbouring_pinhole_rays() {
     let scene = load_scene("shadows").unwrap();

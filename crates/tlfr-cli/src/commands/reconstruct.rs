@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use tlfr_core::image::{self, Image, WriteOptions};
 use tlfr_core::recon::{self, ReconstructOptions, ReconstructStats};
-use tlfr_core::{box_filter, SampleBuffer};
+use tlfr_core::{box_filter, tent_filter, SampleBuffer};
 
 /// Arguments of `tlfr reconstruct`.
 #[derive(clap::Args)]
@@ -19,8 +19,8 @@ pub struct Args {
     /// Image to write; .exr and .pfm store float radiance, .png an 8-bit sRGB preview.
     #[arg(short, long)]
     pub output: PathBuf,
-    /// Reconstruction method: `box` averages the samples of each pixel, `tlfr` reconstructs
-    /// the temporal light field.
+    /// Reconstruction method: `box` averages the samples of each pixel, `tent` weights the
+    /// samples near each pixel by a tent, `tlfr` reconstructs the temporal light field.
     #[arg(long, value_enum, default_value_t = Method::Tlfr)]
     pub method: Method,
     /// Reconstructed locations per pixel (method `tlfr`). Their average integrates the
@@ -58,6 +58,9 @@ pub struct Args {
     /// the local bias that box reveals; method `tlfr`).
     #[arg(long)]
     pub no_box_blend: bool,
+    /// Radius of the tent in pixels (method `tent`).
+    #[arg(long, default_value_t = tent_filter::DEFAULT_RADIUS)]
+    pub tent_radius: f32,
 }
 
 /// How a sample buffer becomes an image.
@@ -65,15 +68,25 @@ pub struct Args {
 pub enum Method {
     /// Per-pixel mean of the samples that fall in the pixel.
     Box,
+    /// Mean of the samples within `--tent-radius` of the pixel centre, weighted by
+    /// 1 - distance / radius.
+    Tent,
     /// Temporal light field reconstruction.
     Tlfr,
 }
 
 impl Method {
+    /// Whether the method only filters the samples where they were taken, so that it can
+    /// neither move them to another lens position, time or focus nor trace shadows.
+    fn filters_in_place(&self) -> bool {
+        matches!(self, Method::Box | Method::Tent)
+    }
+
     /// The name `--method` takes.
     pub fn name(&self) -> &'static str {
         match self {
             Method::Box => "box",
+            Method::Tent => "tent",
             Method::Tlfr => "tlfr",
         }
     }
@@ -160,25 +173,30 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 
 /// Fails early, before a long load, on options the chosen method cannot honour.
 fn ensure_method_options(args: &Args) -> anyhow::Result<()> {
-    if args.method == Method::Box && args.at.is_some() {
+    let name = args.method.name();
+    if args.method.filters_in_place() && args.at.is_some() {
         bail!(
-            "--at needs --method tlfr: a box filter can only integrate over the lens and shutter"
+            "--at needs --method tlfr: a {name} filter can only integrate over the lens and shutter"
         );
     }
-    if args.method == Method::Box && args.focus.is_set() {
-        bail!("refocusing needs --method tlfr: a box filter cannot move samples");
+    if args.method.filters_in_place() && args.focus.is_set() {
+        bail!("refocusing needs --method tlfr: a {name} filter cannot move samples");
+    }
+    if args.method == Method::Tent {
+        tent_filter::check_radius(args.tent_radius)?;
     }
     Ok(())
 }
 
 /// Soft shadows from the camera samples and the shadow light field.
 fn reconstruct_shadowed(input: Input, args: &Args) -> anyhow::Result<Image> {
-    if args.method == Method::Box {
+    if args.method.filters_in_place() {
         bail!(
             "{}: the samples were rendered for soft-shadow reconstruction and traced no shadow \
-             rays, so box integration would show no shadows; use --method tlfr, or \
-             --no-shadows to integrate them anyway",
-            args.input.display()
+             rays, so {} filtering would show no shadows; use --method tlfr, or \
+             --no-shadows to filter them anyway",
+            args.input.display(),
+            args.method.name()
         );
     }
     let options = ReconstructOptions {
@@ -210,6 +228,7 @@ fn reconstruct_shadowed(input: Input, args: &Args) -> anyhow::Result<Image> {
 fn reconstruct(buffer: &SampleBuffer, keeps_rays: bool, args: &Args) -> anyhow::Result<Image> {
     match args.method {
         Method::Box => Ok(box_filter::box_integrate(buffer)),
+        Method::Tent => Ok(tent_filter::tent_filter(buffer, args.tent_radius)?),
         Method::Tlfr => {
             let options = ReconstructOptions {
                 rps: args.rps,

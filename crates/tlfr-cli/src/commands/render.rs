@@ -16,7 +16,8 @@ use tlfr_render::{
 /// Arguments of `tlfr render`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Preset name (butterflies, chairs, foliage, shadows, excavator) or scene JSON file.
+    /// Preset name (butterflies, chairs, foliage, shadows, excavator, defocus_spheres,
+    /// defocus_pebbles, texture_checker, texture_waves, dof_motion_toys) or scene JSON file.
     pub scene: String,
     /// Samples per pixel.
     #[arg(long)]
