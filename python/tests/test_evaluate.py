@@ -160,3 +160,14 @@ def test_table_with_baselines_cached_references_and_error_maps(tmp_path):
 def test_command_line_rejects_unknown_methods(tmp_path):
     with pytest.raises(SystemExit):
         evaluate.parse_args(["--out", str(tmp_path), "--methods", "tlfr,magic"])
+
+
+def test_rates_per_scene_follow_the_first_matching_pattern(tmp_path):
+    config = evaluate.parse_args(["--out", str(tmp_path), "--spp", "1,4",
+                                  "--spp-for", "defocus_*=4,16,64", "--spp-for", "*s*=2"])
+    assert evaluate.scene_spp("defocus_spheres", config) == [4, 16, 64]
+    assert evaluate.scene_spp("shadows", config) == [2]
+    assert evaluate.scene_spp("chairs", config) == [2]
+    assert evaluate.scene_spp("foliage", config) == [1, 4]
+    with pytest.raises(SystemExit):
+        evaluate.parse_args(["--out", str(tmp_path), "--spp-for", "defocus_*"])

@@ -20,12 +20,13 @@ references between runs; ``--maps DIR`` writes error maps.
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import html
 import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -75,6 +76,9 @@ class Config:
     out: Path
     scenes: Sequence[str] = DEFAULT_SCENES
     spp: Sequence[int] = (1, 4, 16)
+    #: Input rates for the scenes whose name matches a pattern (fnmatch), instead of ``spp``;
+    #: the first matching pattern counts.
+    spp_for: Sequence[Tuple[str, Sequence[int]]] = ()
     width: int = 160
     height: int = 90
     mitsuba_size: int = 128
@@ -249,6 +253,15 @@ def score(outcome: Outcome, reference: np.ndarray, flip: bool = True) -> None:
         outcome.flip, outcome.flip_map = metrics.flip_map(outcome.image, reference)
 
 
+def scene_spp(name: str, config: Config) -> Sequence[int]:
+    """The input rates of scene ``name``: those of its first matching ``spp_for`` pattern,
+    else ``config.spp``."""
+    for pattern, spps in config.spp_for:
+        if fnmatch.fnmatchcase(name, pattern):
+            return spps
+    return config.spp
+
+
 def evaluate_scene(scene: str, config: Config, log: Callable[[str], None]) -> SceneResult:
     """Renders, reconstructs and scores one scene at every input rate."""
     source = SceneSource(scene, config)
@@ -259,7 +272,7 @@ def evaluate_scene(scene: str, config: Config, log: Callable[[str], None]) -> Sc
     log(f"{name}: reference {config.reference_spp} spp "
         + ("from the cache" if cached else f"in {ref_s:.1f} s"))
     result = SceneResult(name, source.width, source.height, ref_s, reference)
-    for spp in config.spp:
+    for spp in scene_spp(name, config):
         buffer, render_s = timed(lambda: source.samples(spp))
         result.render_seconds[spp] = render_s
         runs = run_methods(buffer, config)
@@ -530,7 +543,9 @@ def falls_table(falls: List[dict]) -> str:
 def results_json(results: List[SceneResult], config: Config, total_seconds: float) -> str:
     """What ``results.json`` holds: the configuration, the rows, the sweeps and the falls."""
     return json.dumps(
-        {"config": {"spp": list(config.spp), "rps": config.rps,
+        {"config": {"spp": list(config.spp),
+                    "spp_for": {pattern: list(spps) for pattern, spps in config.spp_for},
+                    "rps": config.rps,
                     "reference_spp": config.reference_spp, "rps_sweep": list(config.rps_sweep),
                     "sweep_spp": config.sweep_spp},
          "rows": table_rows(results),
@@ -661,6 +676,13 @@ def _int_list(text: str) -> List[int]:
     return values
 
 
+def _pattern_rates(text: str):
+    pattern, sep, rates = text.partition("=")
+    if not sep or not pattern:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected PATTERN=RATES, e.g. 'defocus_*=1,4'")
+    return pattern, _int_list(rates)
+
+
 def _size(text: str):
     try:
         w, h = (int(v) for v in text.lower().split("x"))
@@ -679,6 +701,10 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> Config:
                         help=f"comma-separated presets, {MITSUBA_SCENE!r}, scene files (.json) "
                              "and folders of scene files")
     parser.add_argument("--spp", type=_int_list, default=[1, 4, 16], help="input rates, e.g. 1,4,16")
+    parser.add_argument("--spp-for", type=_pattern_rates, action="append", default=[],
+                        metavar="PATTERN=RATES",
+                        help="input rates for the scenes whose name matches PATTERN, e.g. "
+                             "'defocus_*=1,4,16,64' (may repeat; the first match counts)")
     parser.add_argument("--size", type=_size, default=(160, 90), help="preset resolution WxH")
     parser.add_argument("--mitsuba-size", type=int, default=128, help="Cornell box side in pixels")
     parser.add_argument("--reference-spp", type=int, default=1024)
@@ -714,7 +740,7 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> Config:
                   height=args.size[1], mitsuba_size=args.mitsuba_size,
                   reference_spp=args.reference_spp, rps=args.rps, rps_sweep=args.rps_sweep,
                   sweep_spp=args.sweep_spp, threads=args.threads, seed=args.seed,
-                  methods=methods, cache=args.cache, table_only=args.table_only,
+                  spp_for=args.spp_for, methods=methods, cache=args.cache, table_only=args.table_only,
                   maps=args.maps, map_gain=args.map_gain)
 
 
