@@ -153,6 +153,7 @@ def test_table_with_baselines_cached_references_and_error_maps(tmp_path):
     logs.clear()
     evaluate.run(evaluate.parse_args(argv), log=logs.append)
     assert any("reference 16 spp from the cache" in line for line in logs), logs
+    assert all(r["reference_spp"] == 16 for r in results["rows"])
     again = json.loads((out / "results.json").read_text())["rows"]
     assert [r["tlfr"]["psnr"] for r in again] == [r["tlfr"]["psnr"] for r in results["rows"]]
 
@@ -171,3 +172,9 @@ def test_rates_per_scene_follow_the_first_matching_pattern(tmp_path):
     assert evaluate.scene_spp("foliage", config) == [1, 4]
     with pytest.raises(SystemExit):
         evaluate.parse_args(["--out", str(tmp_path), "--spp-for", "defocus_*"])
+    config = evaluate.parse_args(["--out", str(tmp_path), "--reference-spp", "64",
+                                  "--reference-spp-for", "defocus_*=256"])
+    assert evaluate.scene_reference_spp("defocus_pebbles", config) == 256
+    assert evaluate.scene_reference_spp("chairs", config) == 64
+    with pytest.raises(SystemExit):
+        evaluate.parse_args(["--out", str(tmp_path), "--reference-spp-for", "defocus_*=1,2"])

@@ -83,6 +83,9 @@ class Config:
     height: int = 90
     mitsuba_size: int = 128
     reference_spp: int = 1024
+    #: Reference rates for the scenes whose name matches a pattern, instead of
+    #: ``reference_spp``; the first matching pattern counts.
+    reference_spp_for: Sequence[Tuple[str, int]] = ()
     rps: int = 128
     rps_sweep: Sequence[int] = (8, 16, 32, 64, 128)
     sweep_spp: int = 4
@@ -120,6 +123,7 @@ class SceneResult:
     height: int
     reference_seconds: float
     reference: np.ndarray
+    reference_spp: int
     runs: Dict[int, Dict[str, Outcome]] = field(default_factory=dict)
     render_seconds: Dict[int, float] = field(default_factory=dict)
     sweep: Dict[int, float] = field(default_factory=dict)
@@ -166,6 +170,7 @@ class SceneSource:
         self.scene = scene
         self.name = scene_name(scene)
         self.config = config
+        self.reference_spp = scene_reference_spp(self.name, config)
         if scene == MITSUBA_SCENE:
             from tlfr import mitsuba as tm
 
@@ -190,7 +195,7 @@ class SceneSource:
         c = self.config
         if c.cache is None:
             return None
-        name = f"{self.name}_{self.width}x{self.height}_{c.reference_spp}spp_seed{REFERENCE_SEED}"
+        name = f"{self.name}_{self.width}x{self.height}_{self.reference_spp}spp_seed{REFERENCE_SEED}"
         return c.cache / f"{name}.pfm"
 
     def render_reference(self) -> np.ndarray:
@@ -198,8 +203,8 @@ class SceneSource:
         if self.scene == MITSUBA_SCENE:
             from tlfr import mitsuba as tm
 
-            return tm.render_reference(self.mitsuba_scene, c.reference_spp, seed=REFERENCE_SEED)
-        return tlfr.render_reference(self.scene, c.reference_spp, self.width, self.height,
+            return tm.render_reference(self.mitsuba_scene, self.reference_spp, seed=REFERENCE_SEED)
+        return tlfr.render_reference(self.scene, self.reference_spp, self.width, self.height,
                                      seed=REFERENCE_SEED, threads=c.threads)
 
     def samples(self, spp: int):
@@ -256,10 +261,21 @@ def score(outcome: Outcome, reference: np.ndarray, flip: bool = True) -> None:
 def scene_spp(name: str, config: Config) -> Sequence[int]:
     """The input rates of scene ``name``: those of its first matching ``spp_for`` pattern,
     else ``config.spp``."""
-    for pattern, spps in config.spp_for:
+    return first_match(name, config.spp_for, config.spp)
+
+
+def scene_reference_spp(name: str, config: Config) -> int:
+    """The reference rate of scene ``name``: that of its first matching ``reference_spp_for``
+    pattern, else ``config.reference_spp``."""
+    return first_match(name, config.reference_spp_for, config.reference_spp)
+
+
+def first_match(name: str, patterns, default):
+    """The value of the first ``(pattern, value)`` whose pattern matches ``name``."""
+    for pattern, value in patterns:
         if fnmatch.fnmatchcase(name, pattern):
-            return spps
-    return config.spp
+            return value
+    return default
 
 
 def evaluate_scene(scene: str, config: Config, log: Callable[[str], None]) -> SceneResult:
@@ -269,9 +285,10 @@ def evaluate_scene(scene: str, config: Config, log: Callable[[str], None]) -> Sc
     cached = source.cached_reference_path()
     cached = cached is not None and cached.is_file()
     reference, ref_s = timed(source.reference)
-    log(f"{name}: reference {config.reference_spp} spp "
+    log(f"{name}: reference {source.reference_spp} spp "
         + ("from the cache" if cached else f"in {ref_s:.1f} s"))
-    result = SceneResult(name, source.width, source.height, ref_s, reference)
+    result = SceneResult(name, source.width, source.height, ref_s, reference,
+                         source.reference_spp)
     for spp in scene_spp(name, config):
         buffer, render_s = timed(lambda: source.samples(spp))
         result.render_seconds[spp] = render_s
@@ -387,7 +404,7 @@ def write_scene_images(out: Path, result: SceneResult, config: Config) -> str:
         box = crop_box(result.reference, runs["box"].image)
         ref_zoom = f"{name}_reference_zoom{spp}.png"
         save_png(out / ref_zoom, zoom(result.reference, box))
-        cells = [figure(f"{name}_reference.png", ref_zoom, None, f"reference {config.reference_spp} spp")]
+        cells = [figure(f"{name}_reference.png", ref_zoom, None, f"reference {result.reference_spp} spp")]
         for method, o in runs.items():
             stem = f"{name}_{spp}spp_{method}"
             save_png(out / f"{stem}.png", o.image)
@@ -420,7 +437,7 @@ def table_rows(results: List[SceneResult]) -> List[dict]:
     for r in results:
         for spp, runs in sorted(r.runs.items()):
             row = {"scene": r.name, "size": f"{r.width}x{r.height}", "spp": spp,
-                   "render_seconds": r.render_seconds[spp]}
+                   "reference_spp": r.reference_spp, "render_seconds": r.render_seconds[spp]}
             for method, o in runs.items():
                 row[method] = {"psnr": o.psnr, "relmse": o.relmse, "flip": o.flip,
                                "seconds": o.seconds}
@@ -496,12 +513,13 @@ def psnr_table(rows: List[dict]) -> str:
     margins = [m for m in ("oidn", "tent") if m in methods and "tlfr" in methods]
     width = max([len("scene")] + [len(row["scene"]) for row in rows])
     columns = methods + [f"tlfr-{m}" for m in margins]
-    lines = [f"{'scene':<{width}}  spp  " + "  ".join(f"{c:>9}" for c in columns)]
+    lines = [f"{'scene':<{width}}   ref  spp  " + "  ".join(f"{c:>9}" for c in columns)]
     for row in rows:
         cells = [f"{row[m]['psnr']:9.2f}" if m in row else f"{'n/a':>9}" for m in methods]
         cells += [f"{row['tlfr']['psnr'] - row[m]['psnr']:+9.2f}" if m in row else f"{'n/a':>9}"
                   for m in margins]
-        lines.append(f"{row['scene']:<{width}}  {row['spp']:>3}  " + "  ".join(cells))
+        lines.append(f"{row['scene']:<{width}}  {row['reference_spp']:>4}  {row['spp']:>3}  "
+                     + "  ".join(cells))
     return "\n".join(lines)
 
 
@@ -546,7 +564,9 @@ def results_json(results: List[SceneResult], config: Config, total_seconds: floa
         {"config": {"spp": list(config.spp),
                     "spp_for": {pattern: list(spps) for pattern, spps in config.spp_for},
                     "rps": config.rps,
-                    "reference_spp": config.reference_spp, "rps_sweep": list(config.rps_sweep),
+                    "reference_spp": config.reference_spp,
+                    "reference_spp_for": dict(config.reference_spp_for),
+                    "rps_sweep": list(config.rps_sweep),
                     "sweep_spp": config.sweep_spp},
          "rows": table_rows(results),
          "sweeps": {r.name: r.sweep for r in results},
@@ -598,7 +618,7 @@ def run(config: Config, log: Callable[[str], None] = print) -> Path:
     start = time.perf_counter()
     results = [evaluate_scene(name, config, log) for name in config.scenes]
     path = write_report(results, config, time.perf_counter() - start)
-    log(f"PSNR (dB) against the {config.reference_spp}-spp reference:")
+    log("PSNR (dB) against each scene's reference (its spp in column ref):")
     log(psnr_table(table_rows(results)))
     falls = falls_table(mse_falls(results))
     if falls:
@@ -683,6 +703,13 @@ def _pattern_rates(text: str):
     return pattern, _int_list(rates)
 
 
+def _pattern_rate(text: str):
+    pattern, rates = _pattern_rates(text)
+    if len(rates) != 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected PATTERN=SPP, e.g. 'defocus_*=4096'")
+    return pattern, rates[0]
+
+
 def _size(text: str):
     try:
         w, h = (int(v) for v in text.lower().split("x"))
@@ -708,6 +735,10 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> Config:
     parser.add_argument("--size", type=_size, default=(160, 90), help="preset resolution WxH")
     parser.add_argument("--mitsuba-size", type=int, default=128, help="Cornell box side in pixels")
     parser.add_argument("--reference-spp", type=int, default=1024)
+    parser.add_argument("--reference-spp-for", type=_pattern_rate, action="append", default=[],
+                        metavar="PATTERN=SPP",
+                        help="reference rate for the scenes whose name matches PATTERN, e.g. "
+                             "'defocus_*=4096' (may repeat; the first match counts)")
     parser.add_argument("--rps", type=int, default=128, help="tlfr locations per pixel")
     parser.add_argument("--rps-sweep", type=_int_list, default=[8, 16, 32, 64, 128])
     parser.add_argument("--sweep-spp", type=int, default=4, help="input rate of the rps sweep")
@@ -740,7 +771,8 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> Config:
                   height=args.size[1], mitsuba_size=args.mitsuba_size,
                   reference_spp=args.reference_spp, rps=args.rps, rps_sweep=args.rps_sweep,
                   sweep_spp=args.sweep_spp, threads=args.threads, seed=args.seed,
-                  spp_for=args.spp_for, methods=methods, cache=args.cache, table_only=args.table_only,
+                  spp_for=args.spp_for, reference_spp_for=args.reference_spp_for,
+                  methods=methods, cache=args.cache, table_only=args.table_only,
                   maps=args.maps, map_gain=args.map_gain)
 
 
