@@ -1,6 +1,6 @@
 //! Errors of scene loading and rendering.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Everything that can go wrong while loading a scene or writing a render.
 #[derive(Debug, thiserror::Error)]
@@ -30,4 +30,24 @@ pub enum RenderError {
     /// The sample-buffer writer failed.
     #[error(transparent)]
     Core(#[from] tlfr_core::Error),
+}
+
+/// Refuses a path that is not a regular file before it is opened: reading a directory fails
+/// obscurely, and a FIFO or a device such as `/dev/zero` would block or never end.
+pub fn ensure_regular_file(path: &Path) -> Result<(), RenderError> {
+    let metadata = std::fs::metadata(path).map_err(|source| RenderError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let problem = if metadata.is_dir() {
+        "is a directory"
+    } else if !metadata.is_file() {
+        "is not a regular file"
+    } else {
+        return Ok(());
+    };
+    Err(RenderError::Parse {
+        path: path.to_path_buf(),
+        message: problem.to_string(),
+    })
 }

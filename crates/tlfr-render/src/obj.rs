@@ -1,6 +1,6 @@
 //! Wavefront OBJ meshes (through `tobj`).
 
-use crate::error::RenderError;
+use crate::error::{ensure_regular_file, RenderError};
 use crate::geometry::MeshData;
 use crate::math::Vec3;
 use std::path::Path;
@@ -8,6 +8,7 @@ use std::path::Path;
 /// Loads every model of an OBJ file into one mesh (triangulated, texture coordinates kept
 /// where present).
 pub fn load_obj(path: &Path) -> Result<MeshData, RenderError> {
+    ensure_regular_file(path)?;
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: true,

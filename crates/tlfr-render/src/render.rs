@@ -12,6 +12,7 @@ use rayon::prelude::*;
 use std::path::Path;
 use tlfr_core::format::native::NativeWriter;
 use tlfr_core::image::Image;
+use tlfr_core::sample::validate_sample;
 use tlfr_core::{Channel, Sample, SampleBuffer};
 
 /// What to render.
@@ -167,6 +168,7 @@ pub fn render_samples(
     if options.extra_channels {
         buffer.channels = split_channels(&EXTRA_CHANNELS, &extra);
     }
+    check_rendered_buffer(&buffer)?;
     Ok(buffer)
 }
 
@@ -191,6 +193,50 @@ pub(crate) fn split_channels(layout: &[(&str, u32)], interleaved: &[f32]) -> Vec
             }
         })
         .collect()
+}
+
+/// Refuses a rendered sample that no reader would accept (a non-finite value or one out of
+/// range), with its extra-channel values: the scene's values overflowed 32-bit floats.
+pub(crate) fn check_rendered(
+    sample: &Sample,
+    extra: &[f32],
+    width: u32,
+    height: u32,
+) -> Result<(), RenderError> {
+    let problem = validate_sample(sample, width, height).or_else(|| {
+        extra
+            .iter()
+            .position(|v| !v.is_finite())
+            .map(|i| ("extra channel", format!("value {i} is not finite")))
+    });
+    match problem {
+        None => Ok(()),
+        Some((field, problem)) => Err(overflow_error(
+            sample.pixel(),
+            &format!("field `{field}` {problem}"),
+        )),
+    }
+}
+
+/// The error for a render whose values at `pixel` are unusable.
+pub(crate) fn overflow_error((x, y): (u32, u32), what: &str) -> RenderError {
+    RenderError::Invalid(format!(
+        "the render of pixel ({x}, {y}) gave a sample whose {what}: the scene's light \
+         radiance, colours or sizes overflow 32-bit floats"
+    ))
+}
+
+/// Checks every sample of a rendered buffer with [`check_rendered`].
+pub(crate) fn check_rendered_buffer(buffer: &SampleBuffer) -> Result<(), RenderError> {
+    let mut extra = Vec::new();
+    for (index, sample) in buffer.samples.iter().enumerate() {
+        extra.clear();
+        for channel in &buffer.channels {
+            extra.extend_from_slice(channel.get(index));
+        }
+        check_rendered(sample, &extra, buffer.width, buffer.height)?;
+    }
+    Ok(())
 }
 
 /// Renders straight into a `.tlfr` file, a batch of pixels at a time, so buffers larger
@@ -228,7 +274,9 @@ pub fn render_to_native(
         for (samples, extra) in tasks {
             let mut values = extra.chunks_exact(EXTRA_VALUES);
             for s in &samples {
-                writer.push(s, values.next().unwrap_or(&[]))?;
+                let extra = values.next().unwrap_or(&[]);
+                check_rendered(s, extra, options.width, options.height)?;
+                writer.push(s, extra)?;
             }
             progress(samples.len() as u64);
         }
@@ -270,9 +318,18 @@ pub fn render_image(
             row
         })
         .collect();
-    Ok(Image {
+    let image = Image {
         width: options.width,
         height: options.height,
         pixels: rows.into_iter().flatten().collect(),
-    })
+    };
+    if let Some(i) = image
+        .pixels
+        .iter()
+        .position(|p| p.iter().any(|v| !v.is_finite()))
+    {
+        let pixel = ((i as u32) % options.width, (i as u32) / options.width);
+        return Err(overflow_error(pixel, "mean radiance is not finite"));
+    }
+    Ok(image)
 }

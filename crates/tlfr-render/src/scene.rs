@@ -434,11 +434,49 @@ fn object_parts(object: &ObjectDesc, base_dir: &Path) -> Result<Vec<Part>, Strin
 }
 
 /// Parses a scene description from JSON text; `path` names the source in errors.
+///
+/// Every number must fit the 32-bit field it fills: JSON numbers beyond the finite `f32`
+/// range would otherwise become infinities in the scene and non-finite samples in the render.
 pub fn parse_scene(text: &str, path: &Path) -> Result<SceneDesc, RenderError> {
-    serde_json::from_str(text).map_err(|e| RenderError::Parse {
+    let fail = |message: String| RenderError::Parse {
         path: path.to_path_buf(),
-        message: e.to_string(),
-    })
+        message,
+    };
+    let desc = serde_json::from_str(text).map_err(|e| fail(e.to_string()))?;
+    let value: serde_json::Value = serde_json::from_str(text).map_err(|e| fail(e.to_string()))?;
+    if let Some((pointer, number)) = number_beyond_f32(&value, &mut String::new()) {
+        return Err(fail(format!(
+            "the number {number:e} at {pointer} is beyond the range of 32-bit floats \
+             (magnitude at most {:e})",
+            f32::MAX
+        )));
+    }
+    Ok(desc)
+}
+
+/// The first number in `value` whose magnitude exceeds `f32::MAX`, with its JSON pointer
+/// (`at` is the pointer of `value` itself).
+fn number_beyond_f32(value: &serde_json::Value, at: &mut String) -> Option<(String, f64)> {
+    use serde_json::Value;
+    let mut child = |key: &dyn std::fmt::Display, item: &Value| {
+        let len = at.len();
+        at.push_str(&format!("/{key}"));
+        let found = number_beyond_f32(item, at);
+        at.truncate(len);
+        found
+    };
+    match value {
+        Value::Number(n) => n
+            .as_f64()
+            .filter(|v| v.abs() > f32::MAX as f64)
+            .map(|v| (at.clone(), v)),
+        Value::Array(items) => items
+            .iter()
+            .enumerate()
+            .find_map(|(i, item)| child(&i, item)),
+        Value::Object(map) => map.iter().find_map(|(key, item)| child(key, item)),
+        _ => None,
+    }
 }
 
 #[cfg(test)]
@@ -485,6 +523,20 @@ mod tests {
         let desc = parse_scene(&unknown, Path::new("s.json")).unwrap();
         let err = Scene::build(&desc, Path::new(".")).unwrap_err().to_string();
         assert!(err.contains("unknown material `red`"), "{err}");
+    }
+
+    #[test]
+    fn numbers_beyond_f32_are_refused() {
+        let huge = SMALL.replace("\"radius\": 1", "\"radius\": 1e39");
+        let err = parse_scene(&huge, Path::new("huge.json"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("huge.json: the number 1e39 at /objects/0/shape/radius is beyond"),
+            "{err}"
+        );
+        let largest = SMALL.replace("\"radius\": 1", "\"radius\": 3.4e38");
+        assert!(parse_scene(&largest, Path::new("largest.json")).is_ok());
     }
 
     #[test]

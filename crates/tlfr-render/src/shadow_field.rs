@@ -15,7 +15,7 @@ use crate::error::RenderError;
 use crate::integrator::{depth_gradient, motion_vector, sample_point, BACKGROUND_DEPTH};
 use crate::light::RectLight;
 use crate::math::{Ray, Vec3};
-use crate::render::{prepare, split_channels, RenderOptions};
+use crate::render::{check_rendered_buffer, prepare, split_channels, RenderOptions};
 use crate::scene::Scene;
 use rayon::prelude::*;
 use tlfr_core::sample::channel_names::{DIRECT, INDIRECT, NORMAL};
@@ -216,6 +216,11 @@ pub fn render_shadowed(
             options.spp, shadow.width, shadow.height, shadow.spp
         )));
     }
+    area_light(&light).validate().map_err(|e| {
+        RenderError::Invalid(format!(
+            "the scene's light cannot cast a shadow light field: {e}"
+        ))
+    })?;
     let (camera, options) = &prepare(scene, options)?;
     let rows: Vec<(Vec<Sample>, Vec<[f32; CHANNEL_VALUES]>)> = (0..options.height)
         .into_par_iter()
@@ -235,6 +240,7 @@ pub fn render_shadowed(
         extra.extend(values);
     }
     buffer.channels = split_channels(&SHADOWED_CHANNELS, extra.as_flattened());
+    check_rendered_buffer(&buffer)?;
     let projection = fit_projection(&light, &buffer, shadow)?;
     let light_rows: Vec<Vec<Sample>> = (0..shadow.height)
         .into_par_iter()
@@ -249,6 +255,7 @@ pub fn render_shadowed(
         .collect();
     let mut light_samples = SampleBuffer::new(shadow.width, shadow.height, projection.camera());
     light_samples.samples = light_rows.into_iter().flatten().collect();
+    check_rendered_buffer(&light_samples)?;
     let rays = RayCount {
         camera: buffer.len() as u64,
         light: light_samples.len() as u64,
@@ -260,6 +267,11 @@ pub fn render_shadowed(
             samples: light_samples,
         },
     };
+    shadowed.shadow.validate().map_err(|e| {
+        RenderError::Invalid(format!(
+            "the scene gives an unusable shadow light field: {e}"
+        ))
+    })?;
     Ok((shadowed, rays))
 }
 

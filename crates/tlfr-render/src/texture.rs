@@ -1,6 +1,6 @@
 //! Textures: procedural patterns and PNG images, evaluated at surface texture coordinates.
 
-use crate::error::RenderError;
+use crate::error::{ensure_regular_file, RenderError};
 use crate::math::Vec3;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -94,6 +94,7 @@ impl Texture {
         match desc {
             TextureDesc::Image { path, scale } => {
                 let full = base_dir.join(path);
+                ensure_regular_file(&full)?;
                 let img = image::open(&full)
                     .map_err(|e| RenderError::Parse {
                         path: full.clone(),
