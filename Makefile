@@ -7,15 +7,22 @@ PYTHON ?= python3
 VENV ?= target/python-venv
 PYTHON_TEST_DEPS = "maturin==1.16.*" numpy mitsuba==3.9.1 pyoidn==2.5.1 flip-evaluator matplotlib pytest
 
-.PHONY: build test fmt clippy unit python-env python-test
+.PHONY: build test system-packages fmt clippy unit python-env python-test
 
 ## Build every crate with optimisations (the `tlfr` binary lands in target/release/).
 build:
 	$(CARGO) build --release --workspace
 
-## Formatting, lints and every test (Rust, then Python): the full check CI runs.
-test: fmt clippy unit
+## Formatting, lints and every test (Rust with the fuzzers' smoke campaign, then Python): the
+## full check CI runs. First the system packages it needs (installed when run as root).
+test: system-packages
+	$(MAKE) fmt clippy unit
 	$(MAKE) python-test
+
+## make and a C linker, Python 3 with venv, Chromium: installed with apt-get as root, else
+## named in one line; notes whether Debian's optional libllvm19 is there.
+system-packages:
+	@scripts/system-packages.sh
 
 fmt:
 	$(CARGO) fmt --all -- --check

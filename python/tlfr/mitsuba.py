@@ -14,14 +14,18 @@ at its pinhole projection plus ``coc(w) * (u, v)`` with ``coc(w) = C0 / w + C1``
 Motion: Mitsuba 3.9 has no shape motion, so the only motion supported is a linear camera
 translation over the shutter (``camera_motion``, world units from t = 0 to t = 1), which
 moves every ray origin with its sample's time; the motion vectors are exact for it. The
-``llvm_ad_rgb`` variant is used when Dr.Jit's LLVM backend is available (all samples of a
-chunk as one wavefront), else ``scalar_rgb``, which traces one sample at a time (correct but
-slow: use it for small images only).
+``llvm_ad_rgb`` variant is used when Dr.Jit's LLVM backend is available and works (all
+samples of a chunk as one wavefront), else ``scalar_rgb``, which traces one sample at a time
+(correct but slow: use it for small images only).
 """
 
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
+import tempfile
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
@@ -35,19 +39,69 @@ CHUNK = 1 << 20
 BACKGROUND_DEPTH = 1.0e4
 
 
+#: Environment variable holding whether ``llvm_ad_rgb`` works here (``1``) or not (``0``):
+#: set by the probe of :func:`set_variant` for this process and the processes it starts, or
+#: beforehand to skip the probe.
+LLVM_ENV = "TLFR_MITSUBA_LLVM"
+#: Longest wait for the probe (it compiles a few kernels).
+PROBE_TIMEOUT = 300
+
+#: What the probe runs in a child interpreter: the calls :func:`sample_scene` and references
+#: make, on a tiny scene. An LLVM that Dr.Jit loads but cannot compile its kernels with (such
+#: as LLVM 14 or 15: "Cannot select: fminimum") aborts the process, hence the child.
+_PROBE = """
+import mitsuba as mi
+mi.set_variant("llvm_ad_rgb")
+from tlfr import mitsuba as tm
+scene = tm.load(tm.cornell_box(8, 8, max_depth=3))
+tm.sample_scene(scene, 1, camera_motion=[0.1, 0.0, 0.0])
+mi.render(scene, spp=1)
+"""
+
+
+def _llvm_works() -> bool:
+    """Whether the ``llvm_ad_rgb`` variant runs here, probed once in a child interpreter (the
+    verdict is kept in :data:`LLVM_ENV`). Prints one line when it does not."""
+    verdict = os.environ.get(LLVM_ENV)
+    if verdict in ("0", "1"):
+        return verdict == "1"
+    try:
+        probe = subprocess.run(
+            [sys.executable, "-c", _PROBE],
+            cwd=tempfile.gettempdir(),
+            capture_output=True,
+            text=True,
+            timeout=PROBE_TIMEOUT,
+        )
+        works = probe.returncode == 0
+        why = f"exit status {probe.returncode}" if probe.returncode >= 0 else (
+            f"killed by signal {-probe.returncode}"
+        )
+    except subprocess.TimeoutExpired:
+        works, why = False, f"no answer in {PROBE_TIMEOUT} s"
+    os.environ[LLVM_ENV] = "1" if works else "0"
+    if not works:
+        print(
+            f"warning: tlfr.mitsuba: Mitsuba's llvm_ad_rgb variant fails on this machine "
+            f"({why}; Dr.Jit needs a newer LLVM, e.g. Debian's libllvm19: "
+            f"apt-get install libllvm19), using scalar_rgb (slower)",
+            file=sys.stderr,
+        )
+    return works
+
+
 def set_variant() -> str:
-    """Selects a Mitsuba variant unless one is already set: ``llvm_ad_rgb`` when the LLVM
-    backend is present, else ``scalar_rgb``. Returns the variant in use."""
+    """Selects a Mitsuba variant unless one is already set: ``llvm_ad_rgb`` when Dr.Jit's LLVM
+    backend is present and works (probed once in a child process, see :data:`LLVM_ENV`),
+    else ``scalar_rgb``. Returns the variant in use."""
     import mitsuba as mi
 
     if mi.variant() is not None:
         return mi.variant()
     import drjit as dr
 
-    if "llvm_ad_rgb" in mi.variants() and dr.has_backend(dr.JitBackend.LLVM):
-        mi.set_variant("llvm_ad_rgb")
-    else:
-        mi.set_variant("scalar_rgb")
+    llvm = "llvm_ad_rgb" in mi.variants() and dr.has_backend(dr.JitBackend.LLVM)
+    mi.set_variant("llvm_ad_rgb" if llvm and _llvm_works() else "scalar_rgb")
     return mi.variant()
 
 

@@ -46,26 +46,43 @@ pub fn assert_finite(what: &str, image: &Image) {
     }
 }
 
+/// The largest radiance magnitude of `buffer`'s samples.
+fn brightest(buffer: &SampleBuffer) -> f32 {
+    buffer
+        .samples
+        .iter()
+        .flat_map(|s| s.radiance)
+        .fold(0.0, |m, v| m.max(v.abs()))
+}
+
 /// Box integration, 5D reconstruction (integrated and at one lens point and time),
 /// refocusing and, with a shadow light field, 7D reconstruction of a small accepted buffer.
+/// A non-finite pixel's message gives the brightest sample's radiance.
 pub fn sample_buffer(buffer: &SampleBuffer, shadow: Option<&ShadowBuffer>) {
     if !is_small(buffer) {
         return;
     }
+    let brightest = brightest(buffer);
+    let check = |what: &str, image: &Image| {
+        assert_finite(
+            &format!("{what} (brightest sample radiance {brightest:e})"),
+            image,
+        );
+    };
     stage("info", STAGE_LIMIT, || {
         let _ = buffer.spp_range();
         let _ = buffer.behind_camera_count();
         let _ = refocus::guard_band(buffer);
     });
     stage("box integration", STAGE_LIMIT, || {
-        assert_finite("box integration", &box_filter::box_integrate(buffer));
+        check("box integration", &box_filter::box_integrate(buffer));
     });
     let integrated = ReconstructOptions {
         rps: RPS,
         ..Default::default()
     };
     stage("5D reconstruction", STAGE_LIMIT, || {
-        reconstruct_5d("5D reconstruction", buffer, &integrated);
+        reconstruct_5d("5D reconstruction", buffer, &integrated, &check);
     });
     let pinhole = ReconstructOptions {
         rps: FEW_RPS,
@@ -74,9 +91,16 @@ pub fn sample_buffer(buffer: &SampleBuffer, shadow: Option<&ShadowBuffer>) {
         blend_with_box: false,
     };
     stage("5D reconstruction at one lens point", STAGE_LIMIT, || {
-        reconstruct_5d("5D reconstruction at (0.25, -0.5, 0.75)", buffer, &pinhole);
+        reconstruct_5d(
+            "5D reconstruction at (0.25, -0.5, 0.75)",
+            buffer,
+            &pinhole,
+            &check,
+        );
     });
-    stage("refocus", STAGE_LIMIT, || refocus_and_reconstruct(buffer));
+    stage("refocus", STAGE_LIMIT, || {
+        refocus_and_reconstruct(buffer, &check)
+    });
     if let Some(shadow) = shadow.filter(|s| s.samples.len() <= SMALL_SAMPLES) {
         stage("7D reconstruction", STAGE_LIMIT, || {
             let shadowed = ShadowedBuffer {
@@ -88,22 +112,27 @@ pub fn sample_buffer(buffer: &SampleBuffer, shadow: Option<&ShadowBuffer>) {
                 ..Default::default()
             };
             if let Ok(image) = reconstruct_shadowed(&shadowed, &options, &no_progress) {
-                assert_finite("7D reconstruction", &image);
+                check("7D reconstruction", &image);
             }
         });
     }
 }
 
-/// A 5D reconstruction: a refusal is fine, an accepted one must be finite.
-fn reconstruct_5d(what: &str, buffer: &SampleBuffer, options: &ReconstructOptions) {
+/// A 5D reconstruction: a refusal is fine, an accepted one must pass `check`.
+fn reconstruct_5d(
+    what: &str,
+    buffer: &SampleBuffer,
+    options: &ReconstructOptions,
+    check: &dyn Fn(&str, &Image),
+) {
     if let Ok((image, _)) = recon::reconstruct(buffer, options, &no_progress) {
-        assert_finite(what, &image);
+        check(what, &image);
     }
 }
 
 /// Refocuses nearer with a wider lens (thin-lens buffers) or by scaling the CoC constants,
 /// then reconstructs the moved samples.
-fn refocus_and_reconstruct(buffer: &SampleBuffer) {
+fn refocus_and_reconstruct(buffer: &SampleBuffer, check: &dyn Fn(&str, &Image)) {
     let refocused = match buffer.camera.thin_lens {
         Some(lens) => refocus::focus_buffer_at(
             buffer,
@@ -124,7 +153,7 @@ fn refocus_and_reconstruct(buffer: &SampleBuffer) {
             blend_with_box: false,
             ..Default::default()
         };
-        reconstruct_5d("refocused 5D reconstruction", &moved, &options);
+        reconstruct_5d("refocused 5D reconstruction", &moved, &options, check);
     }
 }
 
