@@ -134,3 +134,41 @@ def test_scalar_variant_samples_the_same_geometry(tmp_path):
     np.testing.assert_allclose(scalar["coc"], tm.camera_frame(scene.sensors()[0]).coc(), rtol=1e-6)
     for name in ("x", "y", "u", "v", "t", "w", "motion", "normal"):
         np.testing.assert_allclose(scalar[name], vector[name], rtol=1e-4, atol=1e-4, err_msg=name)
+
+
+def test_llvm_probe_survives_an_aborting_backend(monkeypatch, capfd):
+    """A backend that aborts the probe's process leaves this one running on scalar_rgb, with
+    one warning line naming the package to install; the verdict is kept for child processes."""
+    monkeypatch.delenv(tm.LLVM_ENV, raising=False)
+    monkeypatch.setattr(tm, "_PROBE", "import os; os.abort()")
+    assert tm._llvm_works() is False
+    warning = capfd.readouterr().err
+    assert warning.count("\n") == 1 and "libllvm19" in warning and "scalar_rgb" in warning
+    assert tm.os.environ[tm.LLVM_ENV] == "0"
+    monkeypatch.setattr(tm, "_PROBE", "raise SystemExit(0)")
+    assert tm._llvm_works() is False  # the verdict stands without a new probe
+    monkeypatch.delenv(tm.LLVM_ENV)
+    assert tm._llvm_works() is True
+    assert capfd.readouterr().err == ""
+
+
+CHOSEN_SCRIPT = """
+from tlfr import mitsuba as tm
+variant = tm.set_variant()
+scene = tm.load(tm.cornell_box(8, 8, max_depth=2))
+assert tm.sample_scene(scene, 1).len == 64
+print(variant)
+"""
+
+
+def test_the_chosen_variant_samples_a_scene_without_aborting(tmp_path):
+    """Whatever LLVM this machine has, the default choice of variant works."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != tm.LLVM_ENV}
+    proc = subprocess.run([sys.executable, "-c", CHOSEN_SCRIPT], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.split()[-1] in ("llvm_ad_rgb", "scalar_rgb")

@@ -172,8 +172,7 @@ fn shadow_light_fields_need_a_rectangular_light() {
         spp: 1,
     };
     let error = render_shadowed(&scene, &FILM, &grid, &|_| {})
-        .err()
-        .expect("a slanted light was accepted")
+        .expect_err("a slanted light was accepted")
         .to_string();
     assert!(
         error.contains("the scene's light cannot cast a shadow light field")
