@@ -6,7 +6,7 @@
 use crate::mutate::{self, Material, Rng};
 use crate::seeds;
 use crate::target::{Outcome, Target};
-use crate::{budget, init_process, Workdir};
+use crate::{budget, init_process, watchdog, Workdir};
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
@@ -89,9 +89,10 @@ struct Worker {
 }
 
 impl Worker {
-    fn spawn(exe: &Path, target: Target) -> std::io::Result<Worker> {
+    fn spawn(exe: &Path, target: Target, stage_limit: Duration) -> std::io::Result<Worker> {
         let mut child = Command::new(exe)
             .args(["worker", target.name()])
+            .env(watchdog::LIMIT_ENV, stage_limit.as_secs_f64().to_string())
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -208,6 +209,8 @@ pub struct SmokeOptions {
     pub seed: u64,
     /// Where to save each finding's input (none: not saved).
     pub findings_dir: Option<PathBuf>,
+    /// Time limit of each stage of an input ([`watchdog::limit`]).
+    pub stage_limit: Duration,
     /// Longest wait for one input before its worker is killed as hung (the stages' own
     /// limits abort sooner).
     pub hang_limit: Duration,
@@ -345,14 +348,14 @@ fn run_target(
         by_problem: BTreeMap::new(),
     };
     let start = Instant::now();
-    let mut worker = Worker::spawn(exe, target)?;
+    let mut worker = Worker::spawn(exe, target, options.stage_limit)?;
     let findings_dir = options.findings_dir.as_deref();
     let mut run = |input: &[u8], seed: bool, worker: &mut Worker| -> std::io::Result<()> {
         let reply = worker.run(input, options.hang_limit);
         let died = matches!(reply, Reply::Died(_) | Reply::Hung);
         tally.record(input, reply, seed, findings_dir);
         if died {
-            *worker = Worker::spawn(exe, target)?;
+            *worker = Worker::spawn(exe, target, options.stage_limit)?;
         }
         Ok(())
     };

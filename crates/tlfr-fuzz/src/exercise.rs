@@ -5,15 +5,11 @@
 
 use crate::watchdog::stage;
 use std::path::Path;
-use std::time::Duration;
 use tlfr_core::image::{self, Image, WriteOptions};
 use tlfr_core::recon::shadow::reconstruct_shadowed;
 use tlfr_core::recon::{self, ReconstructOptions};
 use tlfr_core::shadow::{ShadowBuffer, ShadowedBuffer};
 use tlfr_core::{box_filter, format, metrics, refocus, Refocus, SampleBuffer};
-
-/// Time limit of each stage.
-pub const STAGE_LIMIT: Duration = Duration::from_secs(2);
 
 /// Buffers of at most this many pixels go on past the read.
 pub const SMALL_PIXELS: u64 = 32 * 32;
@@ -69,19 +65,19 @@ pub fn sample_buffer(buffer: &SampleBuffer, shadow: Option<&ShadowBuffer>) {
             image,
         );
     };
-    stage("info", STAGE_LIMIT, || {
+    stage("info", || {
         let _ = buffer.spp_range();
         let _ = buffer.behind_camera_count();
         let _ = refocus::guard_band(buffer);
     });
-    stage("box integration", STAGE_LIMIT, || {
+    stage("box integration", || {
         check("box integration", &box_filter::box_integrate(buffer));
     });
     let integrated = ReconstructOptions {
         rps: RPS,
         ..Default::default()
     };
-    stage("5D reconstruction", STAGE_LIMIT, || {
+    stage("5D reconstruction", || {
         reconstruct_5d("5D reconstruction", buffer, &integrated, &check);
     });
     let pinhole = ReconstructOptions {
@@ -90,7 +86,7 @@ pub fn sample_buffer(buffer: &SampleBuffer, shadow: Option<&ShadowBuffer>) {
         seed: 3,
         blend_with_box: false,
     };
-    stage("5D reconstruction at one lens point", STAGE_LIMIT, || {
+    stage("5D reconstruction at one lens point", || {
         reconstruct_5d(
             "5D reconstruction at (0.25, -0.5, 0.75)",
             buffer,
@@ -98,11 +94,9 @@ pub fn sample_buffer(buffer: &SampleBuffer, shadow: Option<&ShadowBuffer>) {
             &check,
         );
     });
-    stage("refocus", STAGE_LIMIT, || {
-        refocus_and_reconstruct(buffer, &check)
-    });
+    stage("refocus", || refocus_and_reconstruct(buffer, &check));
     if let Some(shadow) = shadow.filter(|s| s.samples.len() <= SMALL_SAMPLES) {
-        stage("7D reconstruction", STAGE_LIMIT, || {
+        stage("7D reconstruction", || {
             let shadowed = ShadowedBuffer {
                 camera: buffer.clone(),
                 shadow: shadow.clone(),
@@ -165,7 +159,7 @@ pub fn round_trip(buffer: &SampleBuffer, shadow: Option<&ShadowBuffer>, path: &P
     if !is_small(buffer) {
         return;
     }
-    stage("round trip", STAGE_LIMIT, || {
+    stage("round trip", || {
         if path.extension().is_some_and(|e| e == "tlfr") {
             native_round_trip(buffer, shadow, path);
         } else if format::save(buffer, path).is_ok() && in_pixel_order(buffer) {
@@ -264,7 +258,7 @@ pub fn image(decoded: &Image, path: &Path) {
     if pixels == 0 || pixels > SMALL_IMAGE_PIXELS {
         return;
     }
-    stage("compare", STAGE_LIMIT, || {
+    stage("compare", || {
         let grey = Image::from_fn(decoded.width, decoded.height, |_, _| [0.5; 3]);
         for reference in [decoded, &grey] {
             let _ = metrics::psnr(decoded, reference);
@@ -272,7 +266,7 @@ pub fn image(decoded: &Image, path: &Path) {
             let _ = metrics::ssim(decoded, reference);
         }
     });
-    stage("image round trip", STAGE_LIMIT, || {
+    stage("image round trip", || {
         let options = WriteOptions { exposure: 1.0 };
         if let Err(e) = image::write(decoded, path, &options) {
             panic!("an accepted image cannot be written back: {e}");

@@ -40,6 +40,9 @@ enum Command {
         /// Directory for the inputs of findings.
         #[arg(long, default_value = "target/fuzz-findings")]
         findings: PathBuf,
+        /// Time limit of each stage of an input, in seconds.
+        #[arg(long, default_value_t = watchdog::DEFAULT_LIMIT.as_secs_f64())]
+        stage_limit: f64,
     },
     /// Runs inputs (AFL++ queue or crash files, saved findings) in this process and prints
     /// each outcome, time and peak heap; a finding panics or aborts as it did when found.
@@ -98,7 +101,23 @@ fn main() -> anyhow::Result<()> {
             targets,
             seed,
             findings,
-        } => smoke(execs, targets, seed, findings)?,
+            stage_limit,
+        } => {
+            let options = SmokeOptions {
+                execs,
+                targets: if targets.is_empty() {
+                    Target::ALL.to_vec()
+                } else {
+                    targets
+                },
+                seed,
+                findings_dir: Some(findings),
+                stage_limit: Duration::try_from_secs_f64(stage_limit)
+                    .context("--stage-limit must be a positive number of seconds")?,
+                hang_limit: Duration::from_secs(30).max(Duration::from_secs_f64(stage_limit * 4.0)),
+            };
+            smoke(&options)?
+        }
         Command::Run {
             target,
             inputs,
@@ -127,21 +146,10 @@ fn main() -> anyhow::Result<()> {
     Ok(())
 }
 
-fn smoke(execs: usize, targets: Vec<Target>, seed: u64, findings: PathBuf) -> anyhow::Result<()> {
-    let options = SmokeOptions {
-        execs,
-        targets: if targets.is_empty() {
-            Target::ALL.to_vec()
-        } else {
-            targets
-        },
-        seed,
-        findings_dir: Some(findings),
-        hang_limit: Duration::from_secs(30),
-    };
+fn smoke(options: &SmokeOptions) -> anyhow::Result<()> {
     let exe = std::env::current_exe().context("cannot find the tlfr-fuzz executable")?;
     let start = Instant::now();
-    let reports = campaign::smoke(&exe, &options).context("cannot run the smoke campaign")?;
+    let reports = campaign::smoke(&exe, options).context("cannot run the smoke campaign")?;
     print!("{}", campaign::summary(&reports));
     if let Some(dir) = &options.findings_dir {
         for r in &reports {

@@ -1,7 +1,7 @@
 //! The fuzz targets, one per reader: what an input becomes on disk, which reader opens it and
 //! what an accepted input goes on to.
 
-use crate::exercise::{self, assert_finite, is_small, STAGE_LIMIT};
+use crate::exercise::{self, assert_finite, is_small};
 use crate::framing::{self, File};
 use crate::watchdog::stage;
 use std::path::{Path, PathBuf};
@@ -119,7 +119,7 @@ impl Target {
                 .unwrap_or_else(|e| panic!("cannot write {}: {e}", path.display()));
         }
         let path = dir.join(self.file_name());
-        let outcome = stage("read", STAGE_LIMIT, || match self {
+        let outcome = stage("input", || match self {
             Target::V13Binary | Target::V13Text | Target::Native => sample_buffer(&path, dir),
             Target::Exr | Target::Pfm => image_file(&path, dir),
             Target::Png => texture(&path, dir),
@@ -258,16 +258,12 @@ fn scene(path: &Path, dir: &Path) -> Outcome {
             return Outcome::Accepted;
         }
     }
-    let loaded = stage("scene build", STAGE_LIMIT, || {
-        load_scene(&path.to_string_lossy())
-    });
+    let loaded = stage("scene build", || load_scene(&path.to_string_lossy()));
     let scene = match loaded {
         Err(e) => return Outcome::Refused(e.to_string()),
         Ok(scene) => scene,
     };
-    let buffer = stage("render", STAGE_LIMIT, || {
-        render_samples(&scene, &SCENE_FILM, &|_| {})
-    });
+    let buffer = stage("render", || render_samples(&scene, &SCENE_FILM, &|_| {}));
     if let Ok(buffer) = buffer {
         if let Some((index, field, problem)) = buffer.find_invalid_sample() {
             panic!("the renderer wrote sample {index} with field `{field}` {problem}");
@@ -278,9 +274,7 @@ fn scene(path: &Path, dir: &Path) -> Outcome {
         overscan: 0,
         ..SCENE_FILM
     };
-    if let Ok(image) = stage("render image", STAGE_LIMIT, || {
-        render_image(&scene, &reference, &|_| {})
-    }) {
+    if let Ok(image) = stage("render image", || render_image(&scene, &reference, &|_| {})) {
         assert_finite("rendered image", &image);
     }
     if scene.light.is_some() {
@@ -289,7 +283,7 @@ fn scene(path: &Path, dir: &Path) -> Outcome {
             height: 4,
             spp: 1,
         };
-        let shadowed = stage("render shadow light field", STAGE_LIMIT, || {
+        let shadowed = stage("render shadow light field", || {
             render_shadowed(&scene, &reference, &grid, &|_| {})
         });
         if let Ok((shadowed, _)) = shadowed {

@@ -38,9 +38,29 @@ fn enabled() -> bool {
     *ENABLED.get_or_init(|| true)
 }
 
-/// Runs `work` as the stage `name`, aborting the process if it takes longer than `limit`.
-/// Of nested stages, the innermost is watched.
-pub fn stage<T>(name: &'static str, limit: Duration, work: impl FnOnce() -> T) -> T {
+/// Environment variable overriding the time limit of a stage, in seconds.
+pub const LIMIT_ENV: &str = "TLFR_FUZZ_STAGE_LIMIT";
+
+/// Time limit of a stage unless [`LIMIT_ENV`] says otherwise.
+pub const DEFAULT_LIMIT: Duration = Duration::from_secs(2);
+
+static LIMIT: OnceLock<Duration> = OnceLock::new();
+
+/// The time limit of every stage: [`LIMIT_ENV`] seconds, else [`DEFAULT_LIMIT`].
+pub fn limit() -> Duration {
+    *LIMIT.get_or_init(|| {
+        std::env::var(LIMIT_ENV)
+            .ok()
+            .and_then(|s| s.parse::<f64>().ok())
+            .filter(|s| s.is_finite() && *s > 0.0)
+            .map_or(DEFAULT_LIMIT, Duration::from_secs_f64)
+    })
+}
+
+/// Runs `work` as the stage `name`, aborting the process if it takes longer than [`limit`].
+/// Of nested stages, the innermost is watched, then the enclosing one with its own start.
+pub fn stage<T>(name: &'static str, work: impl FnOnce() -> T) -> T {
+    let limit = limit();
     if TRACE.load(std::sync::atomic::Ordering::Relaxed) {
         let start = Instant::now();
         let result = limited(name, limit, work);
