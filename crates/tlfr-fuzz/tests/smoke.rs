@@ -8,10 +8,10 @@ use tlfr_fuzz::campaign::{self, SmokeOptions};
 use tlfr_fuzz::Target;
 
 /// Mutated inputs per target: about a minute for all seven targets on a 2-core machine.
-const EXECS: usize = 3000;
+const EXECS: usize = 5000;
 /// Mutated inputs of the scene target, whose inputs each render and reconstruct (about 8
 /// times slower than the others').
-const SCENE_EXECS: usize = 400;
+const SCENE_EXECS: usize = 1000;
 
 #[test]
 fn smoke_campaign_finds_nothing() {
