@@ -58,9 +58,19 @@ def test_samples_sit_at_pinhole_projection_plus_coc_times_lens_position(scene, m
     d = world - lens
     dist = np.linalg.norm(d, axis=1)
     d /= dist[:, None]
-    ray = mi.Ray3f(mi.Point3f(*lens[seen].T), mi.Vector3f(*d[seen].T))
-    hit = np.array(scene.ray_intersect(ray).t).reshape(-1)
+    hit = hit_distances(scene, lens[seen], d[seen])
     np.testing.assert_allclose(hit, dist[seen], rtol=2e-3, atol=2e-3)
+
+
+def hit_distances(scene, origins, directions):
+    """Distance to the first hit along each ray: one wavefront in vectorised variants, one
+    ray at a time in scalar ones."""
+    if mi.variant().startswith("scalar"):
+        rays = (mi.Ray3f(mi.Point3f(*map(float, o)), mi.Vector3f(*map(float, d)))
+                for o, d in zip(origins, directions))
+        return np.array([float(scene.ray_intersect(ray).t) for ray in rays])
+    ray = mi.Ray3f(mi.Point3f(*origins.T), mi.Vector3f(*directions.T))
+    return np.array(scene.ray_intersect(ray).t).reshape(-1)
 
 
 def test_image_orientation_red_wall_on_the_left(moving):
