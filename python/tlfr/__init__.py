@@ -18,6 +18,7 @@ against OIDN and brute force, ``python -m tlfr.evaluate``).
 from . import metrics
 from ._tlfr import (
     SampleBuffer,
+    check,
     load,
     preset_names,
     reconstruct,
@@ -27,6 +28,7 @@ from ._tlfr import (
 
 __all__ = [
     "SampleBuffer",
+    "check",
     "load",
     "metrics",
     "preset_names",

@@ -15,6 +15,24 @@ class ThinLensDict(TypedDict):
     focus_distance: float
     lens_radius: float
 
+class CheckEvidence(TypedDict):
+    alternative: str
+    ratio: float
+    z: float
+
+class CheckField(TypedDict):
+    field: Literal["lens", "time", "coc", "motion", "y"]
+    status: Literal["consistent", "suspect", "not testable"]
+    message: str
+    alternative: Optional[str]
+    evidence: List[CheckEvidence]
+
+class CheckReport(TypedDict):
+    consistent: bool
+    samples_used: int
+    samples_tested: int
+    fields: List[CheckField]
+
 class SampleBuffer:
     """A buffer of camera samples and the camera constants needed to reconstruct from them."""
 
@@ -84,6 +102,7 @@ class SampleBuffer:
     def arrays(self) -> Dict[str, npt.NDArray[np.float32]]: ...
 
 def load(path: _Path) -> SampleBuffer: ...
+def check(buffer: SampleBuffer) -> CheckReport: ...
 @overload
 def reconstruct(
     buffer: SampleBuffer,

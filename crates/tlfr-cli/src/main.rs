@@ -22,6 +22,9 @@ struct Cli {
 enum Command {
     /// Describe a sample buffer: size, sample counts, camera constants and value ranges.
     Info(commands::info::Args),
+    /// Test a sample buffer's motion vectors, CoC, lens coordinates, times and y axis against
+    /// its own samples (exit status 1 when a field looks wrong).
+    Check(commands::check::Args),
     /// Convert a sample buffer between v1.3 binary (.bin), v1.3 text (.txt) and .tlfr.
     Convert(commands::convert::Args),
     /// Turn a sample buffer into an image (EXR, PFM or PNG, by the output's extension).
@@ -39,8 +42,9 @@ enum Command {
 }
 
 impl Command {
-    fn run(&self) -> anyhow::Result<()> {
+    fn run(&self) -> anyhow::Result<ExitCode> {
         match self {
+            Command::Check(args) => return commands::check::run(args),
             Command::Info(args) => commands::info::run(args),
             Command::Convert(args) => commands::convert::run(args),
             Command::Reconstruct(args) => commands::reconstruct::run(args),
@@ -49,7 +53,8 @@ impl Command {
             Command::Refocus(args) => commands::refocus::run(args),
             Command::Demo(args) => commands::demo::run(args),
             Command::Bench(args) => commands::bench::run(args),
-        }
+        }?;
+        Ok(ExitCode::SUCCESS)
     }
 }
 
@@ -57,7 +62,7 @@ fn main() -> ExitCode {
     // Usage errors exit with status 2 here, through clap.
     let cli = Cli::parse();
     match cli.command.run() {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(error) if commands::is_broken_pipe(&error) => ExitCode::SUCCESS,
         Err(error) => {
             eprintln!("error: {error:#}");

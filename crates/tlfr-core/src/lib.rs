@@ -5,6 +5,7 @@
 
 pub mod box_filter;
 pub mod camera;
+pub mod check;
 pub mod error;
 pub mod format;
 pub mod image;

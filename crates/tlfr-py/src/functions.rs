@@ -18,6 +18,7 @@ use tlfr_render::RenderOptions;
 /// Adds the functions to the extension module.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(load, m)?)?;
+    m.add_function(wrap_pyfunction!(check, m)?)?;
     m.add_function(wrap_pyfunction!(reconstruct, m)?)?;
     m.add_function(wrap_pyfunction!(render, m)?)?;
     m.add_function(wrap_pyfunction!(render_reference, m)?)?;
@@ -35,6 +36,17 @@ fn load(py: Python<'_>, path: PathBuf) -> PyResult<PySampleBuffer> {
         .detach(|| tlfr_core::format::load(&path))
         .map_err(core_error)?;
     Ok(PySampleBuffer { inner })
+}
+
+/// Tests the buffer's conventions against its own samples, as `tlfr check` does: a dict
+/// with `consistent` (no field suspect), `samples_used`, `samples_tested` and `fields`, one
+/// dict per field (`lens`, `time`, `coc`, `motion`, `y`) with `status` ("consistent",
+/// "suspect" or "not testable"), `message`, `alternative` and `evidence`.
+#[pyfunction]
+fn check<'py>(py: Python<'py>, buffer: &PySampleBuffer) -> PyResult<Bound<'py, PyAny>> {
+    let source = &buffer.inner;
+    let text = py.detach(|| tlfr_core::check::check(source).to_json().to_string());
+    py.import("json")?.call_method1("loads", (text,))
 }
 
 /// Runs `work` on a rayon pool of `threads` threads, or on the global pool.

@@ -1,6 +1,7 @@
 //! The subcommands, one module each, and the helpers they share.
 
 pub mod bench;
+pub mod check;
 pub mod compare;
 pub mod convert;
 pub mod demo;
