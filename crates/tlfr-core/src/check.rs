@@ -394,6 +394,8 @@ struct Points {
     cell: f32,
     /// Whether there are enough samples per pixel for neighbours to be close.
     dense_enough: bool,
+    /// Mean colour disagreement of tested points with unrelated samples.
+    unrelated: f32,
     /// Counts of samples with enough defocus and with enough motion.
     informative: (usize, usize),
 }
@@ -432,6 +434,7 @@ impl Points {
             cell,
             informative: (0, 0),
             dense_enough: density >= MIN_DENSITY,
+            unrelated: 0.0,
         };
         let mut informative = Vec::new();
         for &i in &chosen {
@@ -462,7 +465,30 @@ impl Points {
         }
         let step = informative.len().div_ceil(MAX_TESTED).max(1);
         p.tested = informative.into_iter().step_by(step).collect();
+        p.unrelated = p.unrelated_disagreement();
         p
+    }
+
+    /// Colour disagreement of points `a` and `b`.
+    fn difference(&self, a: usize, b: usize) -> f32 {
+        let (a, b) = (self.colour[a], self.colour[b]);
+        (a[0] - b[0]).abs() + (a[1] - b[1]).abs() + (a[2] - b[2]).abs()
+    }
+
+    /// Mean disagreement of each tested point with a pseudo-random other point.
+    fn unrelated_disagreement(&self) -> f32 {
+        if self.tested.is_empty() {
+            return 0.0;
+        }
+        let sum: f64 = self
+            .tested
+            .iter()
+            .map(|q| {
+                let other = hash_words(&[q.index, 0x27d4_eb2f]) as usize % self.len();
+                self.difference(q.index as usize, other) as f64
+            })
+            .sum();
+        (sum / self.tested.len() as f64) as f32
     }
 
     fn len(&self) -> usize {
@@ -606,14 +632,15 @@ impl Canonical {
     }
 
     /// Colour disagreement of tested point `q` with its nearest canonical neighbour taken at a
-    /// distant lens position (first) and at a distant time (second); NaN where it has none or
-    /// the point is not informative about that slope.
+    /// distant lens position (first) and at a distant time (second); infinite where it has no
+    /// such neighbour, NaN where the point is not informative about that slope.
     fn disagreement(&self, points: &Points, q: Tested) -> [f32; 2] {
         let qi = q.index as usize;
         let pq = self.position[qi];
         let r = points.radius;
+        let none = |informative: bool| if informative { f32::INFINITY } else { f32::NAN };
         let Some((cx, cy)) = self.cell_xy(&pq) else {
-            return [f32::NAN; 2];
+            return [none(q.lens), none(q.time)];
         };
         let (qu, qv, qt) = (points.u[qi], points.v[qi], points.t[qi]);
         let mut lens = (r * r, u32::MAX);
@@ -643,14 +670,13 @@ impl Canonical {
                 }
             }
         }
-        let colour = |si: u32| {
+        let colour = |informative: bool, si: u32| {
             if si == u32::MAX {
-                return f32::NAN;
+                return none(informative);
             }
-            let (a, b) = (points.colour[qi], points.colour[si as usize]);
-            (a[0] - b[0]).abs() + (a[1] - b[1]).abs() + (a[2] - b[2]).abs()
+            points.difference(qi, si as usize)
         };
-        [colour(lens.1), colour(time.1)]
+        [colour(q.lens, lens.1), colour(q.time, time.1)]
     }
 }
 
@@ -667,14 +693,20 @@ fn disagreements(points: &Points, reading: Reading, buffer: &SampleBuffer) -> Ve
 }
 
 /// `a` against `b` over the entries both have: (mean a / mean b, z of mean(a - b)), or
-/// `None` with fewer than [`MIN_INFORMATIVE`] such entries.
-fn compare(a: impl Iterator<Item = f32>, b: impl Iterator<Item = f32>) -> Option<(f64, f64)> {
+/// `None` with fewer than [`MIN_INFORMATIVE`] such entries. An entry without a neighbour
+/// counts as `unrelated`, the disagreement of unrelated samples, unless both lack one.
+fn compare(
+    a: impl Iterator<Item = f32>,
+    b: impl Iterator<Item = f32>,
+    unrelated: f32,
+) -> Option<(f64, f64)> {
     let (mut n, mut sa, mut sb, mut sd, mut sd2) = (0f64, 0f64, 0f64, 0f64, 0f64);
     for (x, y) in a.zip(b) {
-        if x.is_nan() || y.is_nan() {
+        if x.is_nan() || y.is_nan() || (x.is_infinite() && y.is_infinite()) {
             continue;
         }
-        let (x, y) = (x as f64, y as f64);
+        let settle = |d: f32| if d.is_infinite() { unrelated } else { d } as f64;
+        let (x, y) = (settle(x), settle(y));
         n += 1.0;
         sa += x;
         sb += y;
@@ -699,7 +731,12 @@ enum Pairs {
     Both,
 }
 
-fn compare_by(pairs: Pairs, a: &[[f32; 2]], b: &[[f32; 2]]) -> Option<(f64, f64)> {
+fn compare_by(
+    pairs: Pairs,
+    a: &[[f32; 2]],
+    b: &[[f32; 2]],
+    unrelated: f32,
+) -> Option<(f64, f64)> {
     let take = |d: &[[f32; 2]]| -> Vec<f32> {
         match pairs {
             Pairs::Lens => d.iter().map(|e| e[0]).collect(),
@@ -707,7 +744,7 @@ fn compare_by(pairs: Pairs, a: &[[f32; 2]], b: &[[f32; 2]]) -> Option<(f64, f64)
             Pairs::Both => d.iter().flatten().copied().collect(),
         }
     };
-    compare(take(a).into_iter(), take(b).into_iter())
+    compare(take(a).into_iter(), take(b).into_iter(), unrelated)
 }
 
 /// The readings of the slopes that can be tested, and their disagreements once evaluated.
@@ -746,7 +783,7 @@ impl Search<'_> {
                 .expect("evaluated")
                 .1
         };
-        compare_by(pairs, get(reading), get(base))
+        compare_by(pairs, get(reading), get(base), self.points.unrelated)
     }
 
     /// The readings one field away from `centre`.
