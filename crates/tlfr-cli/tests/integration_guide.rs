@@ -123,7 +123,11 @@ fn c_excerpts_of_the_guide_are_from_the_example() {
         .split("<!-- from examples/write_v13.c -->\n")
         .skip(1)
         .collect();
-    assert!(marked.len() >= 2, "the guide marks {} C excerpts", marked.len());
+    assert!(
+        marked.len() >= 2,
+        "the guide marks {} C excerpts",
+        marked.len()
+    );
     for block in marked {
         let code = block
             .strip_prefix("```c\n")

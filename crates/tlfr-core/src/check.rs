@@ -731,12 +731,7 @@ enum Pairs {
     Both,
 }
 
-fn compare_by(
-    pairs: Pairs,
-    a: &[[f32; 2]],
-    b: &[[f32; 2]],
-    unrelated: f32,
-) -> Option<(f64, f64)> {
+fn compare_by(pairs: Pairs, a: &[[f32; 2]], b: &[[f32; 2]], unrelated: f32) -> Option<(f64, f64)> {
     let take = |d: &[[f32; 2]]| -> Vec<f32> {
         match pairs {
             Pairs::Lens => d.iter().map(|e| e[0]).collect(),

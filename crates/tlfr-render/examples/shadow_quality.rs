@@ -88,7 +88,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         seed: 0,
         ..Default::default()
     };
-    let tlfr = reconstruct_shadowed(&shadowed, &recon_options, &|_, _| ())?;
+    let (tlfr, _) = reconstruct_shadowed(&shadowed, &recon_options, &|_, _| ())?;
     let recon_s = start.elapsed().as_secs_f64();
     if std::env::var("CHECK_VISIBILITY").is_ok() {
         check_visibility(&scene, &shadowed);

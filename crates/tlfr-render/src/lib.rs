@@ -33,5 +33,5 @@ pub mod texture;
 
 pub use error::RenderError;
 pub use presets::{load_scene, preset_names};
-pub use render::{render_image, render_samples, render_to_native, RenderOptions};
+pub use render::{pilot_rate, render_image, render_samples, render_to_native, RenderOptions};
 pub use scene::{Scene, SceneDesc};

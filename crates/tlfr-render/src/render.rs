@@ -59,6 +59,25 @@ pub const MAX_SPP: u32 = 1 << 20;
 /// Samples rendered per batch when streaming to a file (memory bound of the writer path).
 const STREAM_BATCH_SAMPLES: u64 = 1 << 22;
 
+/// Camera samples the pilot of [`pilot_rate`] traces.
+const PILOT_SAMPLES: u32 = 2048;
+
+/// Camera samples per second that one thread renders of `scene` as `options` describe it,
+/// measured on a pilot of a few thousand samples spread over the film (shading included, so
+/// the area light's shadow rays count).
+pub fn pilot_rate(scene: &Scene, options: &RenderOptions) -> Result<f64, RenderError> {
+    let (camera, film) = prepare(scene, options)?;
+    let pixels = film.width as u64 * film.height as u64;
+    let start = std::time::Instant::now();
+    for k in 0..PILOT_SAMPLES {
+        let pixel = (tlfr_core::sampling::hash_u32(k) as u64 * pixels) >> 32;
+        let (x, y) = (pixel % film.width as u64, pixel / film.width as u64);
+        let p = sample_point(x as u32, y as u32, k % film.spp, film.seed);
+        std::hint::black_box(shade(scene, &camera, &p, None));
+    }
+    Ok(PILOT_SAMPLES as f64 / start.elapsed().as_secs_f64().max(1e-9))
+}
+
 /// Checks `options` and prepares the camera; the options returned describe the whole film
 /// (the image and its guard band), which is what the render loops cover.
 pub(crate) fn prepare(
@@ -275,4 +294,24 @@ pub fn render_image(
         height: options.height,
         pixels: rows.into_iter().flatten().collect(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pilot_rate_is_positive_and_checks_options() {
+        let scene = crate::load_scene("shadows").unwrap();
+        let options = RenderOptions {
+            width: 64,
+            height: 36,
+            spp: 4,
+            ..RenderOptions::default()
+        };
+        let rate = pilot_rate(&scene, &options).unwrap();
+        assert!(rate.is_finite() && rate > 0.0, "{rate}");
+        let bad = RenderOptions { spp: 0, ..options };
+        assert!(pilot_rate(&scene, &bad).is_err());
+    }
 }

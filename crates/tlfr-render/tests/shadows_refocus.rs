@@ -212,7 +212,7 @@ fn equal_budget_errors(name: &str, w: u32, h: u32, spp: u32) -> (f64, f64) {
         seed: 0,
         ..Default::default()
     };
-    let tlfr = reconstruct_shadowed(&buffer, &options_7d, &|_, _| ()).unwrap();
+    let (tlfr, _) = reconstruct_shadowed(&buffer, &options_7d, &|_, _| ()).unwrap();
     let box_samples = render_samples(&scene, &options(w, h, spp, 2), &|_| ()).unwrap();
     // Brute force traces a camera ray and a shadow ray per sample.
     assert_eq!(2 * box_samples.len() as u64, rays.camera + rays.light);
@@ -249,7 +249,11 @@ fn soft_shadows_are_independent_of_the_thread_count_and_need_their_channels() {
             .num_threads(threads)
             .build()
             .unwrap();
-        pool.install(|| reconstruct_shadowed(&buffer, &options_7d, &|_, _| ()).unwrap())
+        pool.install(|| {
+            reconstruct_shadowed(&buffer, &options_7d, &|_, _| ())
+                .unwrap()
+                .0
+        })
     };
     assert_eq!(on(1), on(2));
     let mut missing = buffer.clone();

@@ -50,7 +50,8 @@ pub struct Args {
     #[command(flatten)]
     pub focus: FocusArgs,
     /// Ignore the shadow light field of a .tlfr file: reconstruct the camera samples' own
-    /// radiance instead of soft shadows.
+    /// radiance instead of soft shadows (for `render --shadow-spp` buffers, whose camera
+    /// samples trace no shadow rays, an image without shadows).
     #[arg(long)]
     pub no_shadows: bool,
     /// Keep the mean of the reconstructed locations as it is, without combining it with each
@@ -200,9 +201,13 @@ fn reconstruct_shadowed(input: Input, args: &Args) -> anyhow::Result<Image> {
         bar.set_position(done);
     };
     let camera = input.camera.clone();
-    let image = input.reconstruct(camera, &options, &progress);
+    let result = input.reconstruct(camera, &options, &progress);
     bar.finish_and_clear();
-    image
+    let (image, stats) = result?;
+    if !args.quiet {
+        eprintln!("{}", summary(&stats));
+    }
+    Ok(image)
 }
 
 /// `buffer` reconstructed as `args` ask; its box estimate is combined in unless asked not to

@@ -5,12 +5,13 @@ use crate::progress::{should_draw, with_threads};
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 use tlfr_core::camera::focus_pull;
 use tlfr_core::format::{native, FormatKind};
 use tlfr_core::image::Image;
 use tlfr_core::image::{self, WriteOptions};
 use tlfr_core::recon::shadow::reconstruct_shadowed;
-use tlfr_core::recon::{ReconstructOptions, Reconstructor};
+use tlfr_core::recon::{ReconstructOptions, ReconstructStats, Reconstructor};
 use tlfr_core::refocus::{self, focus_buffer_at, refocus_buffer};
 use tlfr_core::shadow::{ShadowBuffer, ShadowedBuffer};
 use tlfr_core::{format, Camera, Refocus, SampleBuffer};
@@ -117,13 +118,9 @@ impl Input {
         camera: SampleBuffer,
         options: &ReconstructOptions,
         progress: &(dyn Fn(u64, u64) + Sync),
-    ) -> anyhow::Result<Image> {
+    ) -> anyhow::Result<(Image, ReconstructStats)> {
         Ok(match &self.shadow {
-            None => {
-                Reconstructor::new(&camera)?
-                    .reconstruct(options, progress)?
-                    .0
-            }
+            None => Reconstructor::new(&camera)?.reconstruct(options, progress)?,
             Some(shadow) => {
                 let shadowed = ShadowedBuffer {
                     camera,
@@ -187,7 +184,7 @@ pub struct Args {
     /// Exposure in stops applied to the PNG frames.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub exposure: f32,
-    /// Print no progress.
+    /// Print neither progress nor the closing summary.
     #[arg(long, short)]
     pub quiet: bool,
 }
@@ -224,6 +221,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             eprintln!("{note}");
         }
         let bar = progress_bar(args.frames as u64, args.quiet);
+        let start = Instant::now();
+        let mut queries = 0u64;
         let write = WriteOptions {
             exposure: args.exposure,
         };
@@ -234,8 +233,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 seed: args.seed,
                 blend_with_box: refocus::keeps_rays(&buffer.camera, &camera),
             };
-            let frame =
+            let (frame, stats) =
                 input.reconstruct(refocus::with_camera(buffer, camera), &options, &|_, _| ())?;
+            queries += stats.queries;
             let stem = args.output.join(format!("frame_{index:04}"));
             image::write(
                 &frame,
@@ -246,8 +246,23 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             bar.inc(1);
         }
         bar.finish_and_clear();
+        if !args.quiet {
+            eprintln!("{}", summary(args, queries, start.elapsed().as_secs_f64()));
+        }
         Ok(())
     })?
+}
+
+/// The line printed once every frame is written (whether or not stderr is a terminal).
+fn summary(args: &Args, queries: u64, seconds: f64) -> String {
+    format!(
+        "refocus: {} frames, focus {} to {}, written to {} in {seconds:.2} s ({:.2} M queries/s)",
+        args.frames,
+        args.from,
+        args.to,
+        args.output.display(),
+        queries as f64 / seconds.max(1e-9) * 1e-6
+    )
 }
 
 fn progress_bar(total: u64, quiet: bool) -> ProgressBar {

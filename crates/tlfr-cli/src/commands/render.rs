@@ -10,7 +10,7 @@ use tlfr_core::format::{self, native, FormatKind};
 use tlfr_core::image::{self, WriteOptions};
 use tlfr_render::shadow_field::{render_shadowed, ShadowOptions};
 use tlfr_render::{
-    load_scene, render_image, render_samples, render_to_native, RenderOptions, Scene,
+    load_scene, pilot_rate, render_image, render_samples, render_to_native, RenderOptions, Scene,
 };
 
 /// Arguments of `tlfr render`.
@@ -103,6 +103,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     let film = |side: u32| side as u64 + 2 * options.overscan as u64;
     let total = film(options.width) * film(options.height) * options.spp as u64;
+    if !args.quiet {
+        let threads = args
+            .threads
+            .unwrap_or_else(rayon::current_num_threads)
+            .max(1);
+        if let Some(note) = long_render_note(&scene, &options, total, threads)? {
+            eprintln!("{note}");
+        }
+    }
     let bar = progress_bar(total, args.quiet);
     let start = Instant::now();
     let tick = |n: u64| bar.inc(n);
@@ -117,6 +126,52 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// Renders expected to take longer than this get a note with the estimate first.
+const LONG_RENDER_SECONDS: f64 = 60.0;
+
+/// Renders of fewer camera samples than this are not estimated (they take seconds at most).
+const ESTIMATED_FROM_SAMPLES: u64 = 1 << 20;
+
+/// A note with the estimated time of a long render, from a pilot of its own samples;
+/// `None` for short ones.
+fn long_render_note(
+    scene: &Scene,
+    options: &RenderOptions,
+    total: u64,
+    threads: usize,
+) -> anyhow::Result<Option<String>> {
+    if total < ESTIMATED_FROM_SAMPLES {
+        return Ok(None);
+    }
+    let rate = pilot_rate(scene, options)?;
+    let seconds = total as f64 / (rate * threads as f64);
+    if seconds < LONG_RENDER_SECONDS {
+        return Ok(None);
+    }
+    let shadow_rays = scene.light.map_or(0, |light| light.samples.max(1));
+    Ok(Some(format!(
+        "note: {:.1} M camera samples with {shadow_rays} shadow ray{} each take about {} on \
+         {threads} thread{} (a pilot rendered {:.0} k samples/s per thread); fewer samples \
+         per pixel or pixels shorten it",
+        total as f64 * 1e-6,
+        if shadow_rays == 1 { "" } else { "s" },
+        duration(seconds),
+        if threads == 1 { "" } else { "s" },
+        rate * 1e-3
+    )))
+}
+
+/// `seconds` in words: `45 s`, `13 min`, `2.5 h`.
+fn duration(seconds: f64) -> String {
+    if seconds < 90.0 {
+        format!("{seconds:.0} s")
+    } else if seconds < 5400.0 {
+        format!("{:.0} min", seconds / 60.0)
+    } else {
+        format!("{:.1} h", seconds / 3600.0)
+    }
 }
 
 /// The shadow light field's options, when `--shadow-spp` asks for one.
@@ -229,4 +284,28 @@ fn progress_bar(total: u64, quiet: bool) -> ProgressBar {
     .unwrap_or_else(|_| ProgressStyle::default_bar());
     bar.set_style(style);
     bar
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn durations_read_naturally() {
+        assert_eq!(duration(45.2), "45 s");
+        assert_eq!(duration(780.0), "13 min");
+        assert_eq!(duration(9000.0), "2.5 h");
+    }
+
+    #[test]
+    fn short_renders_get_no_note() {
+        let scene = load_scene("shadows").unwrap();
+        let options = RenderOptions {
+            width: 32,
+            height: 18,
+            spp: 4,
+            ..RenderOptions::default()
+        };
+        assert_eq!(long_render_note(&scene, &options, 2304, 2).unwrap(), None);
+    }
 }

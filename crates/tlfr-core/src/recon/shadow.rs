@@ -18,7 +18,7 @@
 
 use super::gather::Location;
 use super::location::Scratch;
-use super::{Payload, ReconstructOptions, Reconstructor};
+use super::{Payload, ReconstructOptions, ReconstructStats, Reconstructor};
 use crate::camera::PixelWindow;
 use crate::error::{Error, Result};
 use crate::image::Image;
@@ -28,6 +28,7 @@ use crate::sampling::{hash_words, pixel_coordinate, sample, square_to_disk};
 use crate::shadow::{LightProjection, ShadowedBuffer, POSITION_CHANNEL, VELOCITY_CHANNEL};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
 
 /// Relative depth tolerance of the visibility test: an occluder must be this much nearer
 /// the light than the receiver (reconstructed receiver depths average a small neighbourhood).
@@ -46,6 +47,8 @@ pub struct ShadowReconstructor {
     projection: LightProjection,
     light_size: (f32, f32),
     window: PixelWindow,
+    /// Seconds spent preparing both buffers.
+    build_seconds: f64,
 }
 
 /// Per-thread working memory of one 7D location.
@@ -97,6 +100,7 @@ impl ShadowReconstructor {
     /// when present, `velocity`) and the
     /// light-space samples, in parallel on the current rayon pool.
     pub fn new(shadowed: &ShadowedBuffer) -> Result<ShadowReconstructor> {
+        let start = Instant::now();
         shadowed.shadow.validate()?;
         let camera = &shadowed.camera;
         let light = &shadowed.shadow.samples;
@@ -130,6 +134,7 @@ impl ShadowReconstructor {
             projection: shadowed.shadow.projection,
             light_size: (light.width as f32, light.height as f32),
             window: camera.camera.output_window(camera.width, camera.height)?,
+            build_seconds: start.elapsed().as_secs_f64(),
         })
     }
 
@@ -246,12 +251,15 @@ impl ShadowReconstructor {
     /// `options.rps` 7D locations per pixel (low-discrepancy over
     /// pixel, lens, time and light, scrambled per pixel), in parallel over rows on the current
     /// rayon pool; `progress(done, total)` counts rows. Independent of the thread count.
+    /// The statistics describe the camera-side reconstruction: locations, the preparation of
+    /// both buffers, the camera samples' rate, radius and samples dropped behind the camera.
     pub fn reconstruct(
         &self,
         options: &ReconstructOptions,
         progress: &(dyn Fn(u64, u64) + Sync),
-    ) -> Result<Image> {
+    ) -> Result<(Image, ReconstructStats)> {
         super::validate_options(options)?;
+        let start = Instant::now();
         let done = AtomicU64::new(0);
         let w = self.window;
         let total = w.height as u64;
@@ -267,7 +275,13 @@ impl ShadowReconstructor {
             .collect();
         let mut image = Image::new(w.width, w.height);
         image.pixels = rows.into_iter().flatten().collect();
-        Ok(image)
+        let stats = ReconstructStats {
+            queries: w.width as u64 * w.height as u64 * options.rps as u64,
+            hierarchy_seconds: self.build_seconds,
+            reconstruct_seconds: start.elapsed().as_secs_f64(),
+            ..self.direct.base_stats()
+        };
+        Ok((image, stats))
     }
 
     fn pixel(
@@ -322,12 +336,13 @@ pub fn lit_fraction(receiver: f32, [mean, square]: [f32; 2]) -> f32 {
     (1.0 - gap / depth_gap).clamp(0.0, 1.0)
 }
 
-/// Reconstructs a camera sample buffer with soft shadows from its shadow light field.
+/// Reconstructs a camera sample buffer with soft shadows from its shadow light field (see
+/// [`ShadowReconstructor::reconstruct`] for the statistics).
 pub fn reconstruct_shadowed(
     shadowed: &ShadowedBuffer,
     options: &ReconstructOptions,
     progress: &(dyn Fn(u64, u64) + Sync),
-) -> Result<Image> {
+) -> Result<(Image, ReconstructStats)> {
     super::validate_options(options)?;
     ShadowReconstructor::new(shadowed)?.reconstruct(options, progress)
 }
