@@ -223,6 +223,20 @@ def save_flip_png(path: Path, error: np.ndarray) -> None:
     plt.imsave(path, error, cmap="magma", vmin=0.0, vmax=1.0)
 
 
+def save_flip_scale(path: Path) -> None:
+    """Writes the colour scale of the FLIP maps: a vertical magma bar from 0 (bottom) to 1."""
+    import matplotlib.pyplot as plt
+    from matplotlib.colorbar import ColorbarBase
+    from matplotlib.colors import Normalize
+
+    fig = plt.figure(figsize=(0.9, 1.6), dpi=100)
+    ax = fig.add_axes([0.12, 0.05, 0.3, 0.9])
+    ColorbarBase(ax, cmap=plt.get_cmap("magma"), norm=Normalize(0.0, 1.0), ticks=[0, 0.5, 1])
+    ax.tick_params(labelsize=10)
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def crop_box(reference: np.ndarray, test: np.ndarray, fraction: float = 0.3):
     """``(y0, x0, size)``: the square window where ``test`` differs most from the reference."""
     h, w = reference.shape[:2]
@@ -246,48 +260,63 @@ def zoom(image: np.ndarray, box, factor: int = 4) -> np.ndarray:
     return crop.repeat(factor, axis=0).repeat(factor, axis=1)
 
 
-def plot_spp(path: Path, result: SceneResult) -> None:
+#: Font sizes of the plots, in points: large enough to read at the plots' natural size.
+PLOT_FONT = {"label": 11, "tick": 10, "legend": 9, "title": 11}
+#: Size of the plots in inches at 100 dpi (their natural size on the page, in CSS pixels).
+PLOT_SIZE = (5.6, 3.8)
+
+
+def _style_axes(ax, xlabel: str, ylabel: str, title: str, ticks: List[int]) -> None:
+    ax.set_xscale("log", base=2)
+    ax.set_xticks(ticks, [str(t) for t in ticks])
+    ax.minorticks_off()
+    ax.set_xlabel(xlabel, fontsize=PLOT_FONT["label"])
+    ax.set_ylabel(ylabel, fontsize=PLOT_FONT["label"])
+    ax.set_title(title, fontsize=PLOT_FONT["title"])
+    ax.tick_params(labelsize=PLOT_FONT["tick"])
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=PLOT_FONT["legend"], loc="best")
+
+
+def spp_figure(result: SceneResult):
     """PSNR against input samples per pixel for every method."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(4.2, 3.0), dpi=100)
+    fig, ax = plt.subplots(figsize=PLOT_SIZE, dpi=100)
     spps = sorted(result.runs)
     for method in METHODS:
         values = [result.runs[s][method].psnr for s in spps if method in result.runs[s]]
         if len(values) == len(spps):
             ax.plot(spps, values, marker="o", label=LABELS[method])
-    ax.set_xscale("log", base=2)
-    ax.set_xticks(spps, [str(s) for s in spps])
-    ax.set_xlabel("input samples per pixel")
-    ax.set_ylabel("PSNR (dB)")
-    ax.set_title(result.name)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7)
+    _style_axes(ax, "input samples per pixel", "PSNR (dB)", result.name, spps)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    return fig
 
 
-def plot_rps(path: Path, result: SceneResult, spp: int) -> None:
-    """PSNR of tlfr against reconstruction locations per pixel, with box and OIDN lines."""
+def rps_figure(result: SceneResult, spp: int):
+    """PSNR of tlfr against reconstruction locations per pixel, with box and OIDN at the
+    same input rate as horizontal lines named in the legend."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(4.2, 3.0), dpi=100)
+    fig, ax = plt.subplots(figsize=PLOT_SIZE, dpi=100)
     rates = sorted(result.sweep)
-    ax.plot(rates, [result.sweep[r] for r in rates], marker="o", label=f"tlfr from {spp} spp")
-    for method, style in (("box", ":"), ("oidn_aux", "--"), ("oidn", "-.")):
+    ax.plot(rates, [result.sweep[r] for r in rates], marker="o", color="C3",
+            label=f"tlfr from {spp} spp")
+    for method, style, colour in (("oidn", "-.", "C1"), ("oidn_aux", "--", "C2"),
+                                  ("box", ":", "C0")):
         if method in result.runs.get(spp, {}):
-            ax.axhline(result.runs[spp][method].psnr, ls=style, color="grey", lw=1)
-            ax.text(rates[0], result.runs[spp][method].psnr, f" {LABELS[method]}", fontsize=6,
-                    va="bottom")
-    ax.set_xscale("log", base=2)
-    ax.set_xticks(rates, [str(r) for r in rates])
-    ax.set_xlabel("reconstruction rate (locations per pixel)")
-    ax.set_ylabel("PSNR (dB)")
-    ax.set_title(f"{result.name}, {spp} spp input")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7)
+            ax.axhline(result.runs[spp][method].psnr, ls=style, color=colour, lw=1.5,
+                       label=f"{LABELS[method]}, {spp} spp")
+    _style_axes(ax, "reconstruction rate (locations per pixel)", "PSNR (dB)",
+                f"{result.name}: tlfr against its locations per pixel", rates)
     fig.tight_layout()
+    return fig
+
+
+def save_figure(path: Path, fig) -> None:
+    """Writes ``fig`` as a PNG at its own size and closes it."""
+    import matplotlib.pyplot as plt
+
     fig.savefig(path)
     plt.close(fig)
 
@@ -301,7 +330,8 @@ def write_scene_images(out: Path, result: SceneResult, config: Config) -> str:
         box = crop_box(result.reference, runs["box"].image)
         ref_zoom = f"{name}_reference_zoom{spp}.png"
         save_png(out / ref_zoom, zoom(result.reference, box))
-        cells = [figure(f"{name}_reference.png", ref_zoom, None, f"reference {config.reference_spp} spp")]
+        columns = [Column(f"reference {config.reference_spp} spp", f"{name}_reference.png",
+                          ref_zoom, None, "")]
         for method in METHODS:
             if method not in runs:
                 continue
@@ -310,25 +340,59 @@ def write_scene_images(out: Path, result: SceneResult, config: Config) -> str:
             save_png(out / f"{stem}.png", o.image)
             save_png(out / f"{stem}_zoom.png", zoom(o.image, box))
             save_flip_png(out / f"{stem}_flip.png", o.flip_map)
-            caption = f"{LABELS[method]}: {o.psnr:.2f} dB, FLIP {o.flip:.3f}, {o.seconds:.2f} s"
-            cells.append(figure(f"{stem}.png", f"{stem}_zoom.png", f"{stem}_flip.png", caption))
-        parts.append(f"<h3>{spp} spp input</h3><div class=row>{''.join(cells)}</div>")
-    plot_spp(out / f"{name}_psnr_spp.png", result)
+            figures = f"{o.psnr:.2f} dB, FLIP {o.flip:.3f}, {o.seconds:.2f} s"
+            columns.append(Column(LABELS[method], f"{stem}.png", f"{stem}_zoom.png",
+                                  f"{stem}_flip.png", figures))
+        parts.append(f"<h3>{spp} spp input</h3>"
+                     + image_table(columns, box, (result.width, result.height)))
+    save_figure(out / f"{name}_psnr_spp.png", spp_figure(result))
     plots = [f'<img src="{name}_psnr_spp.png" alt="PSNR against input spp, {name}">']
     if result.sweep:
-        plot_rps(out / f"{name}_psnr_rps.png", result, config.sweep_spp)
-        plots.append(f'<img src="{name}_psnr_rps.png" alt="PSNR against rps, {name}">')
-    parts.append(f"<div class=row>{''.join(plots)}</div></section>")
+        save_figure(out / f"{name}_psnr_rps.png", rps_figure(result, config.sweep_spp))
+        plots.append(f'<img src="{name}_psnr_rps.png" alt="PSNR against rps, {name}" '
+                     'class=rate-plot>')
+    parts.append(f"<div class=plots>{''.join(plots)}</div></section>")
     return "\n".join(parts)
 
 
-def figure(image: str, zoomed: str, flip: Optional[str], caption: str) -> str:
-    """One image column: full image, zoomed crop, FLIP map, caption."""
-    imgs = [f'<img src="{image}" alt="{html.escape(caption)}">',
-            f'<img src="{zoomed}" alt="zoomed crop" class=zoom>']
-    if flip:
-        imgs.append(f'<img src="{flip}" alt="FLIP error map">')
-    return f"<figure>{''.join(imgs)}<figcaption>{html.escape(caption)}</figcaption></figure>"
+@dataclass
+class Column:
+    """One column of a scene's image table: a method and its images."""
+
+    header: str
+    image: str
+    zoomed: str
+    flip: Optional[str]
+    figures: str
+
+
+def image_table(columns: List[Column], box, size) -> str:
+    """The images of one input rate: a header above each column, then rows of full images
+    (the zoomed window framed), zoomed crops, FLIP maps (their colour scale beside them) and
+    the figures."""
+    y0, x0, side = box
+    width, height = size
+    frame = (f"left:{100 * x0 / width:.3f}%;top:{100 * y0 / height:.3f}%;"
+             f"width:{100 * side / width:.3f}%;height:{100 * side / height:.3f}%")
+    head = "".join(f"<th scope=col>{html.escape(c.header)}</th>" for c in columns)
+    full = "".join(
+        f'<td><div class=framed><img src="{c.image}" alt="{html.escape(c.header)}">'
+        f'<div class=zoom-box style="{frame}"></div></div></td>' for c in columns)
+    zoomed = "".join(f'<td><img src="{c.zoomed}" alt="zoomed crop, {html.escape(c.header)}" '
+                     'class=zoom></td>' for c in columns)
+    flips = "".join(f'<td><img src="{c.flip}" alt="FLIP error map, {html.escape(c.header)}" '
+                    'class=flip></td>' if c.flip else "<td></td>" for c in columns)
+    figures = "".join(f"<td>{html.escape(c.figures)}</td>" for c in columns)
+    return (
+        "<table class=images>"
+        f"<thead><tr><th></th>{head}</tr></thead><tbody>"
+        f"<tr><th scope=row>full image<br><small>frame: zoomed window</small></th>{full}</tr>"
+        f"<tr><th scope=row>zoomed 4x</th>{zoomed}</tr>"
+        '<tr><th scope=row>FLIP error<br><img src="flip_scale.png" alt="FLIP colour scale, '
+        f'0 to 1" class=flip-scale></th>{flips}</tr>'
+        f"<tr><th scope=row>PSNR, FLIP, time</th>{figures}</tr>"
+        "</tbody></table>"
+    )
 
 
 def table_rows(results: List[SceneResult]) -> List[dict]:
@@ -382,20 +446,29 @@ def html_table(rows: List[dict]) -> str:
             f"{head}</tr><tr>{sub}</tr>{''.join(body)}</table>")
 
 
-STYLE = """
-body { font-family: sans-serif; margin: 1em; background: #fafafa; color: #222; }
-.row { display: flex; flex-wrap: wrap; gap: 8px; align-items: flex-start; }
-figure { margin: 0; width: 200px; }
-figure img { width: 100%; image-rendering: pixelated; display: block; margin-bottom: 2px; }
-figcaption { font-size: 11px; }
-table { border-collapse: collapse; font-size: 12px; }
-td, th { border: 1px solid #bbb; padding: 2px 5px; text-align: right; }
+#: Colour of the frame that marks the zoomed window on the full images.
+ZOOM_FRAME_COLOUR = "#00e5ff"
+
+STYLE = f"""
+body {{ font-family: sans-serif; margin: 1em; background: #fafafa; color: #222; }}
+table {{ border-collapse: collapse; font-size: 12px; }}
+td, th {{ border: 1px solid #bbb; padding: 2px 5px; text-align: right; }}
+table.images td, table.images th {{ text-align: center; vertical-align: middle; }}
+table.images thead th {{ font-size: 13px; padding: 4px; }}
+table.images tbody th {{ font-weight: normal; width: 90px; }}
+table.images td img {{ width: 200px; image-rendering: pixelated; display: block; }}
+.framed {{ position: relative; width: 200px; }}
+.zoom-box {{ position: absolute; box-sizing: border-box; border: 2px solid {ZOOM_FRAME_COLOUR}; }}
+img.flip-scale {{ width: 80px; display: block; margin: 4px auto 0; }}
+.plots {{ display: flex; flex-wrap: wrap; gap: 8px; margin-top: 8px; }}
+.plots img {{ display: block; }}
 """
 
 
 def write_report(results: List[SceneResult], config: Config, total_seconds: float) -> Path:
     """Writes index.html, results.json and table.md into ``config.out``."""
     out = config.out
+    save_flip_scale(out / "flip_scale.png")
     sections = [write_scene_images(out, r, config) for r in results]
     rows = table_rows(results)
     (out / "results.json").write_text(json.dumps(
@@ -416,9 +489,11 @@ def write_report(results: List[SceneResult], config: Config, total_seconds: floa
 reconstructed by box integration (the brute-force average of the samples), Intel Open Image
 Denoise on the box image (colour only, and with albedo and normal averaged from the samples),
 and tlfr at {config.rps} locations per pixel. Figures are measured against a
-{config.reference_spp}-spp reference. Columns: full image, zoomed crop (the window where box
-integration errs most), FLIP error map. Times are wall-clock seconds of the reconstruction
-(OIDN's include the box integration it denoises). Whole report: {total_seconds:.0f} s.</p>
+{config.reference_spp}-spp reference. One column per method; rows: the full image (the frame
+marks the zoomed window, where box integration errs most), that window enlarged, the NVIDIA
+FLIP error map (scale beside it: 0 no visible difference, 1 the largest), and PSNR, mean FLIP
+and time. Times are wall-clock seconds of the reconstruction (OIDN's include the box
+integration it denoises). Whole report: {total_seconds:.0f} s.</p>
 {html_table(rows)}
 {''.join(sections)}
 </body></html>
