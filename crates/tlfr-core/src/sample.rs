@@ -11,6 +11,9 @@ use crate::camera::Camera;
 use serde::{Deserialize, Serialize};
 
 /// One camera sample of the temporal light field.
+///
+/// docs/INTEGRATION.md is the reference for what each field means, its unit and range, and
+/// how a renderer computes it.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Sample {
@@ -18,22 +21,25 @@ pub struct Sample {
     pub x: f32,
     /// Vertical pixel coordinate (row 0 at the top).
     pub y: f32,
-    /// Horizontal lens coordinate in [-1, 1].
+    /// Horizontal lens coordinate: the lens point is `lens_radius (u, v)`, on the unit disk
+    /// (readers accept the square [-1, 1]).
     pub u: f32,
-    /// Vertical lens coordinate in [-1, 1].
+    /// Vertical lens coordinate, along increasing y (see `u`).
     pub v: f32,
     /// Time in [0, 1] over the shutter.
     pub t: f32,
-    /// Camera-space depth at time `t` (positive in front of the camera).
+    /// Camera-space depth (Z along the view axis, not the distance along the ray) at time
+    /// `t`, positive in front of the camera.
     pub w: f32,
     /// Linear RGB radiance.
     pub radiance: [f32; 3],
     /// Motion over the whole shutter in homogeneous pixel space, `(mv_x, mv_y, mv_w)`:
     /// `(x w, y w, w)` moves by this vector from t = 0 to t = 1.
     pub motion: [f32; 3],
-    /// Screen-space gradient of `w` along x.
+    /// Screen-space gradient of `w` along x (kept and validated; reconstruction does not
+    /// use it).
     pub dwdx: f32,
-    /// Screen-space gradient of `w` along y.
+    /// Screen-space gradient of `w` along y (see `dwdx`).
     pub dwdy: f32,
 }
 
@@ -169,7 +175,7 @@ impl SampleBuffer {
 }
 
 /// Checks one sample against the rules every reader enforces: finite values, x and y inside
-/// the image, u and v in [-1, 1], t in [0, 1]. Returns the offending field's v1.3 name and the
+/// the image, u and v in [-1, 1] (the square around the unit lens disk), t in [0, 1]. Returns the offending field's v1.3 name and the
 /// problem, or `None` when the sample is valid.
 pub fn validate_sample(s: &Sample, width: u32, height: u32) -> Option<(&'static str, String)> {
     let fields: [(&'static str, f32); 14] = [
