@@ -9,9 +9,10 @@
 //! colour. Under wrong slopes, samples taken at distant lens positions or times land apart,
 //! and their canonical neighbours come from other points of the surface's texture.
 //!
-//! [`check`] measures that agreement under the buffer's own slopes and under every
-//! combination of the plausible mistakes (motion negated, halved or doubled; CoC negated,
-//! halved or doubled; y flipped), and names a field whose alternative fits clearly better.
+//! [`check`] measures that agreement under the buffer's own slopes and under the plausible
+//! mistakes undone (motion negated, halved or doubled; CoC negated, halved or doubled; y
+//! flipped), searching one field at a time from the given slopes for the reading that fits
+//! best, and names a field whose alternative fits clearly better.
 //! A field whose effect is too small in the samples (little motion, little defocus) cannot
 //! be tested and is reported as such rather than guessed. Lens coordinates and times are
 //! checked by their distribution: (u, v) must cover the unit disk, t the whole shutter.
@@ -76,7 +77,9 @@ pub struct Evidence {
     /// The interpretation, e.g. `"negated"`, `"2x too large"`.
     pub alternative: &'static str,
     /// Mean colour disagreement of canonical neighbours under it, over that under the field
-    /// as given (below 1: the alternative fits better).
+    /// as given (below 1: the alternative fits better); where one of the two leaves far
+    /// fewer samples with a neighbour at all, the fraction of samples with one under the
+    /// field as given over that under the alternative.
     pub ratio: f64,
     /// The difference in units of its standard error (positive: the given field fits better).
     pub z: f64,
@@ -153,17 +156,31 @@ impl CheckReport {
     }
 }
 
-/// Candidate samples kept for the slope comparisons; larger buffers are subsampled, since the
-/// statistics need density, not every sample.
-const MAX_CANDIDATES: usize = 4_000_000;
+/// How much of a buffer the slope comparisons use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CheckOptions {
+    /// Candidate samples kept; larger buffers keep whole 32x32-pixel tiles up to about this
+    /// many samples, since the statistics need density, not every sample.
+    pub max_candidates: usize,
+    /// Samples whose neighbours are compared, at most.
+    pub max_tested: usize,
+}
+
+impl Default for CheckOptions {
+    fn default() -> Self {
+        CheckOptions {
+            max_candidates: 4_000_000,
+            max_tested: 120_000,
+        }
+    }
+}
+
 /// Side in pixels of the tiles large buffers are subsampled by.
 const TILE: u32 = 32;
 /// Most cells of the canonical grid.
 const MAX_CELLS: f32 = 16.0e6;
 /// Fewer samples per pixel than this leave the slopes not testable.
 const MIN_DENSITY: f64 = 0.5;
-/// Samples whose neighbours are compared, at most.
-const MAX_TESTED: usize = 120_000;
 /// Fewer informative samples than this leave a slope field not testable.
 const MIN_INFORMATIVE: usize = 400;
 /// An alternative must beat the given field by this many standard errors...
@@ -177,10 +194,15 @@ const TIME_SEPARATION: f32 = 0.4;
 /// Samples on one surface agree in depth to this fraction.
 const DEPTH_TOLERANCE: f32 = 0.05;
 
-/// Tests `buffer`'s conventions against its own samples; deterministic and independent of
-/// the thread count.
+/// Tests `buffer`'s conventions against its own samples, with the default
+/// [`CheckOptions`]; deterministic and independent of the thread count.
 pub fn check(buffer: &SampleBuffer) -> CheckReport {
-    let points = Points::new(buffer);
+    check_with(buffer, &CheckOptions::default())
+}
+
+/// [`check`] with the given share of the buffer.
+pub fn check_with(buffer: &SampleBuffer, options: &CheckOptions) -> CheckReport {
+    let points = Points::new(buffer, options);
     let time = check_time(buffer);
     let time_suspect = time.status == Status::Suspect;
     let mut fields = vec![check_lens(buffer), time];
@@ -206,6 +228,14 @@ fn report(field: Field, status: Status, message: String) -> FieldReport {
 /// Lens coordinates must cover the unit disk: none outside it, and out to its rim.
 fn check_lens(buffer: &SampleBuffer) -> FieldReport {
     let n = buffer.len();
+    if n < 100 {
+        let message = "not testable (fewer than 100 samples)".to_string();
+        return report(Field::Lens, Status::NotTestable, message);
+    }
+    if buffer.camera.coc.is_pinhole() {
+        let message = "not testable (a pinhole camera: the CoC is 0, so (u, v) do not matter)";
+        return report(Field::Lens, Status::NotTestable, message.into());
+    }
     let mut outside = 0usize;
     let mut largest = 0f32;
     for s in &buffer.samples {
@@ -214,124 +244,86 @@ fn check_lens(buffer: &SampleBuffer) -> FieldReport {
         largest = largest.max(r2);
     }
     let largest = largest.sqrt();
-    let fraction = outside as f64 / n.max(1) as f64;
-    if n < 100 {
-        return report(
-            Field::Lens,
-            Status::NotTestable,
-            "not testable (fewer than 100 samples)".into(),
-        );
-    }
-    if fraction > 0.01 {
-        let mut r = report(
-            Field::Lens,
-            Status::Suspect,
+    let fraction = outside as f64 / n as f64;
+    let (alternative, message) = if fraction > 0.01 {
+        (
+            "square",
             format!(
                 "lens coordinates cover the square, not the disk ({:.1}% of samples lie outside \
                  the unit disk; map the lens sample to the disk, e.g. concentrically, and store \
                  that point)",
                 100.0 * fraction
             ),
-        );
-        r.alternative = Some("square");
-        return r;
-    }
-    if largest == 0.0 {
-        let (status, message) = if buffer.camera.coc.is_pinhole() {
-            (
-                Status::Consistent,
-                "all samples at the lens centre (pinhole camera)".to_string(),
-            )
-        } else {
-            (
-                Status::Suspect,
-                "lens coordinates are all 0 while the CoC is not: store each sample's lens \
-                 position on the unit disk"
-                    .to_string(),
-            )
-        };
-        return report(Field::Lens, status, message);
-    }
-    if largest < 0.9 {
-        let mut r = report(
-            Field::Lens,
-            Status::Suspect,
+        )
+    } else if largest == 0.0 {
+        (
+            "all zero",
+            "lens coordinates are all 0 while the CoC is not: store each sample's lens \
+             position on the unit disk"
+                .to_string(),
+        )
+    } else if largest < 0.9 {
+        (
+            "not normalised",
             format!(
                 "lens coordinates reach only radius {largest:.3}: divide the lens position by \
                  the lens radius so that it covers the unit disk"
             ),
-        );
-        r.alternative = Some("not normalised");
-        return r;
-    }
-    report(
-        Field::Lens,
-        Status::Consistent,
-        format!("consistent: (u, v) covers the unit disk (largest radius {largest:.3})"),
-    )
+        )
+    } else {
+        let message =
+            format!("consistent: (u, v) covers the unit disk (largest radius {largest:.3})");
+        return report(Field::Lens, Status::Consistent, message);
+    };
+    suspect(Field::Lens, alternative, message)
 }
 
-/// Times must cover the shutter [0, 1] evenly (a Kolmogorov-Smirnov distance to uniform).
+fn suspect(field: Field, alternative: &'static str, message: String) -> FieldReport {
+    FieldReport {
+        alternative: Some(alternative),
+        ..report(field, Status::Suspect, message)
+    }
+}
+
+/// Shutter intervals this long without a sample mean the times do not cover the shutter.
+const LARGEST_TIME_GAP: f32 = 0.2;
+
+/// Times must cover the shutter [0, 1]: no long interval of it without a sample. (Their
+/// density may vary, as under a shaped shutter.)
 fn check_time(buffer: &SampleBuffer) -> FieldReport {
     let n = buffer.len();
     if n < 100 {
-        return report(
-            Field::Time,
-            Status::NotTestable,
-            "not testable (fewer than 100 samples)".into(),
-        );
+        let message = "not testable (fewer than 100 samples)".to_string();
+        return report(Field::Time, Status::NotTestable, message);
+    }
+    if buffer.samples.iter().all(|s| s.motion == [0.0; 3]) {
+        let message = "not testable (no motion: the times do not matter)".to_string();
+        return report(Field::Time, Status::NotTestable, message);
     }
     let step = n.div_ceil(200_000);
     let mut times: Vec<f32> = buffer.samples.iter().step_by(step).map(|s| s.t).collect();
     times.sort_by(f32::total_cmp);
-    let (lo, hi) = (times[0], times[times.len() - 1]);
-    let m = times.len() as f64;
-    let distance = times
-        .iter()
-        .enumerate()
-        .map(|(i, &t)| {
-            let t = t as f64;
-            (t - i as f64 / m).abs().max(((i + 1) as f64 / m - t).abs())
-        })
-        .fold(0.0, f64::max);
-    let moving = buffer.samples.iter().any(|s| s.motion != [0.0; 3]);
-    if lo == hi {
-        let (status, message) = if moving {
-            (
-                Status::Suspect,
-                format!(
-                    "t is {lo} in every sample while the samples move: store each sample's \
-                     time as its fraction of the shutter, in [0, 1]"
-                ),
-            )
-        } else {
-            (
-                Status::Consistent,
-                format!("every sample at t = {lo} (no motion)"),
-            )
-        };
-        return report(Field::Time, status, message);
-    }
-    if distance > 0.1 {
-        let mut r = report(
-            Field::Time,
-            Status::Suspect,
-            format!(
-                "t outside the shutter: the samples' times span [{lo:.3}, {hi:.3}] unevenly \
-                 (distance {distance:.2} from uniform on [0, 1]); t must be the fraction of the \
-                 shutter interval, 0 when it opens and 1 when it closes"
-            ),
+    let bounds = std::iter::once(0.0)
+        .chain(times.iter().copied())
+        .chain(std::iter::once(1.0));
+    let (gap, start) = bounds
+        .clone()
+        .zip(bounds.skip(1))
+        .map(|(a, b)| (b - a, a))
+        .fold((0.0, 0.0), |best, g| if g.0 > best.0 { g } else { best });
+    if gap > LARGEST_TIME_GAP {
+        let message = format!(
+            "t outside the shutter: no sample has t in [{start:.3}, {:.3}] (the samples span \
+             [{:.3}, {:.3}]); t must be the fraction of the shutter interval, 0 when it opens \
+             and 1 when it closes",
+            start + gap,
+            times[0],
+            times[times.len() - 1]
         );
-        r.alternative = Some("not normalised");
-        return r;
+        return suspect(Field::Time, "not normalised", message);
     }
-    report(
-        Field::Time,
-        Status::Consistent,
-        format!(
-            "consistent: t covers the shutter [0, 1] evenly (distance {distance:.3} from uniform)"
-        ),
-    )
+    let message = format!("consistent: t covers the shutter [0, 1] (largest gap {gap:.3})");
+    report(Field::Time, Status::Consistent, message)
 }
 
 /// One reading of the slopes: the given ones with every plausible mistake undone.
@@ -394,18 +386,16 @@ struct Points {
     cell: f32,
     /// Whether there are enough samples per pixel for neighbours to be close.
     dense_enough: bool,
-    /// Mean colour disagreement of tested points with unrelated samples.
-    unrelated: f32,
     /// Counts of samples with enough defocus and with enough motion.
     informative: (usize, usize),
 }
 
 impl Points {
-    fn new(buffer: &SampleBuffer) -> Points {
+    fn new(buffer: &SampleBuffer, options: &CheckOptions) -> Points {
         let n = buffer.len();
         // Large buffers keep whole tiles of pixels, so that the density of samples (and with
         // it the neighbour radius) stays that of the buffer.
-        let keep = (MAX_CANDIDATES as f64 / n.max(1) as f64).min(1.0);
+        let keep = (options.max_candidates as f64 / n.max(1) as f64).min(1.0);
         let threshold = (keep * u32::MAX as f64) as u32;
         let kept_tile = |s: &crate::Sample| {
             let (px, py) = s.pixel();
@@ -434,7 +424,6 @@ impl Points {
             cell,
             informative: (0, 0),
             dense_enough: density >= MIN_DENSITY,
-            unrelated: 0.0,
         };
         let mut informative = Vec::new();
         for &i in &chosen {
@@ -463,9 +452,8 @@ impl Points {
             p.informative.0 += usize::from(lens);
             p.informative.1 += usize::from(time);
         }
-        let step = informative.len().div_ceil(MAX_TESTED).max(1);
+        let step = informative.len().div_ceil(options.max_tested.max(1)).max(1);
         p.tested = informative.into_iter().step_by(step).collect();
-        p.unrelated = p.unrelated_disagreement();
         p
     }
 
@@ -473,22 +461,6 @@ impl Points {
     fn difference(&self, a: usize, b: usize) -> f32 {
         let (a, b) = (self.colour[a], self.colour[b]);
         (a[0] - b[0]).abs() + (a[1] - b[1]).abs() + (a[2] - b[2]).abs()
-    }
-
-    /// Mean disagreement of each tested point with a pseudo-random other point.
-    fn unrelated_disagreement(&self) -> f32 {
-        if self.tested.is_empty() {
-            return 0.0;
-        }
-        let sum: f64 = self
-            .tested
-            .iter()
-            .map(|q| {
-                let other = hash_words(&[q.index, 0x27d4_eb2f]) as usize % self.len();
-                self.difference(q.index as usize, other) as f64
-            })
-            .sum();
-        (sum / self.tested.len() as f64) as f32
     }
 
     fn len(&self) -> usize {
@@ -692,21 +664,34 @@ fn disagreements(points: &Points, reading: Reading, buffer: &SampleBuffer) -> Ve
         .collect()
 }
 
-/// `a` against `b` over the entries both have: (mean a / mean b, z of mean(a - b)), or
-/// `None` with fewer than [`MIN_INFORMATIVE`] such entries. An entry without a neighbour
-/// counts as `unrelated`, the disagreement of unrelated samples, unless both lack one.
-fn compare(
-    a: impl Iterator<Item = f32>,
-    b: impl Iterator<Item = f32>,
-    unrelated: f32,
-) -> Option<(f64, f64)> {
+/// A reading that leaves fewer than this fraction of the informative samples with a
+/// neighbour, of those another reading leaves with one, fits worse whatever the colours.
+const COVERAGE_LOSS: f64 = 0.5;
+
+/// `a` against `b`: `(ratio, z)` with `ratio` the mean disagreement under `a` over that
+/// under `b` on the entries both have, and `z` the difference in standard errors; or, when
+/// one of them leaves far fewer samples with a neighbour (see [`COVERAGE_LOSS`]), `ratio`
+/// the fraction of samples with one under `b` over that under `a`, and `z` the difference in
+/// binomial standard errors. `None` with fewer than [`MIN_INFORMATIVE`] entries to compare.
+fn compare(a: &[f32], b: &[f32]) -> Option<(f64, f64)> {
+    let informative = a.iter().filter(|x| !x.is_nan()).count() as f64;
+    let found = |d: &[f32]| d.iter().filter(|x| x.is_finite()).count() as f64;
+    let (found_a, found_b) = (found(a), found(b));
+    if informative < MIN_INFORMATIVE as f64 {
+        return None;
+    }
+    if found_a < COVERAGE_LOSS * found_b || found_b < COVERAGE_LOSS * found_a {
+        let (pa, pb) = (found_a / informative, found_b / informative);
+        let p = 0.5 * (pa + pb);
+        let error = (p * (1.0 - p) * 2.0 / informative).sqrt().max(1e-12);
+        return Some((pb / pa.max(1e-12), (pb - pa) / error));
+    }
     let (mut n, mut sa, mut sb, mut sd, mut sd2) = (0f64, 0f64, 0f64, 0f64, 0f64);
-    for (x, y) in a.zip(b) {
-        if x.is_nan() || y.is_nan() || (x.is_infinite() && y.is_infinite()) {
+    for (&x, &y) in a.iter().zip(b) {
+        if !(x.is_finite() && y.is_finite()) {
             continue;
         }
-        let settle = |d: f32| if d.is_infinite() { unrelated } else { d } as f64;
-        let (x, y) = (settle(x), settle(y));
+        let (x, y) = (x as f64, y as f64);
         n += 1.0;
         sa += x;
         sb += y;
@@ -731,7 +716,7 @@ enum Pairs {
     Both,
 }
 
-fn compare_by(pairs: Pairs, a: &[[f32; 2]], b: &[[f32; 2]], unrelated: f32) -> Option<(f64, f64)> {
+fn compare_by(pairs: Pairs, a: &[[f32; 2]], b: &[[f32; 2]]) -> Option<(f64, f64)> {
     let take = |d: &[[f32; 2]]| -> Vec<f32> {
         match pairs {
             Pairs::Lens => d.iter().map(|e| e[0]).collect(),
@@ -739,7 +724,7 @@ fn compare_by(pairs: Pairs, a: &[[f32; 2]], b: &[[f32; 2]], unrelated: f32) -> O
             Pairs::Both => d.iter().flatten().copied().collect(),
         }
     };
-    compare(take(a).into_iter(), take(b).into_iter(), unrelated)
+    compare(&take(a), &take(b))
 }
 
 /// The readings of the slopes that can be tested, and their disagreements once evaluated.
@@ -778,7 +763,7 @@ impl Search<'_> {
                 .expect("evaluated")
                 .1
         };
-        compare_by(pairs, get(reading), get(base), self.points.unrelated)
+        compare_by(pairs, get(reading), get(base))
     }
 
     /// The readings one field away from `centre`.
@@ -1116,6 +1101,21 @@ mod tests {
         let mut buffer = plane((9.0, 0.0), 5.0);
         buffer.samples.iter_mut().for_each(|s| s.t = 0.5);
         assert_eq!(report_on(&buffer, Field::Time).status, Status::Suspect);
+        let mut buffer = plane((9.0, 0.0), 5.0);
+        buffer.samples.iter_mut().for_each(|s| s.t *= 0.6);
+        let time = report_on(&buffer, Field::Time);
+        assert!(time.message.contains("t outside the shutter"), "{time:?}");
+        // A shaped shutter: times denser mid-shutter, but covering it.
+        let mut buffer = plane((9.0, 0.0), 5.0);
+        buffer
+            .samples
+            .iter_mut()
+            .for_each(|s| s.t = 0.5 + 0.5 * (2.0 * s.t - 1.0).powi(3));
+        assert_eq!(report_on(&buffer, Field::Time).status, Status::Consistent);
+        // A pinhole's lens coordinates do not matter.
+        let mut buffer = plane((0.0, 0.0), 0.0);
+        buffer.samples.iter_mut().for_each(|s| s.u = s.u.signum());
+        assert_eq!(report_on(&buffer, Field::Lens).status, Status::NotTestable);
     }
 
     fn report_on(buffer: &SampleBuffer, field: Field) -> FieldReport {

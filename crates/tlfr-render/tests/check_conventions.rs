@@ -3,7 +3,7 @@
 //! caught and named, on presets where the broken field's effect is present.
 
 use std::sync::OnceLock;
-use tlfr_core::check::{check, CheckReport, Field, Status};
+use tlfr_core::check::{check, check_with, CheckOptions, CheckReport, Field, Status};
 use tlfr_core::SampleBuffer;
 use tlfr_render::{load_scene, render_samples, RenderOptions};
 
@@ -276,4 +276,28 @@ fn times_on_half_the_shutter_are_caught() {
         describe("excavator", &report)
     );
     assert!(time.message.contains("t outside the shutter"));
+}
+
+/// With the buffer subsampled by tiles, as large buffers are, presets still pass and broken
+/// variants are still caught.
+#[test]
+fn subsampled_buffers_give_the_same_verdicts() {
+    let options = CheckOptions {
+        max_candidates: 60_000,
+        max_tested: 30_000,
+    };
+    let subsampled = |name: &str, buffer: &SampleBuffer| {
+        let report = check_with(buffer, &options);
+        println!("{}", describe(&format!("{name}, subsampled"), &report));
+        assert!(report.samples_used < 80_000, "{}", report.samples_used);
+        report
+    };
+    for name in ["chairs", "butterflies"] {
+        let report = subsampled(name, preset(name));
+        assert!(report.consistent(), "{}", describe(name, &report));
+    }
+    let report = subsampled("chairs", &broken("chairs", double_coc));
+    assert_caught("chairs", &report, Field::Coc, "2x too large");
+    let report = subsampled("chairs", &broken("chairs", negate_motion));
+    assert_caught("chairs", &report, Field::Motion, "negated");
 }
