@@ -169,7 +169,7 @@ pub struct CheckOptions {
 impl Default for CheckOptions {
     fn default() -> Self {
         CheckOptions {
-            max_candidates: 4_000_000,
+            max_candidates: 2_000_000,
             max_tested: 120_000,
         }
     }
