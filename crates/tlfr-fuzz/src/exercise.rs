@@ -105,7 +105,7 @@ pub fn sample_buffer(buffer: &SampleBuffer, shadow: Option<&ShadowBuffer>) {
                 rps: FEW_RPS,
                 ..Default::default()
             };
-            if let Ok(image) = reconstruct_shadowed(&shadowed, &options, &no_progress) {
+            if let Ok((image, _)) = reconstruct_shadowed(&shadowed, &options, &no_progress) {
                 check("7D reconstruction", &image);
             }
         });
