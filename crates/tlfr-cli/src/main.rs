@@ -60,8 +60,42 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) if commands::is_broken_pipe(&error) => ExitCode::SUCCESS,
         Err(error) => {
-            eprintln!("error: {error:#}");
+            eprintln!("error: {}", one_line(&error));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// The error and its causes on one line, each said once: a cause whose words the message
+/// already holds (the operating system's error that a file's error quotes) is not repeated.
+fn one_line(error: &anyhow::Error) -> String {
+    let mut message = String::new();
+    for cause in error.chain() {
+        let text = cause.to_string();
+        if message.contains(&text) {
+            continue;
+        }
+        if !message.is_empty() {
+            message.push_str(": ");
+        }
+        message.push_str(&text);
+    }
+    message
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use anyhow::Context;
+
+    #[test]
+    fn each_cause_is_said_once() {
+        let os = std::io::Error::from(std::io::ErrorKind::NotFound);
+        let file = tlfr_core::Error::io(std::path::Path::new("out.exr"), os);
+        let error = anyhow::Error::from(file);
+        let message = one_line(&error);
+        assert_eq!(message.matches("not found").count(), 1, "{message}");
+        let context = Err::<(), _>(error).context("cannot write").unwrap_err();
+        assert!(one_line(&context).starts_with("cannot write: out.exr: "));
     }
 }

@@ -360,7 +360,7 @@ fn runtime_errors_exit_1_with_a_message() {
 
 #[test]
 fn usage_errors_exit_2() {
-    let cases: [&[&str]; 7] = [
+    let cases: [&[&str]; 12] = [
         &[],
         &["frobnicate"],
         &["info"],
@@ -368,6 +368,24 @@ fn usage_errors_exit_2() {
         &["reconstruct", "a.bin", "-o", "a.pfm", "--method", "nope"],
         &["reconstruct", "a.bin", "-o", "a.pfm", "--at", "0.9,0.9,0.5"],
         &["reconstruct", "a.bin", "-o", "a.pfm", "--rps", "0"],
+        &["reconstruct", "a.bin", "-o", "a.pfm", "--rps", "65537"],
+        &["reconstruct", "a.bin", "-o", "a.png", "--exposure", "nan"],
+        &["reconstruct", "a.bin", "-o", "a.png", "--exposure", "inf"],
+        &[
+            "refocus",
+            "a.bin",
+            "--from",
+            "1",
+            "--to",
+            "2",
+            "-o",
+            "d",
+            "--exposure",
+            "-inf",
+        ],
+        &[
+            "refocus", "a.bin", "--from", "1", "--to", "2", "-o", "d", "--rps", "70000",
+        ],
     ];
     for args in cases {
         let run = tlfr(args);
@@ -469,4 +487,122 @@ fn info_refuses_every_malformed_file_cleanly() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Runs `tlfr` with `args`, killing it and failing the test if it runs past `seconds`.
+fn tlfr_within(args: &[&str], seconds: u64) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_tlfr"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("the tlfr binary runs");
+    let start = std::time::Instant::now();
+    while child.try_wait().expect("waiting for tlfr").is_none() {
+        if start.elapsed().as_secs() >= seconds {
+            let _ = child.kill();
+            panic!("tlfr {args:?} still runs after {seconds} s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.wait_with_output().expect("tlfr output")
+}
+
+#[cfg(unix)]
+#[test]
+fn inputs_that_are_not_regular_files_are_refused_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().join("folder.tlfr");
+    std::fs::create_dir(&folder).unwrap();
+    let fifo = dir.path().join("pipe.bin");
+    let made = Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .expect("mkfifo runs");
+    assert!(made.success());
+    std::fs::write(header_path(&fifo), "Version 1.3\n").unwrap();
+    let image_folder = dir.path().join("folder.exr");
+    std::fs::create_dir(&image_folder).unwrap();
+    let out = dir.path().join("out.pfm");
+    let (converted, rendered) = (dir.path().join("c.bin"), dir.path().join("r.tlfr"));
+    let (folder, fifo) = (path_str(&folder), path_str(&fifo));
+    let cases: [(&[&str], &str); 6] = [
+        (&["info", folder], "folder.tlfr: is a directory"),
+        (&["info", fifo], "pipe.bin: is not a regular file"),
+        (
+            &["reconstruct", fifo, "-o", path_str(&out)],
+            "is not a regular file",
+        ),
+        (&["convert", folder, path_str(&converted)], "is a directory"),
+        (
+            &["compare", path_str(&image_folder), path_str(&out)],
+            "folder.exr: is a directory",
+        ),
+        (
+            &["render", folder, "--spp", "1", "-o", path_str(&rendered)],
+            "is a directory",
+        ),
+    ];
+    for (args, fragment) in cases {
+        let run = tlfr_within(args, 20);
+        assert_clean_error(&run, fragment);
+        assert_eq!(
+            stderr(&run).lines().count(),
+            1,
+            "{args:?}: {}",
+            stderr(&run)
+        );
+    }
+}
+
+#[test]
+fn outputs_are_checked_before_any_work_and_errors_said_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("scene.bin");
+    write_v13_binary(&input, &make_records());
+    let input = path_str(&input);
+    let file = dir.path().join("plain-file");
+    std::fs::write(&file, b"x").unwrap();
+    let missing = dir.path().join("missing").join("out.exr");
+    let below_file = file.join("out.tlfr");
+    let folder = dir.path().join("folder.exr");
+    std::fs::create_dir(&folder).unwrap();
+    let (missing, below_file) = (path_str(&missing), path_str(&below_file));
+    let cases: [(&[&str], &str); 6] = [
+        (
+            &["reconstruct", input, "-o", missing],
+            "missing does not exist",
+        ),
+        (
+            &["reconstruct", input, "-o", path_str(&folder)],
+            "is a directory",
+        ),
+        (
+            &["convert", input, below_file],
+            "plain-file is not a directory",
+        ),
+        (
+            &["render", "chairs", "--spp", "1", "-o", below_file],
+            "is not a directory",
+        ),
+        (
+            &["render", "chairs", "--spp", "1", "--image", missing],
+            "does not exist",
+        ),
+        (
+            &[
+                "refocus", input, "--from", "1", "--to", "2", "-o", below_file,
+            ],
+            "plain-file",
+        ),
+    ];
+    for (args, fragment) in cases {
+        let run = tlfr(args);
+        assert_clean_error(&run, fragment);
+        let err = stderr(&run);
+        // One line, the fault said once, and nothing done before it.
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+        assert_eq!(err.matches(fragment).count(), 1, "{args:?}: {err}");
+        assert!(!err.contains("took"), "{args:?} worked first: {err}");
+    }
 }

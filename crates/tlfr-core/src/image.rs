@@ -151,7 +151,7 @@ fn extension(path: &Path) -> Option<String> {
 }
 
 fn read_file(path: &Path) -> Result<Vec<u8>> {
-    std::fs::read(path).map_err(|e| Error::io(path, e))
+    crate::files::read_input(path)
 }
 
 fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -185,13 +185,16 @@ struct PfmHeader {
 fn decode_pfm(path: &Path, bytes: &[u8]) -> Result<Image> {
     let header = parse_pfm_header(path, bytes)?;
     let data = &bytes[header.data_offset..];
-    let values = header.width as u64 * header.height as u64 * header.channels as u64;
-    let expected = values * 4;
-    if data.len() as u64 != expected {
+    // Checked: a header's numbers can make a product that wraps to the length of no data.
+    let expected = (header.width as u64)
+        .checked_mul(header.height as u64)
+        .and_then(|pixels| pixels.checked_mul(4 * header.channels as u64));
+    if expected != Some(data.len() as u64) {
+        let needed = expected.map_or_else(|| "more than 2^64".to_string(), |b| b.to_string());
         return Err(Error::format(
             path,
             format!(
-                "PFM header says {}x{} with {} channel(s), i.e. {expected} bytes of pixel data, \
+                "PFM header says {}x{} with {} channel(s), i.e. {needed} bytes of pixel data, \
                  but the file holds {}",
                 header.width,
                 header.height,
@@ -358,7 +361,7 @@ fn check_exr_size(path: &Path, bytes: &[u8]) -> Result<()> {
         .min(EXR_MAX_PIXELS);
     for header in &meta.headers {
         let size = header.layer_size;
-        let pixels = size.0 as u64 * size.1 as u64;
+        let pixels = (size.0 as u64).saturating_mul(size.1 as u64);
         if pixels > limit {
             return Err(Error::format(
                 path,

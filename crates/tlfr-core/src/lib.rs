@@ -6,6 +6,7 @@
 pub mod box_filter;
 pub mod camera;
 pub mod error;
+pub mod files;
 pub mod format;
 pub mod image;
 pub mod metrics;

@@ -145,7 +145,7 @@ fn greyscale_pfm_is_replicated_in_both_byte_orders() {
 fn malformed_pfm_files_are_rejected_with_the_file_name() {
     let dir = tempfile::tempdir().unwrap();
     let twelve = [0.5f32; 12];
-    let cases: [(&str, Vec<u8>, &str); 9] = [
+    let cases: [(&str, Vec<u8>, &str); 10] = [
         (
             "truncated.pfm",
             pfm_bytes("PF\n2 2\n-1.0\n", &twelve[..11], false),
@@ -183,6 +183,12 @@ fn malformed_pfm_files_are_rejected_with_the_file_name() {
         ),
         ("empty.pfm", Vec::new(), "magic"),
         ("header_only.pfm", b"PF\n2 2".to_vec(), "scale"),
+        // 2^31 x 2^31 x 4 bytes wraps to 0 in 64-bit arithmetic: no data must not pass.
+        (
+            "wrapping.pfm",
+            b"Pf 2147483648 2147483648 -1.0\n".to_vec(),
+            "more than 2^64 bytes",
+        ),
     ];
     for (name, bytes, mentions) in cases {
         let path = temp_path(&dir, name);
@@ -253,6 +259,10 @@ fn missing_files_and_unknown_extensions_are_errors() {
     let dir = tempfile::tempdir().unwrap();
     let missing = temp_path(&dir, "missing.exr");
     assert!(matches!(image::read(&missing), Err(Error::Io { .. })));
+    let folder = temp_path(&dir, "folder.pfm");
+    std::fs::create_dir(&folder).unwrap();
+    let message = assert_error_names_file(image::read(&folder), &folder);
+    assert!(message.ends_with("is a directory"), "{message}");
     let unknown = temp_path(&dir, "picture.tiff");
     let image = Image::new(2, 2);
     let error = image::write(&image, &unknown, &WriteOptions::default()).unwrap_err();

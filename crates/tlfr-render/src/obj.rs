@@ -8,6 +8,7 @@ use std::path::Path;
 /// Loads every model of an OBJ file into one mesh (triangulated, texture coordinates kept
 /// where present).
 pub fn load_obj(path: &Path) -> Result<MeshData, RenderError> {
+    tlfr_core::files::check_input(path)?;
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: true,

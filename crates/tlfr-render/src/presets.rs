@@ -42,12 +42,13 @@ pub fn load_scene(name_or_path: &str) -> Result<Scene, RenderError> {
         return Scene::build(&desc, Path::new("."));
     }
     let path = Path::new(name_or_path);
-    if !path.is_file() {
+    if !path.exists() {
         return Err(RenderError::UnknownScene(
             name_or_path.to_string(),
             NAMES.join(", "),
         ));
     }
+    tlfr_core::files::check_input(path)?;
     let text = std::fs::read_to_string(path).map_err(|source| RenderError::Io {
         path: path.to_path_buf(),
         source,

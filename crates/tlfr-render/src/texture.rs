@@ -94,6 +94,7 @@ impl Texture {
         match desc {
             TextureDesc::Image { path, scale } => {
                 let full = base_dir.join(path);
+                tlfr_core::files::check_input(&full)?;
                 let img = image::open(&full)
                     .map_err(|e| RenderError::Parse {
                         path: full.clone(),
@@ -132,7 +133,7 @@ impl Texture {
                 let fv = 1.0 - (uv[1] * scale).rem_euclid(1.0);
                 let x = ((fu * *width as f32) as u32).min(width - 1);
                 let y = ((fv * *height as f32) as u32).min(height - 1);
-                texels[(y * width + x) as usize]
+                texels[y as usize * *width as usize + x as usize]
             }
         }
     }

@@ -1,6 +1,6 @@
 //! `tlfr convert IN OUT`: rewrite a sample buffer in another format.
 
-use super::refuse_to_overwrite;
+use super::{check_buffer_output, refuse_to_overwrite};
 use crate::progress::{spinner, Timer};
 use std::path::PathBuf;
 use tlfr_core::format::{self, FormatKind};
@@ -23,6 +23,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let from = FormatKind::from_path(&args.input)?;
     let to = FormatKind::from_path(&args.output)?;
     refuse_to_overwrite(&args.input, &args.output)?;
+    check_buffer_output(&args.output, to)?;
     let timer = Timer::start(&format!("{} -> {}", from.name(), to.name()), args.quiet);
     let progress = spinner(&format!("reading {}", args.input.display()), args.quiet);
     let buffer = format::load(&args.input)?;

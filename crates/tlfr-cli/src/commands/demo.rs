@@ -8,6 +8,7 @@ use anyhow::Context;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use tlfr_core::box_filter::box_integrate;
+use tlfr_core::files;
 use tlfr_core::image::{self, Image, WriteOptions};
 use tlfr_core::metrics::psnr;
 use tlfr_core::recon::ReconstructOptions;
@@ -43,6 +44,7 @@ pub struct Args {
 pub fn run(args: &Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
+    files::check_output(&args.out.join("side_by_side.png"))?;
     let (scene, options, buffer, render_seconds) =
         render_input(&args.scene, args.width, args.height, args.spp, args.quiet)?;
 

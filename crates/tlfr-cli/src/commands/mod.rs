@@ -13,7 +13,8 @@ use anyhow::{bail, Context};
 use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
-use tlfr_core::SampleBuffer;
+use tlfr_core::format::{v13, FormatKind};
+use tlfr_core::{files, SampleBuffer};
 use tlfr_render::{load_scene, render_samples, RenderOptions, Scene};
 
 use crate::progress::spinner;
@@ -49,6 +50,26 @@ fn same_inode(a: &Path, b: &Path) -> bool {
 #[cfg(not(unix))]
 fn same_inode(_: &Path, _: &Path) -> bool {
     false
+}
+
+/// Parses a finite number, for options where NaN or an infinity would silently give
+/// garbage (`--exposure nan`).
+pub fn finite_f32(text: &str) -> Result<f32, String> {
+    match text.trim().parse::<f32>() {
+        Ok(value) if value.is_finite() => Ok(value),
+        Ok(value) => Err(format!("{value} is not a finite number")),
+        Err(e) => Err(format!("`{text}`: {e}")),
+    }
+}
+
+/// Fails unless a sample buffer of format `kind` can be written at `path` (and, for v1.3,
+/// its header beside it): checked before any long work.
+pub fn check_buffer_output(path: &Path, kind: FormatKind) -> anyhow::Result<()> {
+    files::check_output(path)?;
+    if matches!(kind, FormatKind::V13Binary | FormatKind::V13Text) {
+        files::check_output(&v13::header_path(path))?;
+    }
+    Ok(())
 }
 
 /// Writes `text` to stdout, returning write failures (such as a closed pipe) as errors rather

@@ -1,15 +1,15 @@
 //! `tlfr reconstruct IN -o OUT`: turn a sample buffer into an image.
 
 use super::refocus::{FocusArgs, Input};
-use super::refuse_to_overwrite;
+use super::{finite_f32, refuse_to_overwrite};
 use crate::progress::{should_draw, spinner, with_threads, Timer};
 use anyhow::bail;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use tlfr_core::image::{self, Image, WriteOptions};
-use tlfr_core::recon::{self, ReconstructOptions, ReconstructStats};
-use tlfr_core::{box_filter, SampleBuffer};
+use tlfr_core::recon::{self, ReconstructOptions, ReconstructStats, MAX_RPS};
+use tlfr_core::{box_filter, files, SampleBuffer};
 
 /// Arguments of `tlfr reconstruct`.
 #[derive(clap::Args)]
@@ -25,8 +25,8 @@ pub struct Args {
     pub method: Method,
     /// Reconstructed locations per pixel (method `tlfr`). Their average integrates the
     /// reconstructed light field over the pixel: inputs of 64 spp and more gain from more
-    /// (512 cut the error of 64-spp `chairs` 2.4x).
-    #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u32).range(1..))]
+    /// (512 cut the error of 64-spp `chairs` 2.4x). 1 to 65536.
+    #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u32).range(1..=MAX_RPS as i64))]
     pub rps: u32,
     /// Seed of the per-pixel scrambling of the reconstructed locations (method `tlfr`):
     /// another seed gives another, equally good, integration of the same light field.
@@ -41,7 +41,7 @@ pub struct Args {
     #[arg(long, value_name = "U,V,T", allow_hyphen_values = true)]
     pub at: Option<LensTime>,
     /// Exposure in stops applied to PNG output (float formats store radiance unchanged).
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = finite_f32)]
     pub exposure: f32,
     /// Print neither progress nor timing.
     #[arg(long, short)]
@@ -129,6 +129,7 @@ impl FromStr for LensTime {
 /// Loads the buffer, reconstructs with the chosen method and writes the image.
 pub fn run(args: &Args) -> anyhow::Result<()> {
     ensure_image_extension(&args.output)?;
+    files::check_output(&args.output)?;
     ensure_method_options(args)?;
     refuse_to_overwrite(&args.input, &args.output)?;
     let threads = args.threads.map(|n| n as usize);

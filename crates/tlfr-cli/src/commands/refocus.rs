@@ -1,6 +1,7 @@
 //! `tlfr refocus IN --from D1 --to D2 --frames N -o DIR`: a focus pull reconstructed after the
 //! fact from one sample buffer, and the focus options `tlfr reconstruct` shares.
 
+use super::finite_f32;
 use crate::progress::{should_draw, with_threads};
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -10,10 +11,10 @@ use tlfr_core::format::{native, FormatKind};
 use tlfr_core::image::Image;
 use tlfr_core::image::{self, WriteOptions};
 use tlfr_core::recon::shadow::reconstruct_shadowed;
-use tlfr_core::recon::{ReconstructOptions, Reconstructor};
+use tlfr_core::recon::{ReconstructOptions, Reconstructor, MAX_RPS};
 use tlfr_core::refocus::{self, focus_buffer_at, refocus_buffer};
 use tlfr_core::shadow::{ShadowBuffer, ShadowedBuffer};
-use tlfr_core::{format, Camera, Refocus, SampleBuffer};
+use tlfr_core::{files, format, Camera, Refocus, SampleBuffer};
 
 /// Focus and aperture options of `tlfr reconstruct` (method `tlfr`).
 #[derive(clap::Args, Clone, Debug, Default)]
@@ -175,8 +176,8 @@ pub struct Args {
     /// Directory for the frames `frame_NNNN.exr` and `frame_NNNN.png` (created if missing).
     #[arg(short, long)]
     pub output: PathBuf,
-    /// Reconstructed locations per pixel.
-    #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u32).range(1..))]
+    /// Reconstructed locations per pixel, 1 to 65536.
+    #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u32).range(1..=MAX_RPS as i64))]
     pub rps: u32,
     /// Seed of the reconstruction locations, the same for every frame.
     #[arg(long, default_value_t = 0)]
@@ -185,7 +186,7 @@ pub struct Args {
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub threads: Option<u32>,
     /// Exposure in stops applied to the PNG frames.
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = finite_f32)]
     pub exposure: f32,
     /// Print no progress.
     #[arg(long, short)]
@@ -201,6 +202,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("cannot create {}", args.output.display()))?;
+    files::check_output(&args.output.join("frame_0000.exr"))?;
     let threads = args.threads.map(|n| n as usize);
     with_threads(threads, || -> anyhow::Result<()> {
         let input = Input::load(&args.input, &FocusArgs::default(), false)?;

@@ -1,11 +1,13 @@
 //! `tlfr render SCENE`: render a preset or scene file with the built-in ray tracer, to a
 //! sample buffer (`-o`, format by extension) or a box-filtered image (`--image`).
 
+use super::check_buffer_output;
 use crate::progress::{should_draw, with_threads};
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+use tlfr_core::files;
 use tlfr_core::format::{self, native, FormatKind};
 use tlfr_core::image::{self, WriteOptions};
 use tlfr_render::shadow_field::{render_shadowed, ShadowOptions};
@@ -79,8 +81,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
     // Check output names before the (possibly long) render.
     let target = match (&args.output, &args.image) {
-        (Some(out), None) => Target::Samples(FormatKind::from_path(out)?, out.clone()),
-        (None, Some(img)) => Target::Image(check_image_name(img)?),
+        (Some(out), None) => {
+            let kind = FormatKind::from_path(out)?;
+            check_buffer_output(out, kind)?;
+            Target::Samples(kind, out.clone())
+        }
+        (None, Some(img)) => {
+            let path = check_image_name(img)?;
+            files::check_output(&path)?;
+            Target::Image(path)
+        }
         _ => bail!("give exactly one of -o/--output and --image"),
     };
     if args.overscan > 0 && !matches!(target, Target::Samples(FormatKind::Native, _)) {
@@ -101,8 +111,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if let (Some(shadow), Target::Samples(_, path)) = (shadow, &target) {
         return render_with_shadows(&scene, &options, &shadow, path, args);
     }
-    let film = |side: u32| side as u64 + 2 * options.overscan as u64;
-    let total = film(options.width) * film(options.height) * options.spp as u64;
+    let total = film_samples(&options);
     let bar = progress_bar(total, args.quiet);
     let start = Instant::now();
     let tick = |n: u64| bar.inc(n);
@@ -119,6 +128,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Samples of the whole film (image and guard band), saturating: the renderer refuses sizes
+/// whose count would not fit.
+fn film_samples(options: &RenderOptions) -> u64 {
+    let film = |side: u32| side as u64 + 2 * options.overscan as u64;
+    film(options.width)
+        .saturating_mul(film(options.height))
+        .saturating_mul(options.spp as u64)
+}
+
 /// The shadow light field's options, when `--shadow-spp` asks for one.
 fn shadow_options(args: &Args) -> anyhow::Result<Option<ShadowOptions>> {
     let Some(spp) = args.shadow_spp else {
@@ -126,8 +144,8 @@ fn shadow_options(args: &Args) -> anyhow::Result<Option<ShadowOptions>> {
     };
     let (width, height) = match &args.shadow_grid {
         None => (
-            args.width.saturating_add(2 * args.overscan),
-            args.height.saturating_add(2 * args.overscan),
+            args.width.saturating_add(args.overscan.saturating_mul(2)),
+            args.height.saturating_add(args.overscan.saturating_mul(2)),
         ),
         Some(text) => parse_grid(text)?,
     };
@@ -152,9 +170,8 @@ fn render_with_shadows(
     path: &Path,
     args: &Args,
 ) -> anyhow::Result<()> {
-    let film = |side: u32| side as u64 + 2 * options.overscan as u64;
-    let camera_rays = film(options.width) * film(options.height) * options.spp as u64;
-    let total = camera_rays + shadow.width as u64 * shadow.height as u64 * shadow.spp as u64;
+    let light_rays = (shadow.width as u64 * shadow.height as u64).saturating_mul(shadow.spp as u64);
+    let total = film_samples(options).saturating_add(light_rays);
     let bar = progress_bar(total, args.quiet);
     let start = Instant::now();
     let tick = |n: u64| bar.inc(n);
@@ -164,7 +181,8 @@ fn render_with_shadows(
     bar.finish_and_clear();
     native::write_with_shadow(&shadowed.camera, Some(&shadowed.shadow), path)?;
     if !args.quiet {
-        let pixels = film(options.width) as f64 * film(options.height) as f64;
+        let film = |side: u32| side as f64 + 2.0 * options.overscan as f64;
+        let pixels = film(options.width) * film(options.height);
         eprintln!(
             "{}: {} camera rays + {} light-space rays ({:.1} rays per rendered pixel) in {:.2} s",
             args.scene,

@@ -22,6 +22,7 @@
 use super::records::{self, ExtraField, MappedData, RecordLayout};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
+use crate::files;
 use crate::sample::{validate_sample, Channel, Sample, SampleBuffer};
 use crate::shadow::{LightProjection, ShadowBuffer, SHADOW_SECTION};
 use memmap2::Mmap;
@@ -579,7 +580,7 @@ fn samples_section(path: &Path, value: &serde_json::Value, name: &str) -> Result
 
 /// Reads and validates the `.tlfr` file at `path`.
 pub fn read(path: &Path) -> Result<SampleBuffer> {
-    let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut file = files::open_input(path)?;
     let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
     let (header_end, header) = read_header(path, &mut file, file_len)?;
     check_extents(path, &header.sections, header_end as u64, file_len)?;
@@ -784,7 +785,7 @@ pub fn write_with_shadow(
 /// a [`SHADOW_SECTION`] section.
 pub fn read_with_shadow(path: &Path) -> Result<(SampleBuffer, Option<ShadowBuffer>)> {
     let buffer = read(path)?;
-    let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut file = files::open_input(path)?;
     let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
     let (_, header) = read_header(path, &mut file, file_len)?;
     let Some(value) = find_section(&header, SHADOW_SECTION) else {
@@ -818,7 +819,7 @@ pub fn read_with_shadow(path: &Path) -> Result<(SampleBuffer, Option<ShadowBuffe
 
 /// Names of the sections of the `.tlfr` file at `path`, in header order.
 pub fn section_names(path: &Path) -> Result<Vec<String>> {
-    let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut file = files::open_input(path)?;
     let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
     let (_, header) = read_header(path, &mut file, file_len)?;
     Ok(header

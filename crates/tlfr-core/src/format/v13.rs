@@ -12,6 +12,7 @@
 use super::records::{self, ExtraField, MappedData, RecordLayout};
 use crate::camera::{Camera, CocCoefficients, MotionModel};
 use crate::error::{Error, Result};
+use crate::files;
 use crate::sample::{channel_names, validate_sample, Channel, Sample, SampleBuffer};
 use memmap2::Mmap;
 use std::fs::File;
@@ -120,18 +121,15 @@ pub fn header_path(path: &Path) -> PathBuf {
 /// Reads and validates the header of the v1.3 data file `path`.
 pub fn read_header(path: &Path) -> Result<Header> {
     let header_path = header_path(path);
-    let file = File::open(&header_path).map_err(|e| {
-        if e.kind() == std::io::ErrorKind::NotFound {
-            Error::format(
-                &header_path,
-                format!(
-                    "v1.3 header file not found (it must lie beside the data file {})",
-                    path.display()
-                ),
-            )
-        } else {
-            Error::io(&header_path, e)
-        }
+    let file = files::open_input(&header_path).map_err(|e| match e {
+        Error::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => Error::format(
+            &header_path,
+            format!(
+                "v1.3 header file not found (it must lie beside the data file {})",
+                path.display()
+            ),
+        ),
+        other => other,
     })?;
     let mut bytes = Vec::new();
     file.take(MAX_HEADER_BYTES + 1)
@@ -297,9 +295,11 @@ fn parse_coc(value: &str) -> std::result::Result<CocCoefficients, String> {
 /// Reads the v1.3 buffer whose data file is `path` (header at `<path>.header`); the encoding
 /// comes from the header. Everything is validated; see the module documentation.
 pub fn read(path: &Path) -> Result<SampleBuffer> {
+    // The data file first, so that a missing buffer is reported as such, not as a missing
+    // header.
+    let file = files::open_input(path)?;
     let header = read_header(path)?;
     let count = header.sample_count(&header_path(path))?;
-    let file = File::open(path).map_err(|e| Error::io(path, e))?;
     let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
     let decoded = match header.encoding {
         Encoding::Binary => read_binary(path, &file, file_len, &header, count)?,

@@ -212,6 +212,29 @@ pub fn write_corpus(dir: &Path) -> Vec<MalformedCase> {
     format::save(&valid_buffer(), &missing).expect("cannot write corpus buffer");
     std::fs::remove_file(v13::header_path(&missing)).expect("cannot remove corpus header");
     add("v1.3 header file missing", missing, "header file not found");
+    // Its header is there: the error is about the data file itself.
+    let no_data = dir.join("v13_missing_data.bin");
+    format::save(&valid_buffer(), &no_data).expect("cannot write corpus buffer");
+    std::fs::remove_file(&no_data).expect("cannot remove corpus data");
+    add(
+        "v1.3 data file missing",
+        no_data,
+        "v13_missing_data.bin: No such file",
+    );
+    let folder = dir.join("v13_directory.bin");
+    std::fs::create_dir(&folder).expect("cannot make corpus folder");
+    std::fs::write(v13::header_path(&folder), "Version 1.3\n").expect("cannot write header");
+    add("v1.3 data file a directory", folder, "is a directory");
+    let header_folder = dir.join("v13_header_directory.bin");
+    format::save(&valid_buffer(), &header_folder).expect("cannot write corpus buffer");
+    let header = v13::header_path(&header_folder);
+    std::fs::remove_file(&header).expect("cannot remove corpus header");
+    std::fs::create_dir(&header).expect("cannot make corpus folder");
+    add(
+        "v1.3 header a directory",
+        header_folder,
+        ".header: is a directory",
+    );
     let cases_header: [(&'static str, &'static str, &str, &str, &'static str); 12] = [
         (
             "wrong version",
@@ -606,6 +629,14 @@ pub fn write_corpus(dir: &Path) -> Vec<MalformedCase> {
         "native infinite extra channel",
         extra,
         "sample 4: field `extra channel` `normal` component 1",
+    );
+
+    let native_folder = dir.join("native_directory.tlfr");
+    std::fs::create_dir(&native_folder).expect("cannot make corpus folder");
+    add(
+        "native file a directory",
+        native_folder,
+        "native_directory.tlfr: is a directory",
     );
 
     // Neither format.
