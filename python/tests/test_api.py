@@ -61,7 +61,8 @@ def test_from_arrays_accepts_float64_and_lists(columns):
 @pytest.mark.parametrize(
     "field, index, value, message",
     [
-        ("x", 5, 8.0, "sample 5: field `x`"),
+        ("x", 5, 8.25, "sample 5: field `x`"),
+        ("y", 6, np.nextafter(np.float32(4), np.float32(5)), "sample 6: field `y`"),
         ("u", 7, 1.5, "sample 7: field `u`"),
         ("t", 0, -0.1, "sample 0: field `t`"),
         ("w", 11, np.nan, "sample 11: field `w`"),
@@ -75,10 +76,14 @@ def test_bad_values_name_sample_and_field(columns, field, index, value, message)
 
 def test_bad_shapes_name_the_field(columns):
     bad = dict(columns, radiance=columns["radiance"][:, :2])
-    with pytest.raises(ValueError, match="field `radiance`: expected shape \\(96, 3\\)"):
+    with pytest.raises(ValueError, match="field `radiance`: expected shape \\(N, 3\\)"):
         make(bad)
     bad = dict(columns, y=columns["y"][:-1])
-    with pytest.raises(ValueError, match="field `y`"):
+    with pytest.raises(ValueError, match="`y` has 95 where the others have 96"):
+        make(bad)
+    # A short first array is the one blamed, not the next.
+    bad = dict(columns, x=columns["x"][:-2])
+    with pytest.raises(ValueError, match="`x` has 94 where the others have 96"):
         make(bad)
     with pytest.raises(ValueError, match="channel `normal`"):
         make(columns, normal=np.full((96, 3), np.inf))
@@ -86,11 +91,27 @@ def test_bad_shapes_name_the_field(columns):
         make(columns, thin_lens={"fov_y": 0.7, "focus_distance": -1.0, "lens_radius": 0.1})
     with pytest.raises(ValueError, match="width and height"):
         tlfr.SampleBuffer.from_arrays(0, 4, **columns)
+    with pytest.raises(ValueError, match="1048576x1048576 pixels .* for 96 samples"):
+        tlfr.SampleBuffer.from_arrays(1 << 20, 1 << 20, **columns)
+
+
+def test_positions_on_the_far_edge_are_the_last_pixel(columns):
+    columns["x"][-1] = 8.0
+    columns["y"][-2] = 4.0
+    buf = make(columns)
+    assert buf.spp_range == (3, 3)
+    assert buf.x[-1] == 8.0
 
 
 def test_load_errors(tmp_path):
     with pytest.raises(FileNotFoundError):
         tlfr.load(tmp_path / "missing.tlfr")
+    # A missing v1.3 buffer is reported as the missing data file, not as its header.
+    with pytest.raises(FileNotFoundError, match="missing.bin: "):
+        tlfr.load(tmp_path / "missing.bin")
+    (tmp_path / "folder.tlfr").mkdir()
+    with pytest.raises(IsADirectoryError, match="folder.tlfr: is a directory"):
+        tlfr.load(tmp_path / "folder.tlfr")
     with pytest.raises(ValueError, match="unknown sample-buffer extension"):
         tlfr.load(tmp_path / "buffer.xyz")
     (tmp_path / "junk.tlfr").write_bytes(b"not a sample buffer")

@@ -99,3 +99,16 @@ def test_report_renders_in_headless_chromium_without_console_errors(report, tmp_
     count = (report / "index.html").read_text().count("<img ")
     assert messages and all(f"checked {count} images" in m for m in messages), messages
     assert "<table>" in dom and "tlfr against OIDN and brute force" in dom
+
+
+def test_command_line_refuses_an_unwritable_report_folder(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    for out in (blocker, blocker / "report"):
+        proc = subprocess.run(
+            [sys.executable, "-m", "tlfr.evaluate", "--out", str(out), "--scenes", "chairs"],
+            capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 1, proc.stderr
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
+        assert "a-file" in lines[0] and "Traceback" not in proc.stderr

@@ -17,6 +17,8 @@ from __future__ import annotations
 import argparse
 import html
 import json
+import os
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -428,12 +430,22 @@ integration errs most), FLIP error map. Times are wall-clock seconds of the reco
     return path
 
 
+def prepare_out(out: Path) -> None:
+    """Creates the report directory if needed and checks that files can be written into it,
+    before any work; raises :class:`OSError` otherwise."""
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"{out}: is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    if not os.access(out, os.W_OK):
+        raise PermissionError(f"{out}: is not writable")
+
+
 def run(config: Config, log: Callable[[str], None] = print) -> Path:
     """Runs the whole evaluation and writes the report; returns the index.html path."""
     import matplotlib
 
     matplotlib.use("Agg")
-    config.out.mkdir(parents=True, exist_ok=True)
+    prepare_out(config.out)
     start = time.perf_counter()
     results = [evaluate_scene(name, config, log) for name in config.scenes]
     path = write_report(results, config, time.perf_counter() - start)
@@ -486,8 +498,17 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> Config:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Entry point of ``python -m tlfr.evaluate``."""
-    run(parse_args(argv))
+    """Entry point of ``python -m tlfr.evaluate``: 0 on success, 1 with a one-line error on
+    standard error when the report directory cannot be written."""
+    config = parse_args(argv)
+    try:
+        prepare_out(config.out)
+    except OSError as error:
+        reason = error.strerror if error.filename else str(error)
+        where = f"{error.filename}: " if error.filename else ""
+        print(f"error: {where}{reason}", file=sys.stderr)
+        return 1
+    run(config)
     return 0
 
 

@@ -276,6 +276,7 @@ fn info_reports_counts_and_ranges() {
     assert_eq!(info["spp_min"], SPP);
     assert_eq!(info["spp_max"], SPP);
     assert_eq!(info["behind_camera"], 0);
+    assert_eq!(info["far_edge"], 0);
     assert_eq!(info["camera"]["c0"], -15.242497);
     let w_min = records.iter().map(|r| r[3]).fold(f32::INFINITY, f32::min);
     assert_eq!(
@@ -605,4 +606,28 @@ fn outputs_are_checked_before_any_work_and_errors_said_once() {
         assert_eq!(err.matches(fragment).count(), 1, "{args:?}: {err}");
         assert!(!err.contains("took"), "{args:?} worked first: {err}");
     }
+}
+
+#[test]
+fn info_notes_positions_on_the_far_edge() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("edge.bin");
+    let mut records = make_records();
+    // The last pixel's first sample, as a float32 writer rounds a y just below the height.
+    let last = records.len() - SPP as usize;
+    records[last][1] = HEIGHT as f32;
+    write_v13_binary(&input, &records);
+    let run = tlfr(&["info", "--json", path_str(&input)]);
+    assert_success(&run);
+    let info: serde_json::Value = serde_json::from_str(&stdout(&run)).unwrap();
+    assert_eq!(info["far_edge"], 1);
+    assert_eq!(info["spp_min"], SPP);
+    let text = stdout(&tlfr(&["info", path_str(&input)]));
+    assert!(
+        text.contains("far edge        1 samples at x = 5 or y = 4"),
+        "{text}"
+    );
+    records[last][1] = f32::from_bits((HEIGHT as f32).to_bits() + 1);
+    write_v13_binary(&input, &records);
+    assert_clean_error(&tlfr(&["info", path_str(&input)]), "field `y` is 4.0000005");
 }

@@ -7,7 +7,7 @@
 
 use crate::camera::PixelWindow;
 use crate::image::Image;
-use crate::sample::{Sample, SampleBuffer};
+use crate::sample::{pixel_of, Sample, SampleBuffer};
 use rayon::prelude::*;
 
 /// The box-filtered image of `buffer`: each pixel is the mean radiance of the samples whose
@@ -39,14 +39,6 @@ fn integrated_window(buffer: &SampleBuffer) -> PixelWindow {
         Some(w) if w.fits(width, height) => w,
         _ => PixelWindow::full(width, height),
     }
-}
-
-/// The pixel `(column, row)` a sample at `(x, y)` falls in, or `None` outside the image
-/// (NaN included).
-fn pixel_of(x: f32, y: f32, width: u32, height: u32) -> Option<(u32, u32)> {
-    let inside = x >= 0.0 && y >= 0.0 && x < width as f32 && y < height as f32;
-    let (px, py) = (x as u32, y as u32);
-    (inside && px < width && py < height).then_some((px, py))
 }
 
 /// Row-major pixel index of a sample, `usize::MAX` for samples outside the image, so that
@@ -348,7 +340,8 @@ mod tests {
         assert_eq!(pixel_of(0.0, 0.0, 2, 2), Some((0, 0)));
         assert_eq!(pixel_of(1.999, 1.5, 2, 2), Some((1, 1)));
         assert_eq!(pixel_of(-0.25, 0.0, 2, 2), None);
-        assert_eq!(pixel_of(2.0, 0.0, 2, 2), None);
+        assert_eq!(pixel_of(2.0, 0.0, 2, 2), Some((1, 0)));
+        assert_eq!(pixel_of(2.001, 0.0, 2, 2), None);
         assert_eq!(pixel_of(f32::NAN, 0.0, 2, 2), None);
     }
 

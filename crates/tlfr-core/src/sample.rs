@@ -50,10 +50,75 @@ impl Sample {
         [0.5, 0.0, 1.0].iter().all(|&t| self.depth_at(t) <= 0.0)
     }
 
-    /// The pixel `(column, row)` the sample falls in.
+    /// The pixel `(column, row)` the sample falls in, in a `width` x `height` image (see
+    /// [`pixel_of`]).
     #[inline]
-    pub fn pixel(&self) -> (u32, u32) {
-        (self.x as u32, self.y as u32)
+    pub fn pixel_in(&self, width: u32, height: u32) -> Option<(u32, u32)> {
+        pixel_of(self.x, self.y, width, height)
+    }
+
+    /// Whether the sample lies exactly on the far edge of a `width` x `height` image
+    /// (`x = width` or `y = height`), where float32 rounding puts positions taken just
+    /// inside it; it counts as a sample of the last column or row.
+    #[inline]
+    pub fn on_far_edge(&self, width: u32, height: u32) -> bool {
+        self.x == width as f32 || self.y == height as f32
+    }
+}
+
+/// The pixel `(column, row)` of position `(x, y)` in a `width` x `height` image, `None`
+/// outside it (NaN included). The far edges belong to the last column and row: a renderer
+/// writing float32 positions rounds a position just inside the edge onto it.
+#[inline]
+pub fn pixel_of(x: f32, y: f32, width: u32, height: u32) -> Option<(u32, u32)> {
+    let inside = x >= 0.0 && y >= 0.0 && x <= width as f32 && y <= height as f32;
+    let (px, py) = (
+        (x as u32).min(width.wrapping_sub(1)),
+        (y as u32).min(height.wrapping_sub(1)),
+    );
+    (inside && width > 0 && height > 0).then_some((px, py))
+}
+
+/// Images of at most this many pixels are accepted whatever their number of samples.
+pub const FREE_PIXELS: u64 = 1 << 14;
+
+/// Larger images may have at most this many pixels per sample. Reconstruction keeps data for
+/// every pixel and reconstructs locations in each, so an image much larger than its samples
+/// would cost memory and time out of all proportion to them (and leave most pixels empty:
+/// the method needs about one sample per pixel).
+pub const MAX_PIXELS_PER_SAMPLE: u64 = 16;
+
+/// Bytes of per-pixel data that reconstruction keeps, about (for messages).
+pub const PIXEL_BYTES: u64 = 128;
+
+/// Checks that a `width` x `height` image is in proportion to its `samples` (see
+/// [`MAX_PIXELS_PER_SAMPLE`]); the error says what the image would need.
+pub fn check_image_size(width: u32, height: u32, samples: u64) -> Result<(), String> {
+    let pixels = width as u64 * height as u64;
+    let allowed = FREE_PIXELS.max(samples.saturating_mul(MAX_PIXELS_PER_SAMPLE));
+    if pixels <= allowed {
+        return Ok(());
+    }
+    Err(format!(
+        "{width}x{height} pixels ({} of per-pixel data) for {samples} samples: at most \
+         {MAX_PIXELS_PER_SAMPLE} pixels per sample, or {FREE_PIXELS} pixels in all, are accepted",
+        human_bytes(pixels.saturating_mul(PIXEL_BYTES))
+    ))
+}
+
+/// `bytes` in binary units, one decimal.
+fn human_bytes(bytes: u64) -> String {
+    const UNITS: [&str; 6] = ["bytes", "KiB", "MiB", "GiB", "TiB", "PiB"];
+    let mut value = bytes as f64;
+    let mut unit = 0;
+    while value >= 1024.0 && unit + 1 < UNITS.len() {
+        value /= 1024.0;
+        unit += 1;
+    }
+    if unit == 0 {
+        format!("{bytes} bytes")
+    } else {
+        format!("{value:.1} {}", UNITS[unit])
     }
 }
 
@@ -135,24 +200,62 @@ impl SampleBuffer {
         self.channels.iter().find(|c| c.name == name)
     }
 
-    /// Samples per pixel: `(min, max)` over all pixels, `(0, 0)` for an empty image.
+    /// Samples per pixel: `(min, max)` over all pixels, `(0, 0)` for an empty image. Memory
+    /// in proportion to the samples, however large the image.
     pub fn spp_range(&self) -> (u32, u32) {
-        let counts = self.samples_per_pixel();
-        let min = counts.iter().copied().min().unwrap_or(0);
-        let max = counts.iter().copied().max().unwrap_or(0);
-        (min, max)
+        let pixels = self.width as u64 * self.height as u64;
+        if pixels <= self.len() as u64 {
+            let counts = self.samples_per_pixel();
+            let min = counts.iter().copied().min().unwrap_or(0);
+            let max = counts.iter().copied().max().unwrap_or(0);
+            return (min, max);
+        }
+        // More pixels than samples: some pixel is empty; the fullest is found by sorting.
+        let mut taken: Vec<u64> = self
+            .samples
+            .iter()
+            .filter_map(|s| self.pixel_index(s))
+            .collect();
+        taken.sort_unstable();
+        let max = taken
+            .chunk_by(|a, b| a == b)
+            .map(|run| run.len())
+            .max()
+            .unwrap_or(0);
+        (0, max as u32)
     }
 
-    /// Number of samples falling in each pixel, row-major.
+    /// Number of samples falling in each pixel, row-major (one entry per pixel: see
+    /// [`check_image_size`] before calling this on an untrusted size).
     pub fn samples_per_pixel(&self) -> Vec<u32> {
         let mut counts = vec![0u32; self.width as usize * self.height as usize];
         for s in &self.samples {
-            let (px, py) = s.pixel();
-            if px < self.width && py < self.height {
-                counts[py as usize * self.width as usize + px as usize] += 1;
+            if let Some(i) = self.pixel_index(s) {
+                counts[i as usize] += 1;
             }
         }
         counts
+    }
+
+    /// Row-major index of the pixel `s` falls in, if it falls in one.
+    fn pixel_index(&self, s: &Sample) -> Option<u64> {
+        let (px, py) = s.pixel_in(self.width, self.height)?;
+        Some(py as u64 * self.width as u64 + px as u64)
+    }
+
+    /// Number of samples exactly on the far edge of the image, counted in its last column
+    /// or row (see [`Sample::on_far_edge`]).
+    pub fn far_edge_count(&self) -> usize {
+        let (width, height) = (self.width, self.height);
+        self.samples
+            .iter()
+            .filter(|s| s.on_far_edge(width, height))
+            .count()
+    }
+
+    /// Checks that the image is in proportion to the samples (see [`check_image_size`]).
+    pub fn check_size(&self) -> Result<(), String> {
+        check_image_size(self.width, self.height, self.len() as u64)
     }
 
     /// Number of samples behind the camera over the whole shutter, which reconstruction drops.
@@ -169,8 +272,9 @@ impl SampleBuffer {
 }
 
 /// Checks one sample against the rules every reader enforces: finite values, x and y inside
-/// the image, u and v in [-1, 1], t in [0, 1]. Returns the offending field's v1.3 name and the
-/// problem, or `None` when the sample is valid.
+/// the image (its far edges included, see [`pixel_of`]), u and v in [-1, 1], t in [0, 1].
+/// Returns the offending field's v1.3 name and the problem, or `None` when the sample is
+/// valid.
 pub fn validate_sample(s: &Sample, width: u32, height: u32) -> Option<(&'static str, String)> {
     let fields: [(&'static str, f32); 14] = [
         ("x", s.x),
@@ -199,14 +303,8 @@ pub fn validate_sample(s: &Sample, width: u32, height: u32) -> Option<(&'static 
         ("t", s.t, 0.0, 1.0),
     ];
     for (name, value, lo, hi) in ranges {
-        let inside = if name == "x" || name == "y" {
-            value >= lo && value < hi
-        } else {
-            value >= lo && value <= hi
-        };
-        if !inside {
-            let bracket = if name == "x" || name == "y" { ")" } else { "]" };
-            return Some((name, format!("is {value}, outside [{lo}, {hi}{bracket}")));
+        if !(value >= lo && value <= hi) {
+            return Some((name, format!("is {value}, outside [{lo}, {hi}]")));
         }
     }
     None
@@ -236,7 +334,7 @@ mod tests {
     #[test]
     fn each_rule_names_its_field() {
         let cases: [(Mutation, &str); 6] = [
-            (|s| s.x = 4.0, "x"),
+            (|s| s.x = 4.0001, "x"),
             (|s| s.y = -0.1, "y"),
             (|s| s.u = 1.5, "u"),
             (|s| s.v = -1.01, "v"),
@@ -248,6 +346,45 @@ mod tests {
             mutate(&mut s);
             assert_eq!(validate_sample(&s, 4, 4).unwrap().0, field);
         }
+    }
+
+    #[test]
+    fn the_far_edge_is_the_last_pixel_and_no_further() {
+        let mut s = valid();
+        s.x = 4.0;
+        s.y = 3.0;
+        assert_eq!(validate_sample(&s, 4, 3), None);
+        assert_eq!(s.pixel_in(4, 3), Some((3, 2)));
+        assert!(s.on_far_edge(4, 3));
+        s.y = f32::from_bits(3.0f32.to_bits() + 1);
+        assert_eq!(validate_sample(&s, 4, 3).unwrap().0, "y");
+        assert_eq!(s.pixel_in(4, 3), None);
+        assert_eq!(pixel_of(-0.0, 0.5, 4, 3), Some((0, 0)));
+        assert_eq!(pixel_of(f32::NAN, 0.5, 4, 3), None);
+    }
+
+    #[test]
+    fn images_out_of_proportion_to_their_samples_are_refused() {
+        assert!(check_image_size(128, 128, 0).is_ok());
+        assert!(check_image_size(1280, 720, 1280 * 720 / 16).is_ok());
+        let err = check_image_size(1 << 20, 1 << 20, 12).unwrap_err();
+        assert!(err.contains("1048576x1048576 pixels (128.0 TiB"), "{err}");
+        assert!(err.contains("for 12 samples"), "{err}");
+    }
+
+    #[test]
+    fn spp_range_of_a_sparse_image_needs_no_per_pixel_counts() {
+        let mut buffer = SampleBuffer::new(1 << 20, 1 << 20, Camera::default());
+        buffer.samples = vec![valid(), valid(), Sample { x: 7.5, ..valid() }];
+        assert_eq!(buffer.spp_range(), (0, 2));
+        let mut dense = SampleBuffer::new(2, 1, Camera::default());
+        dense.samples = vec![
+            valid(),
+            Sample { x: 0.5, ..valid() },
+            Sample { x: 2.0, ..valid() },
+        ];
+        assert_eq!(dense.spp_range(), (1, 2));
+        assert_eq!(dense.far_edge_count(), 1);
     }
 
     #[test]

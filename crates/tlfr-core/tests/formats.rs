@@ -406,3 +406,37 @@ fn v13_refuses_a_buffer_with_a_display_window() {
     let read = format::load(&native_path).unwrap();
     assert_eq!(read.camera.display_window, buffer.camera.display_window);
 }
+
+#[test]
+fn positions_on_the_far_edges_are_read_by_every_format_as_the_last_pixel() {
+    let dir = tempfile::tempdir().unwrap();
+    // The last pixel's samples as a float32 writer rounds them: one on each far edge.
+    let mut buffer = pixel_ordered(3, 2, 2, 27);
+    let last = buffer.len() - 1;
+    buffer.samples[last - 1].x = 3.0;
+    buffer.samples[last].y = 2.0;
+    for ext in ["bin", "txt", "tlfr"] {
+        let path = dir.path().join(format!("edge.{ext}"));
+        format::save(&buffer, &path).unwrap();
+        let read = format::load(&path).unwrap_or_else(|e| panic!("{ext}: {e}"));
+        assert_eq!(bits(&read), bits(&buffer), "{ext}");
+        assert_eq!(read.far_edge_count(), 2, "{ext}");
+        assert_eq!(read.spp_range(), (2, 2), "{ext}");
+    }
+}
+
+#[test]
+fn native_refuses_to_write_an_image_out_of_proportion_to_its_samples() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bomb.tlfr");
+    let mut buffer = pixel_ordered(2, 2, 1, 28);
+    buffer.width = 100_000;
+    buffer.height = 100_000;
+    let err = format::save(&buffer, &path).unwrap_err().to_string();
+    assert!(err.contains("100000x100000 pixels"), "{err}");
+    let mut writer = native::NativeWriter::create(&path, 100_000, 100_000, &camera(), &[]).unwrap();
+    writer.push(&buffer.samples[0], &[]).unwrap();
+    assert!(writer.finish().is_err());
+    let err = format::load(&path).unwrap_err().to_string();
+    assert!(err.contains("incomplete"), "{err}");
+}

@@ -597,7 +597,13 @@ fn box_integrate_handles_sorted_and_scattered_storage_alike() {
 fn box_integrate_ignores_samples_outside_the_image() {
     let mut buffer = scattered_buffer(5, 4, 100);
     let expected = box_integrate(&buffer);
-    for (x, y) in [(-0.5, 1.0), (5.0, 1.0), (1.0, 4.0), (f32::NAN, 0.5)] {
+    let beyond = |edge: f32| f32::from_bits(edge.to_bits() + 1);
+    for (x, y) in [
+        (-0.5, 1.0),
+        (beyond(5.0), 1.0),
+        (1.0, beyond(4.0)),
+        (f32::NAN, 0.5),
+    ] {
         let mut outside = buffer.samples[0];
         (outside.x, outside.y) = (x, y);
         buffer.samples.push(outside);
@@ -607,6 +613,12 @@ fn box_integrate_ignores_samples_outside_the_image() {
         box_integrate(&SampleBuffer::new(3, 2, Camera::default())),
         Image::new(3, 2)
     );
+    // Exactly on the far edges: the last column's and row's samples (float32 rounding puts
+    // positions taken just inside the edge there).
+    let mut corner = SampleBuffer::new(5, 4, Camera::default());
+    corner.samples = vec![buffer.samples[0]];
+    (corner.samples[0].x, corner.samples[0].y) = (5.0, 4.0);
+    assert_eq!(box_integrate(&corner).get(4, 3), corner.samples[0].radiance);
 }
 
 fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
@@ -648,7 +660,7 @@ fn box_accumulator_matches_box_integrate() {
     for s in &buffer.samples {
         streamed.add(s);
     }
-    streamed.add_at(11.0, 0.0, [1.0; 3]);
+    streamed.add_at(f32::from_bits(11.0f32.to_bits() + 1), 0.0, [1.0; 3]);
     assert_eq!(streamed.outside_count(), 1);
     assert_bit_exact(&streamed.into_image(), &box_integrate(&buffer));
 

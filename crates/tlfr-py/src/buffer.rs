@@ -7,6 +7,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
+use tlfr_core::sample::check_image_size;
 use tlfr_core::{Camera, Channel, CocCoefficients, Sample, SampleBuffer, ThinLens};
 
 /// A buffer of camera samples and the camera constants needed to reconstruct from them.
@@ -56,6 +57,27 @@ impl Columns {
             motion: self.motion.as_deref().map_or([0.0; 3], triple),
         }
     }
+}
+
+/// The number of samples that every array of `lengths` (name, rows) holds; the error names
+/// the arrays that disagree with the most common length.
+fn common_length(lengths: &[(&str, usize)]) -> PyResult<usize> {
+    let count = |n: usize| lengths.iter().filter(|(_, m)| *m == n).count();
+    let Some(&(_, common)) = lengths.iter().max_by_key(|(_, n)| count(*n)) else {
+        return Ok(0);
+    };
+    let odd: Vec<String> = lengths
+        .iter()
+        .filter(|(_, n)| *n != common)
+        .map(|(name, n)| format!("`{name}` has {n}"))
+        .collect();
+    if odd.is_empty() {
+        return Ok(common);
+    }
+    Err(PyValueError::new_err(format!(
+        "the arrays disagree on the number of samples: {} where the others have {common}",
+        odd.join(", ")
+    )))
 }
 
 fn thin_lens_from_dict(value: &Bound<'_, PyAny>) -> PyResult<ThinLens> {
@@ -140,24 +162,43 @@ impl PySampleBuffer {
                 coc.0, coc.1
             )));
         }
-        let xs = column(py, "x", x, None, 1)?;
-        let n = xs.len();
-        let mut scalars = vec![xs];
-        for (name, value) in [("y", y), ("u", u), ("v", v), ("t", t), ("w", w)] {
-            scalars.push(column(py, name, value, Some(n), 1)?);
+        // Every array is read before their lengths are compared, so that a mismatch names
+        // the array that disagrees with the others.
+        let mut scalars = Vec::new();
+        let mut lengths = Vec::new();
+        for (name, value) in [("x", x), ("y", y), ("u", u), ("v", v), ("t", t), ("w", w)] {
+            let values = column(py, name, value, None, 1)?;
+            lengths.push((name, values.len()));
+            scalars.push(values);
         }
+        let mut optional = Vec::new();
         for (name, value) in [("dwdx", dwdx), ("dwdy", dwdy)] {
-            scalars.push(match value {
-                Some(value) => column(py, name, value, Some(n), 1)?,
-                None => vec![0.0; n],
-            });
+            let values = value.map(|v| column(py, name, v, None, 1)).transpose()?;
+            if let Some(values) = &values {
+                lengths.push((name, values.len()));
+            }
+            optional.push(values);
         }
+        let radiance = column(py, "radiance", radiance, None, 3)?;
+        lengths.push(("radiance", radiance.len() / 3));
+        let motion = motion
+            .map(|m| column(py, "motion", m, None, 3))
+            .transpose()?;
+        if let Some(motion) = &motion {
+            lengths.push(("motion", motion.len() / 3));
+        }
+        let n = common_length(&lengths)?;
+        check_image_size(width, height, n as u64)
+            .map_err(|m| PyValueError::new_err(format!("image size {m}")))?;
+        scalars.extend(
+            optional
+                .into_iter()
+                .map(|v| v.unwrap_or_else(|| vec![0.0; n])),
+        );
         let columns = Columns {
             scalars,
-            radiance: column(py, "radiance", radiance, Some(n), 3)?,
-            motion: motion
-                .map(|m| column(py, "motion", m, Some(n), 3))
-                .transpose()?,
+            radiance,
+            motion,
         };
         let camera = Camera {
             coc: CocCoefficients {

@@ -1,15 +1,21 @@
 //! Mapping of tlfr errors onto Python exceptions.
 
-use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyValueError};
+use pyo3::exceptions::{PyFileNotFoundError, PyIsADirectoryError, PyOSError, PyValueError};
 use pyo3::PyErr;
 use tlfr_render::RenderError;
 
 /// A core error as the matching Python exception: missing files raise `FileNotFoundError`,
-/// other I/O failures `OSError`, malformed files and bad values `ValueError`.
+/// directories `IsADirectoryError`, other I/O failures `OSError`, malformed files and bad
+/// values `ValueError`.
 pub fn core_error(error: tlfr_core::Error) -> PyErr {
     match &error {
         tlfr_core::Error::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
             PyFileNotFoundError::new_err(error.to_string())
+        }
+        tlfr_core::Error::Io { source, .. }
+            if source.kind() == std::io::ErrorKind::IsADirectory =>
+        {
+            PyIsADirectoryError::new_err(error.to_string())
         }
         tlfr_core::Error::Io { .. } => PyOSError::new_err(error.to_string()),
         _ => PyValueError::new_err(error.to_string()),

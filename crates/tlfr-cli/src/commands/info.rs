@@ -160,6 +160,7 @@ struct Summary<'a> {
     ranges: Option<Ranges>,
     channels: Vec<(String, u32)>,
     behind_camera: usize,
+    far_edge: usize,
 }
 
 impl<'a> Summary<'a> {
@@ -180,6 +181,7 @@ impl<'a> Summary<'a> {
                 .map(|c| (c.name.clone(), c.components))
                 .collect(),
             behind_camera: buffer.behind_camera_count(),
+            far_edge: buffer.far_edge_count(),
         }
     }
 
@@ -262,6 +264,16 @@ impl<'a> Summary<'a> {
             "behind camera",
             format!("{} samples (dropped by reconstruction)", self.behind_camera),
         );
+        if self.far_edge > 0 {
+            line(
+                "far edge",
+                format!(
+                    "{} samples at x = {} or y = {} (float32 rounding), counted in the last \
+                     column or row",
+                    self.far_edge, self.width, self.height
+                ),
+            );
+        }
         match &self.ranges {
             Some(ranges) => {
                 line("value ranges", "min .. max".to_string());
@@ -323,6 +335,7 @@ impl<'a> Summary<'a> {
             "ranges": ranges,
             "channels": channels,
             "behind_camera": self.behind_camera,
+            "far_edge": self.far_edge,
         })
     }
 }

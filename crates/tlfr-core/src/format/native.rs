@@ -23,10 +23,11 @@ use super::records::{self, ExtraField, MappedData, RecordLayout};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::files;
-use crate::sample::{validate_sample, Channel, Sample, SampleBuffer};
+use crate::sample::{check_image_size, validate_sample, Channel, Sample, SampleBuffer};
 use crate::shadow::{LightProjection, ShadowBuffer, SHADOW_SECTION};
 use memmap2::Mmap;
 use serde::{Deserialize, Serialize};
+use std::collections::HashSet;
 use std::fs::File;
 use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -51,6 +52,12 @@ pub const MAX_DIMENSION: u32 = 1 << 20;
 
 /// The largest number of components of one extra channel.
 pub const MAX_COMPONENTS: u32 = 1024;
+
+/// The largest number of extra channels of a section.
+pub const MAX_CHANNELS: usize = 256;
+
+/// The largest number of sections of a file.
+pub const MAX_SECTIONS: usize = 1024;
 
 /// The largest JSON header accepted.
 const MAX_HEADER_BYTES: u32 = 16 << 20;
@@ -170,13 +177,18 @@ fn check_layout(
             return Err(format!("image {what} is {n}, outside [1, {MAX_DIMENSION}]"));
         }
     }
-    for (i, (name, components)) in channels.iter().enumerate() {
+    if channels.len() > MAX_CHANNELS {
+        return Err(format!(
+            "{} extra channels, more than the {MAX_CHANNELS} supported",
+            channels.len()
+        ));
+    }
+    let mut names: HashSet<&str> = CORE_FIELDS.iter().map(|(core, _)| *core).collect();
+    for (name, components) in channels {
         if name.is_empty() {
             return Err("an extra channel has an empty name".into());
         }
-        let taken = CORE_FIELDS.iter().any(|(core, _)| core == name)
-            || channels[..i].iter().any(|(other, _)| other == name);
-        if taken {
+        if !names.insert(name) {
             return Err(format!("duplicate channel name `{name}`"));
         }
         if *components == 0 || *components > MAX_COMPONENTS {
@@ -322,8 +334,12 @@ impl NativeWriter {
     }
 
     /// Completes the file: writes the final sample count and data checksum into the header.
+    /// A file whose image is out of all proportion to its samples (see
+    /// [`check_image_size`]) is left incomplete, which readers refuse, and is an error.
     pub fn finish(mut self) -> Result<()> {
         let path = self.path.clone();
+        check_image_size(self.section.width, self.section.height, self.count)
+            .map_err(|m| Error::format(&path, format!("cannot write {m}")))?;
         self.section.sample_count = Some(self.count);
         self.section.data_bytes = Some(self.count * self.section.record_bytes);
         self.section.data_crc32 = Some(self.crc.clone().finalize());
@@ -382,6 +398,9 @@ fn check_channel_lengths(buffer: &SampleBuffer) -> Result<()> {
 /// Writes `buffer` to `path` as a `.tlfr` file, with all its channels and camera fields.
 pub fn write(buffer: &SampleBuffer, path: &Path) -> Result<()> {
     check_channel_lengths(buffer)?;
+    buffer
+        .check_size()
+        .map_err(|m| Error::format(path, format!("cannot write {m}")))?;
     let channels: Vec<(&str, u32)> = buffer
         .channels
         .iter()
@@ -473,7 +492,14 @@ fn check_extents(
     file_len: u64,
 ) -> Result<()> {
     let fail = |m: String| Error::format(path, m);
+    if sections.len() > MAX_SECTIONS {
+        return Err(fail(format!(
+            "the header lists {} sections, more than the {MAX_SECTIONS} supported",
+            sections.len()
+        )));
+    }
     let mut extents = Vec::with_capacity(sections.len());
+    let mut names = HashSet::with_capacity(sections.len());
     for value in sections {
         let extent: Extent = serde_json::from_value(value.clone())
             .map_err(|e| fail(format!("malformed section in the header: {e}")))?;
@@ -489,13 +515,13 @@ fn check_extents(
                 extent.name
             ))
         })?;
+        if !names.insert(extent.name.clone()) {
+            return Err(fail(format!("duplicate section `{}`", extent.name)));
+        }
         extents.push((extent.data_offset, end, extent.name));
     }
     extents.sort();
     for (i, (start, end, name)) in extents.iter().enumerate() {
-        if extents[..i].iter().any(|other| &other.2 == name) {
-            return Err(fail(format!("duplicate section `{name}`")));
-        }
         let previous_end = if i == 0 { header_end } else { extents[i - 1].1 };
         if *start < previous_end {
             return Err(fail(format!(
@@ -575,6 +601,10 @@ fn samples_section(path: &Path, value: &serde_json::Value, name: &str) -> Result
             section.data_bytes.unwrap_or(0)
         )));
     }
+    // Checked against the samples the file holds: the image's per-pixel data must not be
+    // out of all proportion to them.
+    check_image_size(section.width, section.height, count)
+        .map_err(|m| fail(format!("header claims {m}")))?;
     Ok(section)
 }
 
@@ -696,6 +726,7 @@ fn encode_buffer(buffer: &SampleBuffer, path: &Path) -> Result<Vec<u8>> {
         .collect();
     check_layout(buffer.width, buffer.height, &channels)
         .and_then(|_| check_display_window(buffer.width, buffer.height, &buffer.camera))
+        .and_then(|_| buffer.check_size().map_err(|m| format!("cannot write {m}")))
         .map_err(|m| Error::format(path, m))?;
     check_channel_lengths(buffer)?;
     let mut out = Vec::with_capacity(buffer.len() * (CORE_BYTES + 4 * channels.len()));

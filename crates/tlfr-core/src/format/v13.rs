@@ -615,7 +615,12 @@ fn plan_write(buffer: &SampleBuffer) -> Result<(u32, Option<Vec<usize>>)> {
             )));
         }
     }
-    let counts = buffer.samples_per_pixel();
+    let pixels = buffer.width as u64 * buffer.height as u64;
+    let counts = if pixels <= buffer.len() as u64 {
+        buffer.samples_per_pixel()
+    } else {
+        Vec::new()
+    };
     let spp = counts.first().copied().unwrap_or(0);
     if spp == 0 || counts.iter().any(|&c| c != spp) {
         let (min, max) = buffer.spp_range();
@@ -626,7 +631,7 @@ fn plan_write(buffer: &SampleBuffer) -> Result<(u32, Option<Vec<usize>>)> {
     }
     let width = buffer.width as usize;
     let pixel_of = |s: &Sample| {
-        let (x, y) = s.pixel();
+        let (x, y) = s.pixel_in(buffer.width, buffer.height).unwrap_or((0, 0));
         y as usize * width + x as usize
     };
     let in_order = buffer

@@ -163,6 +163,9 @@ impl Reconstructor {
                 buffer.width, buffer.height
             )));
         }
+        buffer
+            .check_size()
+            .map_err(|m| Error::Invalid(format!("cannot reconstruct {m}")))?;
         if let Some(invalid) = buffer.find_invalid_sample() {
             return Err(invalid_sample(invalid));
         }

@@ -72,14 +72,12 @@ impl SharpIndex {
             }
             let lin = LinearTrajectory::new(&p, coc)?;
             let reach = lin.k.abs() + 0.5 * (lin.mx.abs() + lin.my.abs());
-            let inside = s.x >= 0.0 && s.y >= 0.0;
-            let (px, py) = (s.x as u32, s.y as u32);
+            let (px, py) = s.pixel_in(width, height)?;
             let entry = Entry {
                 w: p.hw,
                 rgb: p.rgb,
             };
-            (reach <= SHARP_REACH && inside && px < width && py < height)
-                .then(|| (py as usize * width as usize + px as usize, entry))
+            (reach <= SHARP_REACH).then(|| (py as usize * width as usize + px as usize, entry))
         };
         // Found in parallel, kept in the samples' order.
         let sharp: Vec<(usize, Entry)> = samples.par_iter().filter_map(sharp_in_pixel).collect();

@@ -96,6 +96,11 @@ fn write_bytes(path: &Path, bytes: &[u8]) {
     std::fs::write(path, bytes).expect("cannot write corpus file");
 }
 
+/// The next float above the positive `x` (`f32::next_up`, newer than the supported Rust).
+fn next_float(x: f32) -> f32 {
+    f32::from_bits(x.to_bits() + 1)
+}
+
 fn set_f32(bytes: &mut [u8], offset: usize, value: f32) {
     bytes[offset..offset + 4].copy_from_slice(&value.to_le_bytes());
 }
@@ -194,6 +199,89 @@ fn set_native_value(bytes: &mut [u8], index: usize, field: usize, value: f32) {
         let digits = json[at..].find(|c: char| !c.is_ascii_digit()).unwrap_or(0);
         format!("{}{crc}{}", &json[..at], &json[at + digits..])
     });
+}
+
+/// A native file at `dir/name.tlfr` made of the JSON header `template`, in which `@DATA@`
+/// stands for the offset right after the header and `@END@` for the end of `data`, and the
+/// section data `data`; the header's length and checksum are made right.
+fn native_from_json(dir: &Path, name: &str, template: &str, data: &[u8]) -> PathBuf {
+    let prefix = native::PREFIX_BYTES;
+    let mut header_len = 64 - prefix;
+    let header = loop {
+        let start = prefix + header_len;
+        let json = template
+            .replace("@DATA@", &start.to_string())
+            .replace("@END@", &(start + data.len()).to_string());
+        if json.len() < header_len {
+            let mut bytes = json.into_bytes();
+            bytes.resize(header_len, b' ');
+            break bytes;
+        }
+        header_len = (prefix + json.len() + 1).next_multiple_of(64) - prefix;
+    };
+    let mut bytes = native::MAGIC.to_vec();
+    bytes.extend_from_slice(&native::VERSION.to_le_bytes());
+    bytes.extend_from_slice(&(header.len() as u32).to_le_bytes());
+    bytes.extend_from_slice(&crc32(&header).to_le_bytes());
+    bytes.extend_from_slice(&header);
+    bytes.extend_from_slice(data);
+    let path = dir.join(format!("{name}.tlfr"));
+    write_bytes(&path, &bytes);
+    path
+}
+
+/// The JSON header of a valid native file of `buffer`, its data offset as `@DATA@` (see
+/// [`native_from_json`]), and its data.
+fn native_template(dir: &Path, buffer: &SampleBuffer) -> (String, Vec<u8>) {
+    let path = dir.join("template.tlfr");
+    native::write(buffer, &path).expect("cannot write corpus buffer");
+    let bytes = std::fs::read(&path).expect("cannot read corpus file");
+    std::fs::remove_file(&path).expect("cannot remove corpus file");
+    let start = native_data_start(&bytes);
+    let json = String::from_utf8(bytes[native::PREFIX_BYTES..start].to_vec())
+        .expect("header is UTF-8")
+        .trim_end()
+        .replace(
+            &format!("\"data_offset\":{start}"),
+            "\"data_offset\":@DATA@",
+        );
+    (json, bytes[start..].to_vec())
+}
+
+/// A valid native file with `count` more sections, empty and of an unknown kind.
+fn native_many_sections(dir: &Path, name: &str, count: usize) -> PathBuf {
+    let (json, data) = native_template(dir, &valid_buffer());
+    let extra: String = (0..count)
+        .map(|i| format!(",{{\"name\":\"note{i}\",\"kind\":\"notes\",\"data_offset\":@END@,\"data_bytes\":0}}"))
+        .collect();
+    let template = json
+        .strip_suffix("]}")
+        .expect("header ends its list")
+        .to_string()
+        + &extra
+        + "]}";
+    native_from_json(dir, name, &template, &data)
+}
+
+/// A native file without samples whose records have `count` one-component extra channels.
+fn native_many_channels(dir: &Path, name: &str, count: usize) -> PathBuf {
+    let mut empty = valid_buffer();
+    empty.samples.clear();
+    let (json, _) = native_template(dir, &empty);
+    let fields: String = (0..count)
+        .map(|i| {
+            let offset = 56 + 4 * i;
+            format!(",{{\"name\":\"c{i}\",\"type\":\"f32\",\"components\":1,\"offset\":{offset}}}")
+        })
+        .collect();
+    let template = json
+        .replacen("\"offset\":52}]", &format!("\"offset\":52}}{fields}]"), 1)
+        .replacen(
+            "\"record_bytes\":56",
+            &format!("\"record_bytes\":{}", 56 + 4 * count),
+            1,
+        );
+    native_from_json(dir, name, &template, &[])
 }
 
 /// Writes the corpus into `dir` and lists its cases.
@@ -338,7 +426,15 @@ pub fn write_corpus(dir: &Path) -> Vec<MalformedCase> {
     add("truncated binary data", truncated, "truncated");
     let oversized = v13_case(dir, "v13_oversized", "bin", |h| h, |d| d.extend([0u8; 64]));
     add("oversized binary data", oversized, "oversized");
-    let value_cases: [(&'static str, &'static str, usize, usize, f32, &'static str); 7] = [
+    let value_cases: [(&'static str, &'static str, usize, usize, f32, &'static str); 8] = [
+        (
+            "x one float past the far edge",
+            "v13_x_past_edge",
+            23,
+            V13_X,
+            next_float(WIDTH as f32),
+            "sample 23: field `x` is 4.0000005, outside [0, 4]",
+        ),
         (
             "NaN radiance",
             "v13_nan",
@@ -405,7 +501,15 @@ pub fn write_corpus(dir: &Path) -> Vec<MalformedCase> {
     }
 
     // v1.3 text data rules.
-    let text_cases: [(&'static str, &'static str, usize, usize, &str, &'static str); 4] = [
+    let text_cases: [(&'static str, &'static str, usize, usize, &str, &'static str); 5] = [
+        (
+            "text y one float past the far edge",
+            "v13t_y_past_edge",
+            22,
+            1,
+            "3.0000002",
+            "sample 22: field `y` is 3.0000002, outside [0, 3]",
+        ),
         (
             "text value not a number",
             "v13t_not_a_number",
@@ -546,13 +650,20 @@ pub fn write_corpus(dir: &Path) -> Vec<MalformedCase> {
         native_case(dir, "native_oversized", |b| b.extend([0u8; 3])),
         "oversized",
     );
-    let json_cases: [(&'static str, &'static str, &str, &str, &'static str); 8] = [
+    let json_cases: [(&'static str, &'static str, &str, &str, &'static str); 9] = [
         (
             "native 10^12 samples claimed",
             "native_huge_count",
             "\"sample_count\":24,",
             "\"sample_count\":1000000000000,",
             "claims 1000000000000 samples",
+        ),
+        (
+            "native image out of proportion to its samples",
+            "native_allocation_bomb",
+            "\"width\":4,\"height\":3",
+            "\"width\":1048576,\"height\":1048576",
+            "header claims 1048576x1048576 pixels (128.0 TiB of per-pixel data) for 24 samples",
         ),
         (
             "native zero width",
@@ -622,6 +733,14 @@ pub fn write_corpus(dir: &Path) -> Vec<MalformedCase> {
         outside,
         "sample 20: field `x` is -1",
     );
+    let past = native_case(dir, "native_y_past_edge", |b| {
+        set_native_value(b, 21, NATIVE_X + 1, next_float(HEIGHT as f32))
+    });
+    add(
+        "native y one float past the far edge",
+        past,
+        "sample 21: field `y` is 3.0000002, outside [0, 3]",
+    );
     let extra = native_case(dir, "native_inf_channel", |b| {
         set_native_value(b, 4, NATIVE_FIRST_EXTRA + 4, f32::INFINITY)
     });
@@ -631,6 +750,29 @@ pub fn write_corpus(dir: &Path) -> Vec<MalformedCase> {
         "sample 4: field `extra channel` `normal` component 1",
     );
 
+    // Linear checks and caps on the entries of a header (a quadratic duplicate check took
+    // 80 s over 230,000 sections).
+    add(
+        "native too many sections",
+        native_many_sections(dir, "native_many_sections", native::MAX_SECTIONS),
+        "1025 sections, more than the 1024 supported",
+    );
+    add(
+        "native too many channels",
+        native_many_channels(dir, "native_many_channels", native::MAX_CHANNELS + 1),
+        "257 extra channels, more than the 256 supported",
+    );
+    let (json, data) = native_template(dir, &valid_buffer());
+    let twice = json.replacen(
+        "]}",
+        ",{\"name\":\"camera\",\"kind\":\"notes\",\"data_offset\":@END@,\"data_bytes\":0}]}",
+        1,
+    );
+    add(
+        "native duplicate section",
+        native_from_json(dir, "native_duplicate_section", &twice, &data),
+        "duplicate section `camera`",
+    );
     let native_folder = dir.join("native_directory.tlfr");
     std::fs::create_dir(&native_folder).expect("cannot make corpus folder");
     add(
