@@ -631,3 +631,60 @@ fn info_notes_positions_on_the_far_edge() {
     write_v13_binary(&input, &records);
     assert_clean_error(&tlfr(&["info", path_str(&input)]), "field `y` is 4.0000005");
 }
+
+#[test]
+fn convert_refuses_to_lose_data_unless_lossy() {
+    let dir = tempfile::tempdir().unwrap();
+    let native = dir.path().join("shadows.tlfr");
+    let render = [
+        "render",
+        "shadows",
+        "--spp",
+        "1",
+        "--width",
+        "8",
+        "--height",
+        "6",
+        "--shadow-spp",
+        "1",
+        "-q",
+        "-o",
+    ];
+    assert_success(&tlfr(&[&render[..], &[path_str(&native)]].concat()));
+    let v13 = dir.path().join("shadows.bin");
+    let refused = tlfr(&["convert", path_str(&native), path_str(&v13)]);
+    assert_clean_error(&refused, "v1.3 binary cannot hold the thin lens");
+    for lost in ["`direct`", "the shadow light field", "--lossy"] {
+        assert!(
+            stderr(&refused).contains(lost),
+            "{lost}: {}",
+            stderr(&refused)
+        );
+    }
+    assert!(!v13.exists(), "nothing is written");
+
+    let lossy = tlfr(&[
+        "convert",
+        "--lossy",
+        "-q",
+        path_str(&native),
+        path_str(&v13),
+    ]);
+    assert_success(&lossy);
+    assert!(
+        stderr(&lossy).starts_with("note: dropped the thin lens"),
+        "{}",
+        stderr(&lossy)
+    );
+    assert!(v13.exists());
+
+    // Native to native keeps everything, the shadow light field included.
+    let copy = dir.path().join("copy.tlfr");
+    let kept = tlfr(&["convert", "-q", path_str(&native), path_str(&copy)]);
+    assert_success(&kept);
+    assert!(stderr(&kept).is_empty(), "{}", stderr(&kept));
+    assert_eq!(
+        std::fs::read(&copy).unwrap(),
+        std::fs::read(&native).unwrap()
+    );
+}

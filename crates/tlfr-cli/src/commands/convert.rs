@@ -2,8 +2,9 @@
 
 use super::{check_buffer_output, refuse_to_overwrite};
 use crate::progress::{spinner, Timer};
+use anyhow::bail;
 use std::path::PathBuf;
-use tlfr_core::format::{self, FormatKind};
+use tlfr_core::format::{self, native, FormatKind};
 
 /// Arguments of `tlfr convert`.
 #[derive(clap::Args)]
@@ -12,12 +13,18 @@ pub struct Args {
     pub input: PathBuf,
     /// Sample buffer to write; its format is chosen by extension (.bin, .txt or .tlfr).
     pub output: PathBuf,
+    /// Convert even when the output format cannot hold everything the input holds (v1.3
+    /// has no thin lens, transform, shutter, extra channels or shadow light field), and
+    /// print what was dropped.
+    #[arg(long)]
+    pub lossy: bool,
     /// Print neither progress nor timing.
     #[arg(long, short)]
     pub quiet: bool,
 }
 
-/// Loads `input` and saves it as `output`, refusing to overwrite the input.
+/// Loads `input` and saves it as `output`, refusing to overwrite the input and, unless
+/// `--lossy`, to lose anything.
 pub fn run(args: &Args) -> anyhow::Result<()> {
     // Check both names before the (possibly long) load.
     let from = FormatKind::from_path(&args.input)?;
@@ -26,9 +33,31 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     check_buffer_output(&args.output, to)?;
     let timer = Timer::start(&format!("{} -> {}", from.name(), to.name()), args.quiet);
     let progress = spinner(&format!("reading {}", args.input.display()), args.quiet);
-    let buffer = format::load(&args.input)?;
+    let (buffer, shadow, sections) = match from {
+        FormatKind::Native => {
+            let (buffer, shadow) = native::read_with_shadow(&args.input)?;
+            (buffer, shadow, native::section_names(&args.input)?)
+        }
+        _ => (format::load(&args.input)?, None, Vec::new()),
+    };
+    let lost = format::losses(&buffer, shadow.as_ref(), &sections, to);
+    if !lost.is_empty() {
+        progress.finish_and_clear();
+        if !args.lossy {
+            bail!(
+                "{}: {} cannot hold {}; pass --lossy to convert without them",
+                args.output.display(),
+                to.name(),
+                lost.join(", ")
+            );
+        }
+        eprintln!("note: dropped {}", lost.join(", "));
+    }
     progress.set_message(format!("writing {}", args.output.display()));
-    format::save(&buffer, &args.output)?;
+    match to {
+        FormatKind::Native => native::write_with_shadow(&buffer, shadow.as_ref(), &args.output)?,
+        _ => format::save(&buffer, &args.output)?,
+    }
     progress.finish_and_clear();
     timer.report();
     Ok(())

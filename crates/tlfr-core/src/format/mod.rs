@@ -10,7 +10,8 @@ mod records;
 pub mod v13;
 
 use crate::error::{Error, Result};
-use crate::sample::SampleBuffer;
+use crate::sample::{channel_names, SampleBuffer};
+use crate::shadow::{ShadowBuffer, SHADOW_SECTION};
 use std::path::Path;
 
 /// The file formats a sample buffer can be stored in.
@@ -60,6 +61,61 @@ pub fn load(path: &Path) -> Result<SampleBuffer> {
         FormatKind::V13Binary | FormatKind::V13Text => v13::read(path),
         FormatKind::Native => native::read(path),
     }
+}
+
+/// What a file of format `kind` could not hold of `buffer`, with its shadow light field
+/// `shadow` and the sections `sections` of the file it came from (`camera` and `shadow` are
+/// accounted for): one phrase per lost item, empty when `kind` holds everything.
+///
+/// The native format holds everything but sections it does not know; v1.3 holds the core
+/// fields, `z/w` and `a` (the channels `z_over_w` and `alpha`), the CoC coefficients and the
+/// motion model.
+pub fn losses(
+    buffer: &SampleBuffer,
+    shadow: Option<&ShadowBuffer>,
+    sections: &[String],
+    kind: FormatKind,
+) -> Vec<String> {
+    let mut lost: Vec<String> = sections
+        .iter()
+        .filter(|name| *name != native::CAMERA_SECTION && *name != SHADOW_SECTION)
+        .map(|name| format!("section `{name}`"))
+        .collect();
+    if kind == FormatKind::Native {
+        return lost;
+    }
+    let camera = &buffer.camera;
+    if camera.thin_lens.is_some() {
+        lost.push("the thin lens".into());
+    }
+    if camera.pixel_to_camera.is_some() {
+        lost.push("the pixel-to-camera transform".into());
+    }
+    if camera.shutter != [0.0, 1.0] {
+        let [open, close] = camera.shutter;
+        lost.push(format!("the shutter interval [{open}, {close}]"));
+    }
+    let kept = [channel_names::Z_OVER_W, channel_names::ALPHA];
+    let channels: Vec<String> = buffer
+        .channels
+        .iter()
+        .filter(|c| !(kept.contains(&c.name.as_str()) && c.components == 1))
+        .map(|c| format!("`{}`", c.name))
+        .collect();
+    if !channels.is_empty() {
+        let noun = if channels.len() == 1 {
+            "channel"
+        } else {
+            "channels"
+        };
+        lost.push(format!("the {noun} {}", channels.join(", ")));
+    }
+    if shadow.is_some() {
+        lost.push(format!(
+            "the shadow light field (section `{SHADOW_SECTION}`)"
+        ));
+    }
+    lost
 }
 
 /// Writes `buffer` to `path` in the format its extension names.
