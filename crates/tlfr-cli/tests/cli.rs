@@ -688,3 +688,74 @@ fn convert_refuses_to_lose_data_unless_lossy() {
         std::fs::read(&native).unwrap()
     );
 }
+
+#[test]
+fn samples_left_out_are_reported_and_a_buffer_with_none_left_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("scene.bin");
+    let out = dir.path().join("out.pfm");
+    let run = |records: &[[f32; 16]]| {
+        write_v13_binary(&input, records);
+        tlfr(&[
+            "reconstruct",
+            path_str(&input),
+            "-o",
+            path_str(&out),
+            "--quiet",
+            "--rps",
+            "4",
+        ])
+    };
+    let mut behind = make_records();
+    for r in &mut behind {
+        (r[3], r[13]) = (-1.0, 0.0);
+    }
+    assert_clean_error(
+        &run(&behind),
+        "scene.bin: nothing to reconstruct: all 60 samples are left out (60 behind the camera",
+    );
+    // Three of them: a warning, even with --quiet, and an image.
+    let mut some = make_records();
+    some[..3].clone_from_slice(&behind[..3]);
+    let partly = run(&some);
+    assert_success(&partly);
+    assert!(
+        stderr(&partly).contains("warning: 3 of 60 samples left out: 3 behind the camera"),
+        "{}",
+        stderr(&partly)
+    );
+    // Absurd coefficients: every circle of confusion is out of range.
+    write_v13_binary(&input, &make_records());
+    let header = std::fs::read_to_string(header_path(&input)).unwrap();
+    std::fs::write(header_path(&input), header.replace("-15.242497", "-1e30")).unwrap();
+    let absurd = tlfr(&["reconstruct", path_str(&input), "-o", path_str(&out)]);
+    assert_clean_error(&absurd, "60 with a circle of confusion over 1024 px");
+    let info = tlfr(&["info", "--json", path_str(&input)]);
+    let info: serde_json::Value = serde_json::from_str(&stdout(&info)).unwrap();
+    assert_eq!(info["out_of_range"], 60);
+}
+
+#[test]
+fn huge_radiance_gives_a_finite_image_and_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("bright.bin");
+    let out = dir.path().join("bright.pfm");
+    let mut records = make_records();
+    for r in records.iter_mut().step_by(2) {
+        r[7..10].copy_from_slice(&[3.0e38, -3.0e38, f32::MAX]);
+    }
+    write_v13_binary(&input, &records);
+    let run = tlfr(&[
+        "reconstruct",
+        path_str(&input),
+        "-o",
+        path_str(&out),
+        "-q",
+        "--rps",
+        "8",
+    ]);
+    assert_success(&run);
+    assert!(stderr(&run).contains("warning: 30 samples have a radiance beyond 1e15"));
+    let (_, _, pixels) = read_pfm(&out);
+    assert!(pixels.iter().flatten().all(|v| v.is_finite()));
+}

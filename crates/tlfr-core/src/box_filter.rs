@@ -7,6 +7,7 @@
 
 use crate::camera::PixelWindow;
 use crate::image::Image;
+use crate::recon::preprocess::clamp_radiance;
 use crate::sample::{pixel_of, Sample, SampleBuffer};
 use rayon::prelude::*;
 
@@ -289,7 +290,8 @@ pub struct BoxMoment {
 }
 
 /// Each pixel's [`BoxMoment`], over the same pixels and samples as [`box_integrate`] (the
-/// display window when there is one), in row-major order. Sums in f64, in storage order.
+/// display window when there is one), in row-major order, of the radiance as reconstruction
+/// takes it ([`crate::recon::preprocess::clamp_radiance`]). Sums in f64, in storage order.
 pub fn box_moments(buffer: &SampleBuffer) -> Vec<BoxMoment> {
     let (width, height) = (buffer.width, buffer.height);
     // Per pixel: sums of the radiance, of its squares over the channels, and the count.
@@ -297,7 +299,7 @@ pub fn box_moments(buffer: &SampleBuffer) -> Vec<BoxMoment> {
     for s in &buffer.samples {
         if let Some((px, py)) = pixel_of(s.x, s.y, width, height) {
             let (sum, squares, count) = &mut sums[py as usize * width as usize + px as usize];
-            for (total, &value) in sum.iter_mut().zip(&s.radiance) {
+            for (total, value) in sum.iter_mut().zip(clamp_radiance(s.radiance)) {
                 *total += value as f64;
                 *squares += (value as f64).powi(2);
             }

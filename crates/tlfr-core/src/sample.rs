@@ -79,14 +79,16 @@ pub fn pixel_of(x: f32, y: f32, width: u32, height: u32) -> Option<(u32, u32)> {
     (inside && width > 0 && height > 0).then_some((px, py))
 }
 
-/// Images of at most this many pixels are accepted whatever their number of samples.
-pub const FREE_PIXELS: u64 = 1 << 14;
+/// Images of at most this many pixels (64 x 64) are accepted whatever their number of
+/// samples.
+pub const FREE_PIXELS: u64 = 1 << 12;
 
-/// Larger images may have at most this many pixels per sample. Reconstruction keeps data for
-/// every pixel and reconstructs locations in each, so an image much larger than its samples
-/// would cost memory and time out of all proportion to them (and leave most pixels empty:
-/// the method needs about one sample per pixel).
-pub const MAX_PIXELS_PER_SAMPLE: u64 = 16;
+/// Larger images may have at most this many pixels per sample (half a sample per pixel).
+/// Reconstruction keeps data for every pixel and reconstructs locations in each, so an
+/// image much larger than its samples would cost memory and time out of all proportion to
+/// them, and leave most pixels empty: the method needs about a sample per pixel (its gather
+/// radius is tabulated from 1 spp up).
+pub const MAX_PIXELS_PER_SAMPLE: u64 = 2;
 
 /// Bytes of per-pixel data that reconstruction keeps, about (for messages).
 pub const PIXEL_BYTES: u64 = 128;
@@ -365,8 +367,9 @@ mod tests {
 
     #[test]
     fn images_out_of_proportion_to_their_samples_are_refused() {
-        assert!(check_image_size(128, 128, 0).is_ok());
-        assert!(check_image_size(1280, 720, 1280 * 720 / 16).is_ok());
+        assert!(check_image_size(64, 64, 0).is_ok());
+        assert!(check_image_size(1280, 720, 1280 * 720 / 2).is_ok());
+        assert!(check_image_size(1280, 720, 1280 * 720 / 2 - 1).is_err());
         let err = check_image_size(1 << 20, 1 << 20, 12).unwrap_err();
         assert!(err.contains("1048576x1048576 pixels (128.0 TiB"), "{err}");
         assert!(err.contains("for 12 samples"), "{err}");

@@ -287,6 +287,67 @@ fn samples_behind_the_camera_are_dropped_and_counted() {
     assert!(n > 5);
 }
 
+#[test]
+fn a_buffer_whose_every_sample_is_left_out_is_refused_with_the_reason() {
+    let mut behind = mixed_scene(8, 8).buffer(1, 1);
+    let n = behind.len();
+    for s in &mut behind.samples {
+        s.w = -1.0;
+        s.motion = [0.0; 3];
+    }
+    let err = reconstruct(&behind, &options(4), &silent)
+        .unwrap_err()
+        .to_string();
+    let expected = format!("all {n} samples are left out ({n} behind the camera");
+    assert!(err.contains(&expected), "{err}");
+    // C0 = -7.5e15: circles of confusion of 1e15 px, which made every location scan every
+    // sample (29 s for a 460 KB buffer) for a black image.
+    let mut absurd = mixed_scene(8, 8).buffer(1, 1);
+    absurd.camera.coc.c0 = -7.5e15;
+    let err = reconstruct(&absurd, &options(4), &silent)
+        .unwrap_err()
+        .to_string();
+    let expected = format!("{n} with a circle of confusion over 1024 px");
+    assert!(err.contains(&expected), "{err}");
+    let mut some = mixed_scene(8, 8).buffer(1, 1);
+    some.samples[3].w = 1e-4;
+    let (_, stats) = reconstruct(&some, &options(4), &silent).unwrap();
+    assert_eq!(stats.dropped_out_of_range, 1);
+}
+
+#[test]
+fn finite_samples_give_a_finite_image_whatever_their_radiance() {
+    let mut buffer = mixed_scene(12, 10).buffer(2, 1);
+    for (i, s) in buffer.samples.iter_mut().enumerate() {
+        s.radiance = match i % 3 {
+            0 => [3.0e38, -3.0e38, f32::MAX],
+            1 => [f32::MIN, 1.0, 3.0e38],
+            _ => s.radiance,
+        };
+    }
+    for blend in [true, false] {
+        let options = ReconstructOptions {
+            blend_with_box: blend,
+            ..options(16)
+        };
+        let (image, stats) = reconstruct(&buffer, &options, &silent).unwrap();
+        let bad = image
+            .pixels
+            .iter()
+            .flatten()
+            .filter(|v| !v.is_finite())
+            .count();
+        assert_eq!(bad, 0, "blend {blend}: {bad} non-finite values");
+        let beyond = buffer
+            .samples
+            .iter()
+            .filter(|s| s.radiance.iter().any(|c| c.abs() > 1e15))
+            .count();
+        assert!(beyond > buffer.len() / 2);
+        assert_eq!(stats.clamped_radiance as usize, beyond);
+    }
+}
+
 /// A defocused plate (depth 2) in front of a textured wall (depth 5, in focus), behind a
 /// nearer, even more defocused bar (depth 1.2) that hides the plate from much of the lens:
 /// the plate's samples are sparse where the bar hides it from most lens positions.

@@ -79,6 +79,8 @@ fn stats_dict<'py>(py: Python<'py>, stats: &ReconstructStats) -> PyResult<Bound<
     let d = PyDict::new(py);
     d.set_item("queries", stats.queries)?;
     d.set_item("dropped_behind_camera", stats.dropped_behind_camera)?;
+    d.set_item("dropped_out_of_range", stats.dropped_out_of_range)?;
+    d.set_item("clamped_radiance", stats.clamped_radiance)?;
     d.set_item("hierarchy_seconds", stats.hierarchy_seconds)?;
     d.set_item("reconstruct_seconds", stats.reconstruct_seconds)?;
     d.set_item("nominal_spp", stats.nominal_spp)?;

@@ -33,7 +33,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     check_buffer_output(&args.output, to)?;
     let timer = Timer::start(&format!("{} -> {}", from.name(), to.name()), args.quiet);
     let progress = spinner(&format!("reading {}", args.input.display()), args.quiet);
-    let (buffer, shadow, sections) = match from {
+    let (mut buffer, shadow, sections) = match from {
         FormatKind::Native => {
             let (buffer, shadow) = native::read_with_shadow(&args.input)?;
             (buffer, shadow, native::section_names(&args.input)?)
@@ -52,6 +52,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             );
         }
         eprintln!("note: dropped {}", lost.join(", "));
+        // v1.3 then holds the whole area the samples cover.
+        buffer.camera.display_window = None;
     }
     progress.set_message(format!("writing {}", args.output.display()));
     match to {

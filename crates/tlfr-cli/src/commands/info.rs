@@ -7,6 +7,8 @@ use serde_json::{json, Value};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use tlfr_core::format::{self, native, FormatKind};
+use tlfr_core::recon::preprocess::coc_limit;
+use tlfr_core::recon::DroppedCounts;
 use tlfr_core::shadow::{ShadowBuffer, SHADOW_SECTION};
 use tlfr_core::{Camera, Sample, SampleBuffer};
 
@@ -160,6 +162,7 @@ struct Summary<'a> {
     ranges: Option<Ranges>,
     channels: Vec<(String, u32)>,
     behind_camera: usize,
+    out_of_range: u64,
     far_edge: usize,
 }
 
@@ -181,6 +184,7 @@ impl<'a> Summary<'a> {
                 .map(|c| (c.name.clone(), c.components))
                 .collect(),
             behind_camera: buffer.behind_camera_count(),
+            out_of_range: DroppedCounts::of(buffer).out_of_range,
             far_edge: buffer.far_edge_count(),
         }
     }
@@ -264,6 +268,17 @@ impl<'a> Summary<'a> {
             "behind camera",
             format!("{} samples (dropped by reconstruction)", self.behind_camera),
         );
+        if self.out_of_range > 0 {
+            line(
+                "out of range",
+                format!(
+                    "{} samples with a circle of confusion over {} px at their depth or a \
+                     position out of range (dropped by reconstruction)",
+                    self.out_of_range,
+                    coc_limit(self.width, self.height)
+                ),
+            );
+        }
         if self.far_edge > 0 {
             line(
                 "far edge",
@@ -335,6 +350,7 @@ impl<'a> Summary<'a> {
             "ranges": ranges,
             "channels": channels,
             "behind_camera": self.behind_camera,
+            "out_of_range": self.out_of_range,
             "far_edge": self.far_edge,
         })
     }

@@ -3,12 +3,13 @@
 use super::refocus::{FocusArgs, Input};
 use super::{finite_f32, refuse_to_overwrite};
 use crate::progress::{should_draw, spinner, with_threads, Timer};
-use anyhow::bail;
+use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use tlfr_core::image::{self, Image, WriteOptions};
-use tlfr_core::recon::{self, ReconstructOptions, ReconstructStats, MAX_RPS};
+use tlfr_core::recon::preprocess::MAX_RADIANCE;
+use tlfr_core::recon::{self, DroppedCounts, ReconstructOptions, ReconstructStats, MAX_RPS};
 use tlfr_core::{box_filter, files, SampleBuffer};
 
 /// Arguments of `tlfr reconstruct`.
@@ -203,7 +204,7 @@ fn reconstruct_shadowed(input: Input, args: &Args) -> anyhow::Result<Image> {
     let camera = input.camera.clone();
     let image = input.reconstruct(camera, &options, &progress);
     bar.finish_and_clear();
-    image
+    image.with_context(|| args.input.display().to_string())
 }
 
 /// `buffer` reconstructed as `args` ask; its box estimate is combined in unless asked not to
@@ -218,7 +219,9 @@ fn reconstruct(buffer: &SampleBuffer, keeps_rays: bool, args: &Args) -> anyhow::
                 seed: args.seed,
                 blend_with_box: keeps_rays && !args.no_box_blend,
             };
-            Ok(tlfr_with_progress(buffer, &options, args.quiet)?.0)
+            let (image, _) = tlfr_with_progress(buffer, &options, args.quiet)
+                .with_context(|| args.input.display().to_string())?;
+            Ok(image)
         }
     }
 }
@@ -251,6 +254,10 @@ pub fn tlfr_with_progress(
     let result = recon::reconstruct(buffer, options, &progress);
     bar.finish_and_clear();
     let (image, stats) = result?;
+    // Not silenced by --quiet: they say the image lacks or changed something.
+    for warning in warnings(&stats, buffer) {
+        eprintln!("{warning}");
+    }
     if !quiet {
         eprintln!("{}", summary(&stats));
         if let Some(hint) = locations_hint(stats.nominal_spp, options.rps) {
@@ -277,12 +284,38 @@ fn locations_hint(nominal_spp: u32, rps: u32) -> Option<String> {
     })
 }
 
+/// A line for each thing a reconstruction of `buffer` left out or changed: samples behind
+/// the camera or out of range, radiance clamped.
+pub fn warnings(stats: &ReconstructStats, buffer: &SampleBuffer) -> Vec<String> {
+    let dropped = DroppedCounts {
+        behind_camera: stats.dropped_behind_camera,
+        out_of_range: stats.dropped_out_of_range,
+    };
+    let mut lines = Vec::new();
+    if dropped.total() > 0 {
+        lines.push(format!(
+            "warning: {} of {} samples left out: {}",
+            dropped.total(),
+            buffer.len(),
+            dropped.reasons(&buffer.camera.coc, buffer.width, buffer.height)
+        ));
+    }
+    if stats.clamped_radiance > 0 {
+        lines.push(format!(
+            "warning: {} samples have a radiance beyond {MAX_RADIANCE:e} in magnitude, clamped \
+             to it",
+            stats.clamped_radiance
+        ));
+    }
+    lines
+}
+
 /// One line about a reconstruction: stages, throughput, dropped samples.
 pub fn summary(stats: &ReconstructStats) -> String {
     let rate = stats.queries as f64 / stats.reconstruct_seconds.max(1e-9);
     format!(
         "tlfr: {} queries in {:.3} s ({:.2} M queries/s), hierarchy {:.3} s; \
-         {} spp assumed, radius {} px; {} samples dropped behind the camera",
+         {} spp assumed, radius {} px; {} samples dropped behind the camera, {} out of range",
         stats.queries,
         stats.reconstruct_seconds,
         rate * 1e-6,
@@ -290,6 +323,7 @@ pub fn summary(stats: &ReconstructStats) -> String {
         stats.nominal_spp,
         stats.radius,
         stats.dropped_behind_camera,
+        stats.dropped_out_of_range,
     )
 }
 

@@ -69,7 +69,7 @@ pub fn load(path: &Path) -> Result<SampleBuffer> {
 ///
 /// The native format holds everything but sections it does not know; v1.3 holds the core
 /// fields, `z/w` and `a` (the channels `z_over_w` and `alpha`), the CoC coefficients and the
-/// motion model.
+/// motion model, for the whole image the samples cover (no display window).
 pub fn losses(
     buffer: &SampleBuffer,
     shadow: Option<&ShadowBuffer>,
@@ -85,6 +85,12 @@ pub fn losses(
         return lost;
     }
     let camera = &buffer.camera;
+    if let Some(w) = camera.display_window {
+        lost.push(format!(
+            "the display window ({}x{} of the {}x{} samples' image)",
+            w.width, w.height, buffer.width, buffer.height
+        ));
+    }
     if camera.thin_lens.is_some() {
         lost.push("the thin lens".into());
     }

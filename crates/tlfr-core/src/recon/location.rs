@@ -14,6 +14,16 @@ pub const MAX_DOUBLINGS: u32 = 3;
 /// Surfaces of fewer samples are merged into the next one back after a regather.
 pub const MIN_SURFACE_SAMPLES: usize = 4;
 
+/// A gather keeps at most this many samples, the nearest, so that the separation into
+/// surfaces and the coverage tests of one location take bounded time whatever the samples'
+/// layout. (The presets' largest gathers, at 8 times the base radius, hold about 1,500.)
+pub const MAX_HITS: usize = 4096;
+
+/// At most this many surfaces are tried, front to back, after a regather; where none of
+/// them covers the location, the last one tried counts as the back-most. (The presets try
+/// at most 7.)
+pub const MAX_SURFACES: usize = 64;
+
 /// The constants of one reconstruction.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Params {
@@ -177,6 +187,7 @@ fn cover_with(
         if scratch.hits.is_empty() {
             continue;
         }
+        keep_nearest(&mut scratch.hits, MAX_HITS);
         let Scratch {
             hits,
             nearest,
@@ -207,11 +218,16 @@ fn cover_with(
         // After a regather, every surface is tried front to back, small ones merged into the
         // next one back; where none covers, the back-most is taken at the largest radius.
         let mut last = 0..0;
+        let mut tried = 0;
         while let Some(surface) = surfaces.next_merged(MIN_SURFACE_SAMPLES) {
             if covers(&surfaces.hits()[surface.clone()], nearest) {
                 return Some(covering(surface));
             }
             last = surface;
+            tried += 1;
+            if tried == MAX_SURFACES {
+                break;
+            }
         }
         if round == MAX_DOUBLINGS {
             counters.uncovered += 1;
@@ -222,10 +238,41 @@ fn cover_with(
     None
 }
 
+/// Keeps the `max` hits nearest the query (ties by sample index), in any order.
+fn keep_nearest(hits: &mut Vec<Hit>, max: usize) {
+    if hits.len() > max {
+        hits.select_nth_unstable_by(max, |a, b| {
+            a.d2.total_cmp(&b.d2).then(a.index.cmp(&b.index))
+        });
+        hits.truncate(max);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::recon::sharp::{one_white_pixel, SHARP_REACH};
+
+    #[test]
+    fn a_crowded_gather_keeps_its_nearest_hits() {
+        let mut hits: Vec<Hit> = (0..10u32)
+            .map(|i| Hit {
+                index: 9 - i,
+                dx: 0.0,
+                dy: 0.0,
+                d2: (i / 2) as f32,
+                w: 1.0,
+                coc: 0.0,
+                mx: 0.0,
+                my: 0.0,
+            })
+            .collect();
+        keep_nearest(&mut hits, 5);
+        let mut kept: Vec<(f32, u32)> = hits.iter().map(|h| (h.d2, h.index)).collect();
+        kept.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        // The tie at distance 2 is broken by the lower index.
+        assert_eq!(kept, [(0.0, 8), (0.0, 9), (1.0, 6), (1.0, 7), (2.0, 4)]);
+    }
 
     #[test]
     fn filter_passes_from_footprint_to_tent_continuously() {

@@ -25,6 +25,7 @@ pub mod sheared;
 pub mod surfaces;
 
 use crate::box_filter::{box_moments, BoxMoment};
+use crate::camera::CocCoefficients;
 use crate::camera::PixelWindow;
 use crate::error::{Error, Result};
 use crate::image::Image;
@@ -35,7 +36,7 @@ use gather::Location;
 use hierarchy::Hierarchy;
 use location::{Context, Counters, Covering, Params, Scratch};
 use pattern::Pattern;
-use preprocess::Prepared;
+use preprocess::{clamp_radiance, coc_limit, Dropped, Prepared, MAX_RADIANCE};
 use rayon::prelude::*;
 use sharp::SharpIndex;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -78,6 +79,11 @@ pub struct ReconstructStats {
     pub queries: u64,
     /// Samples dropped because they are behind the camera over the whole shutter.
     pub dropped_behind_camera: u64,
+    /// Samples dropped because their circle of confusion exceeds the image's limit
+    /// ([`preprocess::coc_limit`]) or their position cannot be represented.
+    pub dropped_out_of_range: u64,
+    /// Samples whose radiance was clamped to [`MAX_RADIANCE`] in magnitude.
+    pub clamped_radiance: u64,
     /// Seconds spent pre-processing the samples and building the hierarchy.
     pub hierarchy_seconds: f64,
     /// Seconds spent reconstructing the locations.
@@ -128,7 +134,9 @@ pub struct Reconstructor {
     window: PixelWindow,
     /// How each block of the window groups its locations, from its blur.
     groupings: Vec<Grouping>,
-    dropped: u64,
+    dropped: DroppedCounts,
+    /// Samples whose radiance was clamped to [`MAX_RADIANCE`].
+    clamped: u64,
     nominal_spp: u32,
     build_seconds: f64,
     /// Each pixel's box estimate, blended into the reconstruction.
@@ -171,23 +179,14 @@ impl Reconstructor {
         }
         let window = buffer.camera.output_window(buffer.width, buffer.height)?;
         let start = Instant::now();
-        let (prepared, kept): (Vec<Prepared>, Option<Vec<u32>>) = if with_order {
-            let (kept, prepared) = buffer
-                .samples
-                .par_iter()
-                .enumerate()
-                .filter_map(|(i, s)| Some((i as u32, Prepared::new(s, &coc)?)))
-                .unzip();
-            (prepared, Some(kept))
-        } else {
-            let prepared = buffer
-                .samples
-                .par_iter()
-                .filter_map(|s| Prepared::new(s, &coc))
-                .collect();
-            (prepared, None)
-        };
-        let dropped = (buffer.len() - prepared.len()) as u64;
+        let (prepared, kept, dropped) = prepare(buffer, with_order);
+        if prepared.is_empty() && !buffer.is_empty() {
+            return Err(Error::Invalid(format!(
+                "nothing to reconstruct: all {} samples are left out ({})",
+                buffer.len(),
+                dropped.reasons(&coc, buffer.width, buffer.height)
+            )));
+        }
         let groupings = dense::block_groupings(&prepared, &coc, window);
         let sharp = SharpIndex::new(&buffer.samples, &coc, buffer.width, buffer.height);
         let (hierarchy, order) = match kept {
@@ -212,6 +211,11 @@ impl Reconstructor {
             window,
             groupings,
             dropped,
+            clamped: buffer
+                .samples
+                .par_iter()
+                .filter(|s| s.radiance.iter().any(|c| c.abs() > MAX_RADIANCE))
+                .count() as u64,
             nominal_spp,
             build_seconds: start.elapsed().as_secs_f64(),
             boxes: box_moments(buffer),
@@ -275,7 +279,7 @@ impl Reconstructor {
         Ok(Payload {
             values: order
                 .iter()
-                .map(|&i| values.samples[i as usize].radiance)
+                .map(|&i| clamp_radiance(values.samples[i as usize].radiance))
                 .collect(),
             sharp: SharpIndex::new(&values.samples, coc, values.width, values.height),
         })
@@ -366,13 +370,16 @@ impl Reconstructor {
         if options.blend_with_box && options.at.is_none() {
             blend::combine_with_box(&mut image, &variances, &self.boxes);
         }
+        ensure_finite(&mut image);
         stats.reconstruct_seconds = start.elapsed().as_secs_f64();
         Ok((image, stats))
     }
 
     fn base_stats(&self) -> ReconstructStats {
         ReconstructStats {
-            dropped_behind_camera: self.dropped,
+            dropped_behind_camera: self.dropped.behind_camera,
+            dropped_out_of_range: self.dropped.out_of_range,
+            clamped_radiance: self.clamped,
             hierarchy_seconds: self.build_seconds,
             nominal_spp: self.nominal_spp,
             radius: self.params.radius,
@@ -382,6 +389,114 @@ impl Reconstructor {
                 + std::mem::size_of_val(self.boxes.as_slice())) as u64,
             ..Default::default()
         }
+    }
+}
+
+/// How many samples of a buffer reconstruction leaves out, by reason.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct DroppedCounts {
+    /// Behind the camera over the whole shutter.
+    pub behind_camera: u64,
+    /// Circle of confusion beyond the limit, or a position that cannot be represented.
+    pub out_of_range: u64,
+}
+
+impl DroppedCounts {
+    /// The counts of `buffer`'s samples.
+    pub fn of(buffer: &SampleBuffer) -> DroppedCounts {
+        let limit = coc_limit(buffer.width, buffer.height);
+        let coc = &buffer.camera.coc;
+        buffer
+            .samples
+            .par_iter()
+            .map(|s| DroppedCounts::one(Prepared::classify(s, coc, limit).err()))
+            .reduce(DroppedCounts::default, DroppedCounts::sum)
+    }
+
+    /// The count of one sample left out for `reason`, if any.
+    fn one(reason: Option<Dropped>) -> DroppedCounts {
+        DroppedCounts {
+            behind_camera: (reason == Some(Dropped::BehindCamera)) as u64,
+            out_of_range: (reason == Some(Dropped::OutOfRange)) as u64,
+        }
+    }
+
+    fn sum(self, other: DroppedCounts) -> DroppedCounts {
+        DroppedCounts {
+            behind_camera: self.behind_camera + other.behind_camera,
+            out_of_range: self.out_of_range + other.out_of_range,
+        }
+    }
+
+    /// Samples left out in all.
+    pub fn total(&self) -> u64 {
+        self.behind_camera + self.out_of_range
+    }
+
+    /// The reasons, in words, for a buffer of a `width` x `height` image with CoC
+    /// coefficients `coc`: e.g. "12 behind the camera over the whole shutter".
+    pub fn reasons(&self, coc: &CocCoefficients, width: u32, height: u32) -> String {
+        let mut parts = Vec::new();
+        if self.behind_camera > 0 {
+            parts.push(format!(
+                "{} behind the camera over the whole shutter (w <= 0 at t = 0, 0.5 and 1)",
+                self.behind_camera
+            ));
+        }
+        if self.out_of_range > 0 {
+            parts.push(format!(
+                "{} with a circle of confusion over {} px at their depth or a position out of \
+                 range (CoC coefficients {}, {})",
+                self.out_of_range,
+                coc_limit(width, height),
+                coc.c0,
+                coc.c1
+            ));
+        }
+        parts.join("; ")
+    }
+}
+
+/// `buffer`'s samples pre-processed for reconstruction, the index of each in `buffer` when
+/// `with_order`, and the counts of those left out.
+fn prepare(
+    buffer: &SampleBuffer,
+    with_order: bool,
+) -> (Vec<Prepared>, Option<Vec<u32>>, DroppedCounts) {
+    let coc = buffer.camera.coc;
+    let limit = coc_limit(buffer.width, buffer.height);
+    let classified: Vec<std::result::Result<Prepared, Dropped>> = buffer
+        .samples
+        .par_iter()
+        .map(|s| Prepared::classify(s, &coc, limit))
+        .collect();
+    let mut dropped = DroppedCounts::default();
+    let mut prepared = Vec::with_capacity(classified.len());
+    let mut kept = with_order.then(Vec::new);
+    for (i, sample) in classified.into_iter().enumerate() {
+        match sample {
+            Ok(p) => {
+                prepared.push(p);
+                if let Some(kept) = &mut kept {
+                    kept.push(i as u32);
+                }
+            }
+            Err(reason) => dropped = dropped.sum(DroppedCounts::one(Some(reason))),
+        }
+    }
+    (prepared, kept, dropped)
+}
+
+/// Makes every pixel finite, within [`MAX_RADIANCE`] in magnitude (NaN becomes black): the
+/// guarantee that an image reconstructed from finite samples is finite. Radiance is clamped
+/// before any sum, so this changes nothing but what rounding at the limit could leave.
+pub fn ensure_finite(image: &mut Image) {
+    for value in image.pixels.iter_mut().flatten() {
+        *value = if value.is_nan() {
+            0.0
+        } else {
+            value.clamp(-MAX_RADIANCE, MAX_RADIANCE)
+        };
     }
 }
 

@@ -14,6 +14,41 @@ use crate::sample::Sample;
 /// Depth below which a trajectory point counts as behind the camera.
 pub const MIN_DEPTH: f32 = 1e-6;
 
+/// Radiance is clamped to this magnitude for reconstruction, far above any renderer's
+/// output, so that no sum of the filters, means and variances can overflow: an image of
+/// finite samples is finite.
+pub const MAX_RADIANCE: f32 = 1e15;
+
+/// A circle of confusion larger than this many times the image's longer side (and than
+/// [`MIN_COC_LIMIT`]) at a sample's own depth puts the sample inside the image for under
+/// 1/800 of the lens: such samples (absurd CoC coefficients, depths next to zero) are left
+/// out, which keeps the work of every location bounded.
+pub const COC_LIMIT_PER_SIDE: f64 = 16.0;
+
+/// The smallest circle-of-confusion limit, in pixels, whatever the image size.
+pub const MIN_COC_LIMIT: f64 = 1024.0;
+
+/// Why reconstruction leaves a sample out.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Dropped {
+    /// Behind the camera over the whole shutter.
+    BehindCamera,
+    /// A circle of confusion beyond [`coc_limit`], or a position too far out to represent.
+    OutOfRange,
+}
+
+/// The largest circle of confusion, in pixels, of the samples of a `width` x `height` image
+/// that reconstruction takes (see [`COC_LIMIT_PER_SIDE`]).
+pub fn coc_limit(width: u32, height: u32) -> f64 {
+    (COC_LIMIT_PER_SIDE * width.max(height) as f64).max(MIN_COC_LIMIT)
+}
+
+/// `rgb` clamped to [`MAX_RADIANCE`] in magnitude.
+#[inline]
+pub fn clamp_radiance(rgb: [f32; 3]) -> [f32; 3] {
+    rgb.map(|c| c.clamp(-MAX_RADIANCE, MAX_RADIANCE))
+}
+
 /// A sample pre-processed to the lens centre, extrapolated to mid-shutter (t = 0.5).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Prepared {
@@ -41,8 +76,24 @@ pub struct Projection {
 }
 
 impl Prepared {
+    /// Pre-processes `s` for reconstruction of an image whose circle-of-confusion limit is
+    /// `limit` pixels ([`coc_limit`]), or says why it is left out.
+    pub fn classify(s: &Sample, coc: &CocCoefficients, limit: f64) -> Result<Prepared, Dropped> {
+        let p = Prepared::new(s, coc).ok_or(Dropped::BehindCamera)?;
+        let w = s.w as f64;
+        let own = if w > 0.0 { coc.c0 / w + coc.c1 } else { coc.c1 };
+        // The coefficients are applied in float32 at the query.
+        let representable = (coc.c0 as f32).is_finite() && (coc.c1 as f32).is_finite();
+        let finite = [p.hx, p.hy, p.hw].iter().all(|v| v.is_finite());
+        if own.abs() > limit || !finite || !representable {
+            return Err(Dropped::OutOfRange);
+        }
+        Ok(p)
+    }
+
     /// Pre-processes `s` with the camera's circle of confusion; `None` when the sample is
-    /// behind the camera over the whole shutter.
+    /// behind the camera over the whole shutter. The radiance is clamped
+    /// ([`clamp_radiance`]).
     pub fn new(s: &Sample, coc: &CocCoefficients) -> Option<Prepared> {
         if s.is_behind_camera() {
             return None;
@@ -61,7 +112,7 @@ impl Prepared {
             hy: (py * w + dt * vy) as f32,
             hw: (w + dt * vw) as f32,
             motion: s.motion,
-            rgb: s.radiance,
+            rgb: clamp_radiance(s.radiance),
         })
     }
 
@@ -249,6 +300,44 @@ mod tests {
         assert!(p.hw < 0.0);
         assert!(p.project((coc.c0 as f32, coc.c1 as f32), 0.0, 0.0, 1.0).w > 0.0);
         assert!(LinearTrajectory::new(&p, &coc).is_none());
+    }
+
+    #[test]
+    fn absurd_circles_of_confusion_are_left_out_and_radiance_clamped() {
+        let coc = coc();
+        let limit = coc_limit(320, 180);
+        assert_eq!(limit, 16.0 * 320.0);
+        let mut s = sample(10.0, 20.0, 0.5, 0.0, 0.5, 4.0, [0.0; 3]);
+        s.radiance = [3e38, -3e38, 1.0];
+        let p = Prepared::classify(&s, &coc, limit).unwrap();
+        assert_eq!(p.rgb, [MAX_RADIANCE, -MAX_RADIANCE, 1.0]);
+        // coc(w) = -30 / w + 6: over 5120 px at a depth of 1e-3.
+        s.w = 1e-3;
+        assert_eq!(
+            Prepared::classify(&s, &coc, limit),
+            Err(Dropped::OutOfRange)
+        );
+        let absurd = CocCoefficients {
+            c0: -7.5e15,
+            c1: 6.0,
+        };
+        s.w = 4.0;
+        assert_eq!(
+            Prepared::classify(&s, &absurd, limit),
+            Err(Dropped::OutOfRange)
+        );
+        s.w = -1.0;
+        assert_eq!(
+            Prepared::classify(&s, &coc, limit),
+            Err(Dropped::BehindCamera)
+        );
+        // A position too far out for float32 once multiplied by its depth.
+        let far = sample(100.0, 20.0, 0.0, 0.0, 0.5, 3e38, [0.0; 3]);
+        assert_eq!(
+            Prepared::classify(&far, &coc, limit),
+            Err(Dropped::OutOfRange)
+        );
+        assert_eq!(coc_limit(4, 3), MIN_COC_LIMIT);
     }
 
     #[test]

@@ -267,6 +267,7 @@ impl ShadowReconstructor {
             .collect();
         let mut image = Image::new(w.width, w.height);
         image.pixels = rows.into_iter().flatten().collect();
+        super::ensure_finite(&mut image);
         Ok(image)
     }
 

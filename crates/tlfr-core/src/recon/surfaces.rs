@@ -80,21 +80,36 @@ fn crosses_any(members: &[Hit], b: &Hit, n: &Neighbourhood) -> bool {
     members.iter().fold(false, |any, a| any | crosses(a, b, n))
 }
 
+/// Most pairs of trajectories one separation into surfaces tests: a surface of `m` members
+/// takes `m` tests per later hit, so a gather of thousands of hits of slightly different
+/// slopes would take millions. Once they are spent, the hits left join the surface being
+/// grown. (The presets' largest gathers, at 8 times the base radius, test up to 240,000
+/// pairs.)
+pub const MAX_PAIR_TESTS: usize = 1 << 20;
+
 /// The apparent surfaces of gathered hits, front to back, found one at a time: each is a
 /// range of the hits, which [`Surfaces::new`] sorts front to back (depth at the query time,
 /// ties by sample index). A surface ends at the first hit that crosses one of its members;
-/// the rest of the hits are not examined until the next surface is asked for.
+/// the rest of the hits are not examined until the next surface is asked for. At most
+/// [`MAX_PAIR_TESTS`] pairs are tested in all.
 pub struct Surfaces<'a> {
     hits: &'a [Hit],
     n: &'a Neighbourhood,
     next: usize,
+    /// Pair tests left.
+    budget: usize,
 }
 
 impl<'a> Surfaces<'a> {
     /// Sorts `hits` front to back and starts at the front-most surface.
     pub fn new(hits: &'a mut [Hit], n: &'a Neighbourhood) -> Surfaces<'a> {
         sort_front_to_back(hits);
-        Surfaces { hits, n, next: 0 }
+        Surfaces {
+            hits,
+            n,
+            next: 0,
+            budget: MAX_PAIR_TESTS,
+        }
     }
 
     /// The hits, front to back.
@@ -125,10 +140,13 @@ impl Iterator for Surfaces<'_> {
         if start >= hits.len() {
             return None;
         }
-        // Most gathers hold one surface: where no two of the remaining hits' slopes differ
-        // enough to cross, `surface_end` would take them all.
-        let end = match SlopeRange::of_all(&hits[start..]).may_part(self.n) {
-            true => surface_end(hits, start, self.n),
+        // Most gathers hold one surface: where no two of the hits' slopes differ enough to
+        // cross, `surface_end` would take them all. Tested once, for the first surface: the
+        // later ones are parts of the same range, which `surface_end` walks in linear time
+        // when their slopes cannot part either (testing each would be quadratic in the
+        // number of surfaces).
+        let end = match start > 0 || SlopeRange::of_all(hits).may_part(self.n) {
+            true => surface_end(hits, start, self.n, &mut self.budget),
             false => hits.len(),
         };
         self.next = end;
@@ -137,21 +155,154 @@ impl Iterator for Surfaces<'_> {
 }
 
 /// The end of the surface that starts at hit `start`: the first later hit that crosses one
-/// of the hits before it from `start` on.
-fn surface_end(hits: &[Hit], start: usize, n: &Neighbourhood) -> usize {
+/// of the hits before it from `start` on, spending one of `budget`'s pair tests per member
+/// tested; the end of the hits once the budget would not cover a hit's tests.
+fn surface_end(hits: &[Hit], start: usize, n: &Neighbourhood, budget: &mut usize) -> usize {
     let mut slopes = SlopeRange::of(&hits[start]);
     let mut end = start + 1;
+    let mut grid: Option<MemberGrid> = None;
     while let Some(b) = hits.get(end) {
         // Trajectories cross only if their slopes differ enough to move them past each
         // other within the neighbourhood: when no member's slopes differ that much, none
         // crosses.
-        if slopes.may_cross(b, n) && crosses_any(&hits[start..end], b, n) {
-            break;
+        if slopes.may_cross(b, n) {
+            let members = &hits[start..end];
+            if grid.is_none() && members.len() >= GRID_MEMBERS {
+                grid = Some(MemberGrid::new(hits, start, end));
+            }
+            let near = grid.as_ref().and_then(|g| {
+                let mut spent = false;
+                let cells = members.len() / MEMBERS_PER_CELL_VISITED;
+                let crossed = g.any_near(b, slopes.crossing_reach(b, n), cells, |m| {
+                    spent = *budget == 0;
+                    *budget = budget.saturating_sub(1);
+                    spent || crosses(&hits[m], b, n)
+                })?;
+                Some((crossed, spent))
+            });
+            let crossed = match near {
+                Some((_, true)) => return hits.len(),
+                Some((crossed, false)) => crossed,
+                None => {
+                    let Some(left) = budget.checked_sub(members.len()) else {
+                        return hits.len();
+                    };
+                    *budget = left;
+                    crosses_any(members, b, n)
+                }
+            };
+            if crossed {
+                break;
+            }
         }
         slopes.include(b);
+        if let Some(grid) = &mut grid {
+            grid.insert(hits, end);
+        }
         end += 1;
     }
     end
+}
+
+/// Surfaces of at least this many members test a later hit only against the members near
+/// enough to cross it, found through a grid of their positions: two samples cross only if
+/// they are closer than their slopes can move them relative to each other within the
+/// neighbourhood. (The same crossings as testing every member, in far fewer tests where a
+/// gather holds many samples.)
+const GRID_MEMBERS: usize = 32;
+
+/// A hit's test visits at most one grid cell per this many members; a hit whose slopes
+/// could move it further is tested against every member (a cell costs about what this
+/// many members tested together do).
+const MEMBERS_PER_CELL_VISITED: usize = 4;
+
+/// No member in a cell, or none before.
+const NO_MEMBER: u32 = u32::MAX;
+
+/// The members of a surface binned by position, each cell a list threaded through `next`.
+struct MemberGrid {
+    origin: [f32; 2],
+    inv_cell: f32,
+    side: usize,
+    /// The last member added to each cell, as an index into the hits.
+    head: Vec<u32>,
+    /// For hit `start + i`, the member added before it to its cell.
+    next: Vec<u32>,
+    start: usize,
+}
+
+impl MemberGrid {
+    /// A grid over the positions of `hits[start..]` (the members and every hit that may
+    /// join them), holding the members `hits[start..end]`.
+    fn new(hits: &[Hit], start: usize, end: usize) -> MemberGrid {
+        let rest = &hits[start..];
+        let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+        for h in rest {
+            lo = [lo[0].min(h.dx), lo[1].min(h.dy)];
+            hi = [hi[0].max(h.dx), hi[1].max(h.dy)];
+        }
+        let side = ((rest.len() as f32).sqrt() as usize).clamp(1, 256);
+        let extent = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1e-6);
+        let mut grid = MemberGrid {
+            origin: lo,
+            inv_cell: side as f32 / extent,
+            side,
+            head: vec![NO_MEMBER; side * side],
+            next: vec![NO_MEMBER; rest.len()],
+            start,
+        };
+        for i in start..end {
+            grid.insert(hits, i);
+        }
+        grid
+    }
+
+    /// The cell along `axis` of coordinate `value`, clamped to the grid (monotonic, so a
+    /// range of coordinates maps onto a range of cells holding all of them).
+    #[inline]
+    fn cell(&self, axis: usize, value: f32) -> usize {
+        (((value - self.origin[axis]) * self.inv_cell).max(0.0) as usize).min(self.side - 1)
+    }
+
+    /// Adds hit `i` as a member.
+    fn insert(&mut self, hits: &[Hit], i: usize) {
+        let h = &hits[i];
+        let c = self.cell(0, h.dx) + self.side * self.cell(1, h.dy);
+        self.next[i - self.start] = self.head[c];
+        self.head[c] = i as u32;
+    }
+
+    /// Calls `test` on the members within `reach` of `b` along both axes (and perhaps a few
+    /// more) until one returns true; whether one did, or `None` when `reach` spans more than
+    /// `max_cells` cells (or is not finite).
+    fn any_near(
+        &self,
+        b: &Hit,
+        reach: f32,
+        max_cells: usize,
+        mut test: impl FnMut(usize) -> bool,
+    ) -> Option<bool> {
+        if !reach.is_finite() {
+            return None;
+        }
+        let (x0, x1) = (self.cell(0, b.dx - reach), self.cell(0, b.dx + reach));
+        let (y0, y1) = (self.cell(1, b.dy - reach), self.cell(1, b.dy + reach));
+        if (x1 - x0 + 1) * (y1 - y0 + 1) > max_cells {
+            return None;
+        }
+        for cy in y0..=y1 {
+            for cx in x0..=x1 {
+                let mut m = self.head[cx + self.side * cy];
+                while m != NO_MEMBER {
+                    if test(m as usize) {
+                        return Some(true);
+                    }
+                    m = self.next[m as usize - self.start];
+                }
+            }
+        }
+        Some(false)
+    }
 }
 
 /// Ranges of the slopes of a surface's samples.
@@ -217,6 +368,18 @@ impl SlopeRange {
         let (mx, my) = (width(&self.mx), width(&self.my));
         let left = n.tolerance - lens;
         (left < 0.0) | ((mx * mx + my * my) * (n.time * n.time) > left * left)
+    }
+
+    /// A distance, in pixels, beyond which `h` crosses no member over the neighbourhood: a
+    /// separation of length L and direction d changes by at most
+    /// `L (sqrt 2 lens |dcoc| + time |dm|)` over it, which [`crosses`] needs to exceed `L^2`.
+    /// With a margin for the rounding of both computations.
+    fn crossing_reach(&self, h: &Hit, n: &Neighbourhood) -> f32 {
+        let spread = |r: &[f32; 2], v: f32| (v - r[0]).abs().max((v - r[1]).abs());
+        let lens = spread(&self.coc, h.coc) * n.lens * std::f32::consts::SQRT_2;
+        // |m| <= |mx| + |my|, without the library's careful hypotenuse.
+        let motion = (spread(&self.mx, h.mx) + spread(&self.my, h.my)) * n.time;
+        (lens + motion) * (1.0 + 1e-3) + 1e-4
     }
 
     /// Whether `h` may move by more than the crossing tolerance relative to some member over
@@ -412,8 +575,9 @@ mod tests {
             let hits = surfaces.hits();
             let mut start = 0;
             let mut one_by_one = Vec::new();
+            let mut unlimited = usize::MAX;
             while start < hits.len() {
-                let end = surface_end(hits, start, &n);
+                let end = surface_end(hits, start, &n, &mut unlimited);
                 one_by_one.push(start..end);
                 start = end;
             }
@@ -427,6 +591,92 @@ mod tests {
             single > 300 && several > 300,
             "{single} single, {several} several"
         );
+    }
+
+    /// The end of a surface found by testing every member, as the method states it.
+    fn end_testing_every_member(hits: &[Hit], start: usize, n: &Neighbourhood) -> usize {
+        let mut end = start + 1;
+        while end < hits.len() && !crosses_any(&hits[start..end], &hits[end], n) {
+            end += 1;
+        }
+        end
+    }
+
+    #[test]
+    fn the_member_grid_finds_the_crossings_that_testing_every_member_finds() {
+        let random = |i: u32, d: u32| {
+            crate::sampling::hash_words(&[i, d, 77]) as f32 / u32::MAX as f32 - 0.5
+        };
+        let mut gridded = 0;
+        for set in 0..400 {
+            let n = Neighbourhood::for_radius(0.25 + 2.0 * (random(set, 99) + 0.5));
+            // Dense crowds to sparse spreads, slopes from nearly equal to widely different.
+            let spread = 10f32.powf(4.0 * random(set, 100) - 1.5);
+            let extent = 10f32.powf(2.5 * random(set, 101) - 1.0);
+            let count = 40 + (set % 7) * 60;
+            let mut hits: Vec<Hit> = (0..count)
+                .map(|i| {
+                    let r = |d: u32| random(set * 1024 + i, d);
+                    let (dx, dy) = (extent * r(0), extent * r(1));
+                    Hit {
+                        index: i,
+                        dx,
+                        dy,
+                        d2: dx * dx + dy * dy,
+                        w: 2.0 + r(2),
+                        coc: 3.0 + spread * r(3),
+                        mx: spread * r(4),
+                        my: spread * r(5),
+                    }
+                })
+                .collect();
+            sort_front_to_back(&mut hits);
+            let mut start = 0;
+            while start < hits.len() {
+                let mut unlimited = usize::MAX;
+                let end = surface_end(&hits, start, &n, &mut unlimited);
+                assert_eq!(end, end_testing_every_member(&hits, start, &n), "set {set}");
+                gridded += usize::from(end - start > GRID_MEMBERS);
+                start = end;
+            }
+        }
+        assert!(
+            gridded > 100,
+            "{gridded} surfaces grew past the grid's threshold"
+        );
+    }
+
+    #[test]
+    fn pair_tests_stop_at_the_budget_and_the_rest_joins_the_surface() {
+        let n = Neighbourhood::default();
+        // A crowd on a line whose motions across it differ enough to cross but move no
+        // sample along it: none crosses, and every later hit is tested against every member
+        // (the motions reach too far for the grid), about n^2 / 2 tests.
+        let count = 2000;
+        let mut hits: Vec<Hit> = (0..count)
+            .map(|i| Hit {
+                my: 4.0 * (i % 50) as f32,
+                ..hit(i, 0.01 * i as f32, 2.0 + 1e-3 * i as f32, 3.0)
+            })
+            .collect();
+        let mut unlimited = usize::MAX;
+        let hits_sorted = {
+            let mut sorted = hits.clone();
+            sort_front_to_back(&mut sorted);
+            sorted
+        };
+        assert_eq!(
+            surface_end(&hits_sorted, 0, &n, &mut unlimited),
+            count as usize
+        );
+        let spent = usize::MAX - unlimited;
+        assert!(spent > MAX_PAIR_TESTS, "{spent} tests");
+        let mut surfaces = Surfaces::new(&mut hits, &n);
+        assert_eq!(surfaces.next(), Some(0..count as usize));
+        // Spent: what is left would not cover the next hit's tests.
+        assert!(surfaces.budget < count as usize, "{} left", surfaces.budget);
+        let mut none = 0;
+        assert_eq!(surface_end(&hits_sorted, 0, &n, &mut none), count as usize);
     }
 
     #[test]
