@@ -60,7 +60,7 @@ pub const MAX_CHANNELS: usize = 256;
 pub const MAX_SECTIONS: usize = 1024;
 
 /// The largest JSON header accepted.
-const MAX_HEADER_BYTES: u32 = 16 << 20;
+const MAX_HEADER_BYTES: u32 = 4 << 20;
 
 /// Section data and the header end on multiples of this many bytes.
 const ALIGNMENT: usize = 64;
