@@ -398,7 +398,7 @@ impl Points {
         let keep = (options.max_candidates as f64 / n.max(1) as f64).min(1.0);
         let threshold = (keep * u32::MAX as f64) as u32;
         let kept_tile = |s: &crate::Sample| {
-            let (px, py) = s.pixel();
+            let (px, py) = s.pixel_in(buffer.width, buffer.height).unwrap_or((0, 0));
             keep >= 1.0 || hash_words(&[px / TILE, py / TILE, 0x5bd1_e995]) <= threshold
         };
         let chosen: Vec<usize> = (0..n)

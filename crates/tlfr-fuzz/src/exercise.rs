@@ -193,7 +193,7 @@ fn native_round_trip(buffer: &SampleBuffer, shadow: Option<&ShadowBuffer>, path:
 
 fn in_pixel_order(buffer: &SampleBuffer) -> bool {
     let index = |s: &tlfr_core::Sample| {
-        let (x, y) = s.pixel();
+        let (x, y) = s.pixel_in(buffer.width, buffer.height).unwrap_or((0, 0));
         y as u64 * buffer.width as u64 + x as u64
     };
     buffer

@@ -47,34 +47,6 @@ fn smoke_campaign_finds_nothing() {
             report.target.name()
         );
     }
-    let new: Vec<_> = reports
-        .iter()
-        .flat_map(|r| &r.findings)
-        .filter(|f| known_defect(&f.problem).is_none())
-        .collect();
-    assert!(new.is_empty(), "{summary}");
-    for f in reports.iter().flat_map(|r| &r.findings) {
-        if let Some(defect) = known_defect(&f.problem) {
-            println!("known defect, {}: {defect}", f.target.name());
-        }
-    }
-}
-
-/// Radiance this close to the largest f32 is still accepted by the readers.
-const OVERFLOWING_RADIANCE: f32 = 1e37;
-
-/// The known defect a finding shows, if it is one: the campaign still finds it, and passes
-/// so that it guards against new ones.
-fn known_defect(problem: &str) -> Option<&'static str> {
-    let brightest = problem
-        .split("brightest sample radiance ")
-        .nth(1)
-        .and_then(|rest| rest.split(')').next())
-        .and_then(|value| value.parse::<f32>().ok());
-    let overflow = problem.contains("not finite, from an accepted input")
-        && brightest.is_some_and(|b| b >= OVERFLOWING_RADIANCE);
-    overflow.then_some(
-        "samples with radiance near the f32 range overflow the sums of box integration and \
-         reconstruction",
-    )
+    let findings: Vec<_> = reports.iter().flat_map(|r| &r.findings).collect();
+    assert!(findings.is_empty(), "{summary}");
 }

@@ -231,7 +231,7 @@ pub(crate) fn check_rendered(
     match problem {
         None => Ok(()),
         Some((field, problem)) => Err(overflow_error(
-            sample.pixel(),
+            (sample.x.max(0.0) as u32, sample.y.max(0.0) as u32),
             &format!("field `{field}` {problem}"),
         )),
     }

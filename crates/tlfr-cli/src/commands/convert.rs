@@ -1,9 +1,10 @@
 //! `tlfr convert IN OUT`: rewrite a sample buffer in another format.
 
-use super::refuse_to_overwrite;
+use super::{check_buffer_output, refuse_to_overwrite};
 use crate::progress::{spinner, Timer};
+use anyhow::bail;
 use std::path::PathBuf;
-use tlfr_core::format::{self, FormatKind};
+use tlfr_core::format::{self, native, FormatKind};
 
 /// Arguments of `tlfr convert`.
 #[derive(clap::Args)]
@@ -12,22 +13,53 @@ pub struct Args {
     pub input: PathBuf,
     /// Sample buffer to write; its format is chosen by extension (.bin, .txt or .tlfr).
     pub output: PathBuf,
+    /// Convert even when the output format cannot hold everything the input holds (v1.3
+    /// has no thin lens, transform, shutter, extra channels or shadow light field), and
+    /// print what was dropped.
+    #[arg(long)]
+    pub lossy: bool,
     /// Print neither progress nor timing.
     #[arg(long, short)]
     pub quiet: bool,
 }
 
-/// Loads `input` and saves it as `output`, refusing to overwrite the input.
+/// Loads `input` and saves it as `output`, refusing to overwrite the input and, unless
+/// `--lossy`, to lose anything.
 pub fn run(args: &Args) -> anyhow::Result<()> {
     // Check both names before the (possibly long) load.
     let from = FormatKind::from_path(&args.input)?;
     let to = FormatKind::from_path(&args.output)?;
     refuse_to_overwrite(&args.input, &args.output)?;
+    check_buffer_output(&args.output, to)?;
     let timer = Timer::start(&format!("{} -> {}", from.name(), to.name()), args.quiet);
     let progress = spinner(&format!("reading {}", args.input.display()), args.quiet);
-    let buffer = format::load(&args.input)?;
+    let (mut buffer, shadow, sections) = match from {
+        FormatKind::Native => {
+            let (buffer, shadow) = native::read_with_shadow(&args.input)?;
+            (buffer, shadow, native::section_names(&args.input)?)
+        }
+        _ => (format::load(&args.input)?, None, Vec::new()),
+    };
+    let lost = format::losses(&buffer, shadow.as_ref(), &sections, to);
+    if !lost.is_empty() {
+        progress.finish_and_clear();
+        if !args.lossy {
+            bail!(
+                "{}: {} cannot hold {}; pass --lossy to convert without them",
+                args.output.display(),
+                to.name(),
+                lost.join(", ")
+            );
+        }
+        eprintln!("note: dropped {}", lost.join(", "));
+        // v1.3 then holds the whole area the samples cover.
+        buffer.camera.display_window = None;
+    }
     progress.set_message(format!("writing {}", args.output.display()));
-    format::save(&buffer, &args.output)?;
+    match to {
+        FormatKind::Native => native::write_with_shadow(&buffer, shadow.as_ref(), &args.output)?,
+        _ => format::save(&buffer, &args.output)?,
+    }
     progress.finish_and_clear();
     timer.report();
     Ok(())

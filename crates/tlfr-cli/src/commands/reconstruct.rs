@@ -1,15 +1,16 @@
 //! `tlfr reconstruct IN -o OUT`: turn a sample buffer into an image.
 
 use super::refocus::{FocusArgs, Input};
-use super::refuse_to_overwrite;
+use super::{finite_f32, refuse_to_overwrite};
 use crate::progress::{should_draw, spinner, with_threads, Timer};
-use anyhow::bail;
+use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use tlfr_core::image::{self, Image, WriteOptions};
-use tlfr_core::recon::{self, ReconstructOptions, ReconstructStats};
-use tlfr_core::{box_filter, SampleBuffer};
+use tlfr_core::recon::preprocess::MAX_RADIANCE;
+use tlfr_core::recon::{self, DroppedCounts, ReconstructOptions, ReconstructStats, MAX_RPS};
+use tlfr_core::{box_filter, files, SampleBuffer};
 
 /// Arguments of `tlfr reconstruct`.
 #[derive(clap::Args)]
@@ -25,8 +26,8 @@ pub struct Args {
     pub method: Method,
     /// Reconstructed locations per pixel (method `tlfr`). Their average integrates the
     /// reconstructed light field over the pixel: inputs of 64 spp and more gain from more
-    /// (512 cut the error of 64-spp `chairs` 2.4x).
-    #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u32).range(1..))]
+    /// (512 cut the error of 64-spp `chairs` 2.4x). 1 to 65536.
+    #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u32).range(1..=MAX_RPS as i64))]
     pub rps: u32,
     /// Seed of the per-pixel scrambling of the reconstructed locations (method `tlfr`):
     /// another seed gives another, equally good, integration of the same light field.
@@ -41,7 +42,7 @@ pub struct Args {
     #[arg(long, value_name = "U,V,T", allow_hyphen_values = true)]
     pub at: Option<LensTime>,
     /// Exposure in stops applied to PNG output (float formats store radiance unchanged).
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = finite_f32)]
     pub exposure: f32,
     /// Print neither progress nor timing.
     #[arg(long, short)]
@@ -130,6 +131,7 @@ impl FromStr for LensTime {
 /// Loads the buffer, reconstructs with the chosen method and writes the image.
 pub fn run(args: &Args) -> anyhow::Result<()> {
     ensure_image_extension(&args.output)?;
+    files::check_output(&args.output)?;
     ensure_method_options(args)?;
     refuse_to_overwrite(&args.input, &args.output)?;
     let threads = args.threads.map(|n| n as usize);
@@ -203,7 +205,7 @@ fn reconstruct_shadowed(input: Input, args: &Args) -> anyhow::Result<Image> {
     let camera = input.camera.clone();
     let result = input.reconstruct(camera, &options, &progress);
     bar.finish_and_clear();
-    let (image, stats) = result?;
+    let (image, stats) = result.with_context(|| args.input.display().to_string())?;
     if !args.quiet {
         eprintln!("{}", summary(&stats));
     }
@@ -222,7 +224,9 @@ fn reconstruct(buffer: &SampleBuffer, keeps_rays: bool, args: &Args) -> anyhow::
                 seed: args.seed,
                 blend_with_box: keeps_rays && !args.no_box_blend,
             };
-            Ok(tlfr_with_progress(buffer, &options, args.quiet)?.0)
+            let (image, _) = tlfr_with_progress(buffer, &options, args.quiet)
+                .with_context(|| args.input.display().to_string())?;
+            Ok(image)
         }
     }
 }
@@ -255,6 +259,10 @@ pub fn tlfr_with_progress(
     let result = recon::reconstruct(buffer, options, &progress);
     bar.finish_and_clear();
     let (image, stats) = result?;
+    // Not silenced by --quiet: they say the image lacks or changed something.
+    for warning in warnings(&stats, buffer) {
+        eprintln!("{warning}");
+    }
     if !quiet {
         eprintln!("{}", summary(&stats));
         if let Some(hint) = locations_hint(stats.nominal_spp, options.rps) {
@@ -281,12 +289,38 @@ fn locations_hint(nominal_spp: u32, rps: u32) -> Option<String> {
     })
 }
 
+/// A line for each thing a reconstruction of `buffer` left out or changed: samples behind
+/// the camera or out of range, radiance clamped.
+pub fn warnings(stats: &ReconstructStats, buffer: &SampleBuffer) -> Vec<String> {
+    let dropped = DroppedCounts {
+        behind_camera: stats.dropped_behind_camera,
+        out_of_range: stats.dropped_out_of_range,
+    };
+    let mut lines = Vec::new();
+    if dropped.total() > 0 {
+        lines.push(format!(
+            "warning: {} of {} samples left out: {}",
+            dropped.total(),
+            buffer.len(),
+            dropped.reasons(&buffer.camera.coc, buffer.width, buffer.height)
+        ));
+    }
+    if stats.clamped_radiance > 0 {
+        lines.push(format!(
+            "warning: {} samples have a radiance beyond {MAX_RADIANCE:e} in magnitude, clamped \
+             to it",
+            stats.clamped_radiance
+        ));
+    }
+    lines
+}
+
 /// One line about a reconstruction: stages, throughput, dropped samples.
 pub fn summary(stats: &ReconstructStats) -> String {
     let rate = stats.queries as f64 / stats.reconstruct_seconds.max(1e-9);
     format!(
         "tlfr: {} queries in {:.3} s ({:.2} M queries/s), hierarchy {:.3} s; \
-         {} spp assumed, radius {} px; {} samples dropped behind the camera",
+         {} spp assumed, radius {} px; {} samples dropped behind the camera, {} out of range",
         stats.queries,
         stats.reconstruct_seconds,
         rate * 1e-6,
@@ -294,6 +328,7 @@ pub fn summary(stats: &ReconstructStats) -> String {
         stats.nominal_spp,
         stats.radius,
         stats.dropped_behind_camera,
+        stats.dropped_out_of_range,
     )
 }
 

@@ -275,6 +275,7 @@ impl ShadowReconstructor {
             .collect();
         let mut image = Image::new(w.width, w.height);
         image.pixels = rows.into_iter().flatten().collect();
+        super::ensure_finite(&mut image);
         let stats = ReconstructStats {
             queries: w.width as u64 * w.height as u64 * options.rps as u64,
             hierarchy_seconds: self.build_seconds,
