@@ -456,8 +456,8 @@ def row_methods(rows: List[dict]) -> List[str]:
     return [m for m in ALL_METHODS if any(m in row for row in rows)]
 
 
-def markdown_table(rows: List[dict]) -> str:
-    """The table as Markdown: PSNR (dB) / FLIP / time (s) per method."""
+def markdown_table(rows: List[dict], flip: bool = True) -> str:
+    """The table as Markdown: PSNR (dB) / FLIP (if measured) / time (s) per method."""
     methods = row_methods(rows)
     head = "| scene | spp | " + " | ".join(LABELS[m] for m in methods) + " |"
     lines = [head, "|" + "---|" * (len(methods) + 2)]
@@ -465,8 +465,9 @@ def markdown_table(rows: List[dict]) -> str:
         cells = []
         for m in methods:
             o = row.get(m)
+            flip_cell = f", FLIP {o['flip']:.3f}" if flip and o is not None else ""
             cells.append("n/a" if o is None else
-                         f"{o['psnr']:.2f} dB, FLIP {o['flip']:.3f}, {o['seconds']:.2f} s")
+                         f"{o['psnr']:.2f} dB{flip_cell}, {o['seconds']:.2f} s")
         lines.append(f"| {row['scene']} ({row['size']}) | {row['spp']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -581,7 +582,7 @@ def write_report(results: List[SceneResult], config: Config, total_seconds: floa
     out = config.out
     rows = table_rows(results)
     (out / "results.json").write_text(results_json(results, config, total_seconds))
-    (out / "table.md").write_text(markdown_table(rows) + "\n")
+    (out / "table.md").write_text(markdown_table(rows, flip=not config.table_only) + "\n")
     if config.table_only:
         return out / "table.md"
     sections = [write_scene_images(out, r, config) for r in results]
