@@ -34,7 +34,7 @@ pub fn box_integrate(buffer: &SampleBuffer) -> Image {
 
 /// The pixels box integration outputs: the display window when it fits the image, else the
 /// whole image.
-fn integrated_window(buffer: &SampleBuffer) -> PixelWindow {
+pub(crate) fn integrated_window(buffer: &SampleBuffer) -> PixelWindow {
     let (width, height) = (buffer.width, buffer.height);
     match buffer.camera.display_window {
         Some(w) if w.fits(width, height) => w,
