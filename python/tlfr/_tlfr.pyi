@@ -95,6 +95,7 @@ def reconstruct(
     seed: int = 0,
     stats: Literal[False] = False,
     box_blend: bool = True,
+    device: Literal["cpu", "gpu", "auto"] = "cpu",
 ) -> _Image: ...
 @overload
 def reconstruct(
@@ -108,7 +109,8 @@ def reconstruct(
     *,
     stats: Literal[True],
     box_blend: bool = True,
-) -> Tuple[_Image, Dict[str, float]]: ...
+    device: Literal["cpu", "gpu", "auto"] = "cpu",
+) -> Tuple[_Image, Dict[str, Union[float, str]]]: ...
 def render(
     scene: str,
     spp: int,

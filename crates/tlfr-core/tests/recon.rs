@@ -484,7 +484,7 @@ fn a_tile_with_its_guard_band_holds_every_sample_its_locations_gather() {
             );
         }
     }
-    assert_eq!(tile.sharp.offsets.len(), 31);
+    assert_eq!(tile.sharp.offsets.len(), 7 * 6 + 1);
     let coc = constants.coc;
     let mut direct = Vec::<Hit>::new();
     let mut total = 0;

@@ -16,6 +16,15 @@ pub fn core_error(error: tlfr_core::Error) -> PyErr {
     }
 }
 
+/// A GPU back end error: invalid input or options raise `ValueError`, a missing or failing
+/// device `RuntimeError`.
+pub fn gpu_error(error: tlfr_gpu::GpuError) -> PyErr {
+    match error {
+        tlfr_gpu::GpuError::Core(inner) => core_error(inner),
+        other => pyo3::exceptions::PyRuntimeError::new_err(other.to_string()),
+    }
+}
+
 /// A renderer error as the matching Python exception.
 pub fn render_error(error: RenderError) -> PyErr {
     match error {

@@ -2,7 +2,7 @@
 
 use crate::arrays::{image_to_numpy, numpy_to_image};
 use crate::buffer::PySampleBuffer;
-use crate::errors::{core_error, render_error};
+use crate::errors::{core_error, gpu_error, render_error};
 use numpy::PyArray3;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -10,9 +10,10 @@ use pyo3::types::PyDict;
 use std::borrow::Cow;
 use std::path::PathBuf;
 use tlfr_core::image::Image;
-use tlfr_core::recon::{ReconstructOptions, ReconstructStats};
+use tlfr_core::recon::{ReconstructOptions, ReconstructStats, Reconstructor};
 use tlfr_core::refocus::focus_buffer_at;
 use tlfr_core::SampleBuffer;
+use tlfr_gpu::{DeviceChoice, Gpu, GpuSettings};
 use tlfr_render::RenderOptions;
 
 /// Adds the functions to the extension module.
@@ -94,11 +95,13 @@ fn stats_dict<'py>(py: Python<'py>, stats: &ReconstructStats) -> PyResult<Bound<
 /// Returns a `(height, width, 3)` float32 array, or `(image, stats)` with `stats=True`.
 /// `box_blend=False` keeps the mean of the reconstructed locations without combining it with
 /// each pixel's box estimate (a blend by their variances, then a correction of the local bias
-/// box reveals; never after a change of aperture).
+/// box reveals; never after a change of aperture). `device` is `"cpu"`, `"gpu"` (any GPU
+/// adapter, a CPU software rasteriser included; an error without one) or `"auto"` (a hardware
+/// GPU when there is one, else the CPU); `stats["device"]` names what reconstructed.
 #[pyfunction]
 #[pyo3(signature = (
     buffer, rps=128, method="tlfr", threads=None, focus_distance=None, aperture=None, seed=0,
-    stats=false, box_blend=true
+    stats=false, box_blend=true, device="cpu"
 ))]
 #[allow(clippy::too_many_arguments)]
 fn reconstruct<'py>(
@@ -112,7 +115,9 @@ fn reconstruct<'py>(
     seed: u32,
     stats: bool,
     box_blend: bool,
+    device: &str,
 ) -> PyResult<Bound<'py, PyAny>> {
+    let choice: DeviceChoice = device.parse().map_err(PyValueError::new_err)?;
     let source = &buffer.inner;
     let target: Cow<'_, SampleBuffer> = if focus_distance.is_some() || aperture.is_some() {
         Cow::Owned(py.detach(|| refocused(source, focus_distance, aperture))?)
@@ -120,7 +125,7 @@ fn reconstruct<'py>(
         Cow::Borrowed(source)
     };
     let target = target.as_ref();
-    let (image, run_stats): (Image, ReconstructStats) = match method {
+    let (image, run_stats, used): (Image, ReconstructStats, String) = match method {
         "tlfr" => {
             let options = ReconstructOptions {
                 rps,
@@ -129,17 +134,12 @@ fn reconstruct<'py>(
                     && tlfr_core::refocus::keeps_rays(&source.camera, &target.camera),
                 ..Default::default()
             };
-            py.detach(|| {
-                on_pool(threads, || {
-                    tlfr_core::recon::reconstruct(target, &options, &|_, _| {})
-                })
-            })?
-            .map_err(core_error)?
+            py.detach(|| on_pool(threads, || reconstruct_on(choice, target, &options)))??
         }
         "box" => {
             let image =
                 py.detach(|| on_pool(threads, || tlfr_core::box_filter::box_integrate(target)))?;
-            (image, ReconstructStats::default())
+            (image, ReconstructStats::default(), "cpu".to_string())
         }
         other => {
             return Err(PyValueError::new_err(format!(
@@ -149,11 +149,33 @@ fn reconstruct<'py>(
     };
     let array = image_to_numpy(py, image)?.into_any();
     if stats {
-        Ok((array, stats_dict(py, &run_stats)?)
-            .into_pyobject(py)?
-            .into_any())
+        let dict = stats_dict(py, &run_stats)?;
+        dict.set_item("device", used)?;
+        Ok((array, dict).into_pyobject(py)?.into_any())
     } else {
         Ok(array)
+    }
+}
+
+/// Reconstructs `buffer` on the device `choice` asks for; also names the device used.
+fn reconstruct_on(
+    choice: DeviceChoice,
+    buffer: &SampleBuffer,
+    options: &ReconstructOptions,
+) -> PyResult<(Image, ReconstructStats, String)> {
+    match Gpu::open(choice).map_err(gpu_error)? {
+        None => {
+            let (image, stats) =
+                tlfr_core::recon::reconstruct(buffer, options, &|_, _| {}).map_err(core_error)?;
+            Ok((image, stats, "cpu".to_string()))
+        }
+        Some(gpu) => {
+            let reconstructor = Reconstructor::new(buffer).map_err(core_error)?;
+            let (image, stats, _) = gpu
+                .reconstruct(&reconstructor, options, &GpuSettings::default())
+                .map_err(gpu_error)?;
+            Ok((image, stats, format!("gpu: {}", gpu.description())))
+        }
     }
 }
 

@@ -1,6 +1,7 @@
 //! `tlfr bench`: renders an input buffer, then times the reconstruction stage by stage and
 //! reports throughput and peak memory against the size of the sample buffer.
 
+use super::device::{Backend, DeviceArgs};
 use super::{print_stdout, render_input};
 use crate::progress::{spinner, with_threads};
 use tlfr_core::recon::{ReconstructOptions, Reconstructor};
@@ -30,6 +31,9 @@ pub struct Args {
     /// Print no progress.
     #[arg(long, short)]
     pub quiet: bool,
+    /// The device that reconstructs.
+    #[command(flatten)]
+    pub device: DeviceArgs,
 }
 
 /// Renders the input, reconstructs it and prints the measurements.
@@ -43,6 +47,7 @@ fn measure(args: &Args) -> anyhow::Result<String> {
         render_input(&args.scene, args.width, args.height, args.spp, args.quiet)?;
     let after_render = peak_memory_bytes();
 
+    let backend = Backend::open(&args.device)?;
     let step = spinner("building the hierarchy", args.quiet);
     let reconstructor = Reconstructor::new(&buffer)?;
     step.finish_and_clear();
@@ -51,11 +56,27 @@ fn measure(args: &Args) -> anyhow::Result<String> {
         rps: args.rps,
         ..Default::default()
     };
-    let (_, stats) = reconstructor.reconstruct(&recon_options, &|_, _| {})?;
+    let (_, stats, gpu) =
+        backend.reconstruct_prepared(&reconstructor, &recon_options, &|_, _| {})?;
     step.finish_and_clear();
     let peak = peak_memory_bytes();
 
     let threads = rayon::current_num_threads();
+    let stages = gpu.map_or(String::new(), |g| {
+        let line = |label: &str, seconds: f64| format!("{label:<34} {seconds:>10.3} s\n");
+        [
+            line("  GPU hierarchy (flattening tiles)", g.hierarchy_seconds),
+            line("  GPU upload", g.upload_seconds),
+            line("  GPU queries", g.query_seconds),
+            line("  GPU download", g.download_seconds),
+            line("  GPU blend (CPU)", g.blend_seconds),
+            format!(
+                "{:<34} {:>10} ({} locations on the CPU)\n",
+                "  GPU tiles", g.tiles, g.on_cpu
+            ),
+        ]
+        .concat()
+    });
     let buffer_bytes = (buffer.len() * std::mem::size_of::<Sample>()) as f64;
     let rate = stats.queries as f64 / stats.reconstruct_seconds.max(1e-9);
     let mib = |bytes: f64| bytes / (1024.0 * 1024.0);
@@ -69,10 +90,11 @@ fn measure(args: &Args) -> anyhow::Result<String> {
     };
     let total = stats.hierarchy_seconds + stats.reconstruct_seconds;
     Ok(format!(
-        "{scene} {w}x{h}, {spp} spp, {rps} rps, {threads} threads\n\
+        "{scene} {w}x{h}, {spp} spp, {rps} rps, {threads} threads, on {device}\n\
          {:<34} {:>10.3} s\n\
          {:<34} {:>10.3} s\n\
          {:<34} {:>10.3} s\n\
+         {stages}\
          {:<34} {:>10.3} s\n\
          {:<34} {:>10.3} M/s ({:.3} M/s per thread)\n\
          {:<34} {:>10}\n\
@@ -117,6 +139,7 @@ fn measure(args: &Args) -> anyhow::Result<String> {
         h = args.height,
         spp = args.spp,
         rps = args.rps,
+        device = backend.describe(),
     ))
 }
 

@@ -49,8 +49,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let start = Instant::now();
     let boxed = box_integrate(&buffer);
     let box_seconds = start.elapsed().as_secs_f64();
-    let (reconstruction, stats) =
-        tlfr_with_progress(&buffer, &ReconstructOptions::default(), args.quiet)?;
+    let (reconstruction, stats) = tlfr_with_progress(
+        &buffer,
+        &ReconstructOptions::default(),
+        args.quiet,
+        &super::device::Backend::Cpu,
+    )?;
     let tlfr_seconds = stats.hierarchy_seconds + stats.reconstruct_seconds;
 
     let reference_options = RenderOptions {

@@ -4,6 +4,7 @@ pub mod bench;
 pub mod compare;
 pub mod convert;
 pub mod demo;
+pub mod device;
 pub mod info;
 pub mod reconstruct;
 pub mod refocus;

@@ -1,5 +1,6 @@
 //! `tlfr reconstruct IN -o OUT`: turn a sample buffer into an image.
 
+use super::device::{Backend, DeviceArgs};
 use super::refocus::{FocusArgs, Input};
 use super::refuse_to_overwrite;
 use crate::progress::{should_draw, spinner, with_threads, Timer};
@@ -8,8 +9,9 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use tlfr_core::image::{self, Image, WriteOptions};
-use tlfr_core::recon::{self, ReconstructOptions, ReconstructStats};
+use tlfr_core::recon::{ReconstructOptions, ReconstructStats};
 use tlfr_core::{box_filter, SampleBuffer};
+use tlfr_gpu::GpuStats;
 
 /// Arguments of `tlfr reconstruct`.
 #[derive(clap::Args)]
@@ -58,6 +60,9 @@ pub struct Args {
     /// the local bias that box reveals; method `tlfr`).
     #[arg(long)]
     pub no_box_blend: bool,
+    /// The device that reconstructs (method `tlfr`).
+    #[command(flatten)]
+    pub device: DeviceArgs,
 }
 
 /// How a sample buffer becomes an image.
@@ -140,13 +145,17 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         if let Some(note) = input.guard_band_note.as_ref().filter(|_| !args.quiet) {
             eprintln!("{note}");
         }
+        let backend = match args.method {
+            Method::Box => Backend::Cpu,
+            Method::Tlfr => Backend::open(&args.device)?,
+        };
         let timer = Timer::start(
             &format!("{} reconstruction", args.method.name()),
             args.quiet,
         );
         let image = match &input.shadow {
-            Some(_) => reconstruct_shadowed(input, args)?,
-            None => reconstruct(&input.camera, input.keeps_rays, args)?,
+            Some(_) => reconstruct_shadowed(input, args, &backend)?,
+            None => reconstruct(&input.camera, input.keeps_rays, args, &backend)?,
         };
         timer.report();
         Ok(image)
@@ -172,7 +181,7 @@ fn ensure_method_options(args: &Args) -> anyhow::Result<()> {
 }
 
 /// Soft shadows from the camera samples and the shadow light field.
-fn reconstruct_shadowed(input: Input, args: &Args) -> anyhow::Result<Image> {
+fn reconstruct_shadowed(input: Input, args: &Args, backend: &Backend) -> anyhow::Result<Image> {
     if args.method == Method::Box {
         bail!(
             "{}: the samples were rendered for soft-shadow reconstruction and traced no shadow \
@@ -200,14 +209,22 @@ fn reconstruct_shadowed(input: Input, args: &Args) -> anyhow::Result<Image> {
         bar.set_position(done);
     };
     let camera = input.camera.clone();
-    let image = input.reconstruct(camera, &options, &progress);
+    let image = input.reconstruct(camera, &options, &progress, backend);
     bar.finish_and_clear();
+    if !args.quiet {
+        eprintln!("tlfr: soft shadows on {}", backend.describe());
+    }
     image
 }
 
 /// `buffer` reconstructed as `args` ask; its box estimate is combined in unless asked not to
 /// or the samples no longer carry their own lens's rays (`keeps_rays`).
-fn reconstruct(buffer: &SampleBuffer, keeps_rays: bool, args: &Args) -> anyhow::Result<Image> {
+fn reconstruct(
+    buffer: &SampleBuffer,
+    keeps_rays: bool,
+    args: &Args,
+    backend: &Backend,
+) -> anyhow::Result<Image> {
     match args.method {
         Method::Box => Ok(box_filter::box_integrate(buffer)),
         Method::Tlfr => {
@@ -217,18 +234,19 @@ fn reconstruct(buffer: &SampleBuffer, keeps_rays: bool, args: &Args) -> anyhow::
                 seed: args.seed,
                 blend_with_box: keeps_rays && !args.no_box_blend,
             };
-            Ok(tlfr_with_progress(buffer, &options, args.quiet)?.0)
+            Ok(tlfr_with_progress(buffer, &options, args.quiet, backend)?.0)
         }
     }
 }
 
-/// Temporal light field reconstruction with a progress bar (unless quiet or not on a
-/// terminal), then a summary on stderr unless quiet: time per stage, queries per second and
-/// the samples dropped behind the camera.
+/// Temporal light field reconstruction on `backend` with a progress bar (unless quiet or not
+/// on a terminal), then a summary on stderr unless quiet: the device, time per stage,
+/// queries per second and the samples dropped behind the camera.
 pub fn tlfr_with_progress(
     buffer: &SampleBuffer,
     options: &ReconstructOptions,
     quiet: bool,
+    backend: &Backend,
 ) -> anyhow::Result<(Image, ReconstructStats)> {
     let bar = ProgressBar::with_draw_target(
         None,
@@ -247,11 +265,14 @@ pub fn tlfr_with_progress(
         bar.set_length(total);
         bar.set_position(done);
     };
-    let result = recon::reconstruct(buffer, options, &progress);
+    let result = backend.reconstruct(buffer, options, &progress);
     bar.finish_and_clear();
-    let (image, stats) = result?;
+    let (image, stats, gpu_stats) = result?;
     if !quiet {
-        eprintln!("{}", summary(&stats));
+        eprintln!("{}", summary(&stats, &backend.describe()));
+        if let Some(gpu) = &gpu_stats {
+            eprintln!("{}", gpu_stages(gpu));
+        }
         if let Some(hint) = locations_hint(stats.nominal_spp, options.rps) {
             eprintln!("{hint}");
         }
@@ -276,11 +297,11 @@ fn locations_hint(nominal_spp: u32, rps: u32) -> Option<String> {
     })
 }
 
-/// One line about a reconstruction: stages, throughput, dropped samples.
-pub fn summary(stats: &ReconstructStats) -> String {
+/// One line about a reconstruction: device, stages, throughput, dropped samples.
+pub fn summary(stats: &ReconstructStats, device: &str) -> String {
     let rate = stats.queries as f64 / stats.reconstruct_seconds.max(1e-9);
     format!(
-        "tlfr: {} queries in {:.3} s ({:.2} M queries/s), hierarchy {:.3} s; \
+        "tlfr: {} queries in {:.3} s ({:.2} M queries/s) on {device}, hierarchy {:.3} s; \
          {} spp assumed, radius {} px; {} samples dropped behind the camera",
         stats.queries,
         stats.reconstruct_seconds,
@@ -289,6 +310,21 @@ pub fn summary(stats: &ReconstructStats) -> String {
         stats.nominal_spp,
         stats.radius,
         stats.dropped_behind_camera,
+    )
+}
+
+/// One line of a GPU reconstruction's stages.
+pub fn gpu_stages(gpu: &GpuStats) -> String {
+    format!(
+        "tlfr: GPU stages: hierarchy {:.3} s, upload {:.3} s, queries {:.3} s, download {:.3} s, \
+         blend {:.3} s; {} tiles, {} locations on the CPU",
+        gpu.hierarchy_seconds,
+        gpu.upload_seconds,
+        gpu.query_seconds,
+        gpu.download_seconds,
+        gpu.blend_seconds,
+        gpu.tiles,
+        gpu.on_cpu,
     )
 }
 

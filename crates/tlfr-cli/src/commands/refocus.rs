@@ -1,6 +1,7 @@
 //! `tlfr refocus IN --from D1 --to D2 --frames N -o DIR`: a focus pull reconstructed after the
 //! fact from one sample buffer, and the focus options `tlfr reconstruct` shares.
 
+use super::device::{Backend, DeviceArgs};
 use crate::progress::{should_draw, with_threads};
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -9,8 +10,7 @@ use tlfr_core::camera::focus_pull;
 use tlfr_core::format::{native, FormatKind};
 use tlfr_core::image::Image;
 use tlfr_core::image::{self, WriteOptions};
-use tlfr_core::recon::shadow::reconstruct_shadowed;
-use tlfr_core::recon::{ReconstructOptions, Reconstructor};
+use tlfr_core::recon::ReconstructOptions;
 use tlfr_core::refocus::{self, focus_buffer_at, refocus_buffer};
 use tlfr_core::shadow::{ShadowBuffer, ShadowedBuffer};
 use tlfr_core::{format, Camera, Refocus, SampleBuffer};
@@ -110,26 +110,23 @@ impl Input {
         })
     }
 
-    /// Reconstructs `camera` (this input's samples, possibly refocused) with soft shadows
-    /// when this input has a shadow light field.
+    /// Reconstructs `camera` (this input's samples, possibly refocused) on `backend`, with
+    /// soft shadows when this input has a shadow light field.
     pub fn reconstruct(
         &self,
         camera: SampleBuffer,
         options: &ReconstructOptions,
         progress: &(dyn Fn(u64, u64) + Sync),
+        backend: &Backend,
     ) -> anyhow::Result<Image> {
         Ok(match &self.shadow {
-            None => {
-                Reconstructor::new(&camera)?
-                    .reconstruct(options, progress)?
-                    .0
-            }
+            None => backend.reconstruct(&camera, options, progress)?.0,
             Some(shadow) => {
                 let shadowed = ShadowedBuffer {
                     camera,
                     shadow: shadow.clone(),
                 };
-                reconstruct_shadowed(&shadowed, options, progress)?
+                backend.reconstruct_shadowed(&shadowed, options, progress)?
             }
         })
     }
@@ -190,6 +187,9 @@ pub struct Args {
     /// Print no progress.
     #[arg(long, short)]
     pub quiet: bool,
+    /// The device that reconstructs.
+    #[command(flatten)]
+    pub device: DeviceArgs,
 }
 
 /// Reconstructs every frame of the focus pull independently from the same samples and seed
@@ -204,6 +204,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let threads = args.threads.map(|n| n as usize);
     with_threads(threads, || -> anyhow::Result<()> {
         let input = Input::load(&args.input, &FocusArgs::default(), false)?;
+        let backend = Backend::open(&args.device)?;
         let buffer = &input.camera;
         // Check every frame's focus before the first long reconstruction.
         let cameras = distances
@@ -234,8 +235,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 seed: args.seed,
                 blend_with_box: refocus::keeps_rays(&buffer.camera, &camera),
             };
-            let frame =
-                input.reconstruct(refocus::with_camera(buffer, camera), &options, &|_, _| ())?;
+            let frame = input.reconstruct(
+                refocus::with_camera(buffer, camera),
+                &options,
+                &|_, _| (),
+                &backend,
+            )?;
             let stem = args.output.join(format!("frame_{index:04}"));
             image::write(
                 &frame,

@@ -432,9 +432,21 @@ impl Reconstructor {
         }
         TileWork {
             rect,
-            sharp: self.sharp.flatten(rect),
+            sharp: self.sharp.flatten(self.sharp_rect(rect)),
             hierarchy,
             samples: planes,
+        }
+    }
+
+    /// The pixels whose sharp samples the locations of `rect` may read: `rect` and the column
+    /// and row after it (a location's coordinate can round up to its pixel's far edge),
+    /// within the buffer.
+    fn sharp_rect(&self, rect: PixelWindow) -> PixelWindow {
+        let (width, height) = (self.params.size.0 as u32, self.params.size.1 as u32);
+        PixelWindow {
+            width: (rect.width + 1).min(width - rect.x),
+            height: (rect.height + 1).min(height - rect.y),
+            ..rect
         }
     }
 
@@ -451,7 +463,7 @@ impl Reconstructor {
                 }
             }
         }
-        (planes, payload.sharp.flatten(tile.rect))
+        (planes, payload.sharp.flatten(tile.sharp.rect))
     }
 
     /// What pre-processing did: the statistics of a reconstruction before any location.

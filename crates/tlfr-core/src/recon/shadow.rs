@@ -277,25 +277,9 @@ impl ShadowReconstructor {
         options: &ReconstructOptions,
         scratch: &mut ShadowScratch,
     ) -> [f32; 3] {
-        let seed = hash_words(&[x, y, options.seed, 0x7d5a]);
         let mut sum = [0.0f64; 3];
         for k in 0..options.rps {
-            let d = |dim| sample(k, dim, seed);
-            let (u, v, t) = match options.at {
-                Some([u, v, t]) => (u, v, t),
-                None => {
-                    let (u, v) = square_to_disk(d(2), d(3));
-                    (u, v, d(4))
-                }
-            };
-            let q = Location {
-                x: pixel_coordinate(x, d(0)),
-                y: pixel_coordinate(y, d(1)),
-                u,
-                v,
-                t,
-            };
-            let light = (2.0 * d(5) - 1.0, 2.0 * d(6) - 1.0);
+            let (q, light) = location(x, y, k, options);
             let value = self.reconstruct_location(&q, light, scratch);
             for c in 0..3 {
                 sum[c] += value[c] as f64;
@@ -303,6 +287,60 @@ impl ShadowReconstructor {
         }
         sum.map(|s| (s / options.rps as f64) as f32)
     }
+
+    /// The camera samples' reconstructor (their unoccluded direct light as the radiance).
+    pub fn camera(&self) -> &Reconstructor {
+        &self.direct
+    }
+
+    /// The quantities filtered over the camera-side surfaces besides the direct light:
+    /// indirect light, position and normal (both weighted by the direct light) and, when the
+    /// samples move, velocity (weighted likewise).
+    pub fn payloads(&self) -> (&Payload, &Payload, &Payload, Option<&Payload>) {
+        (
+            &self.indirect,
+            &self.position,
+            &self.normal,
+            self.velocity.as_ref(),
+        )
+    }
+
+    /// The shadow light field's reconstructor (occluder depth and its square as radiance).
+    pub fn light(&self) -> &Reconstructor {
+        &self.light
+    }
+
+    /// How world points map to the light's sample buffer.
+    pub fn projection(&self) -> &LightProjection {
+        &self.projection
+    }
+
+    /// The pixels reconstructed: the camera buffer's display window, or all of it.
+    pub fn window(&self) -> PixelWindow {
+        self.window
+    }
+}
+
+/// Location `k` of pixel `(x, y)` of a soft-shadow reconstruction and its light point:
+/// low-discrepancy over pixel, lens, time and light, scrambled per pixel.
+pub fn location(x: u32, y: u32, k: u32, options: &ReconstructOptions) -> (Location, (f32, f32)) {
+    let seed = hash_words(&[x, y, options.seed, 0x7d5a]);
+    let d = |dim| sample(k, dim, seed);
+    let (u, v, t) = match options.at {
+        Some([u, v, t]) => (u, v, t),
+        None => {
+            let (u, v) = square_to_disk(d(2), d(3));
+            (u, v, d(4))
+        }
+    };
+    let q = Location {
+        x: pixel_coordinate(x, d(0)),
+        y: pixel_coordinate(y, d(1)),
+        u,
+        v,
+        t,
+    };
+    (q, (2.0 * d(5) - 1.0, 2.0 * d(6) - 1.0))
 }
 
 /// The unoccluded fraction of a receiver at depth `receiver` given the depth moments of the

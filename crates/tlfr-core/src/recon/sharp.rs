@@ -51,8 +51,10 @@ struct Entry {
 
 /// The sharp samples of the pixels of a rectangle in flat arrays (see
 /// [`SharpIndex::flatten`]).
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct FlatSharp {
+    /// The pixels indexed.
+    pub rect: PixelWindow,
     /// Start of each pixel's entries, and the end of the last.
     pub offsets: Vec<u32>,
     /// `[depth, r, g, b]` of each entry.
@@ -130,6 +132,7 @@ impl SharpIndex {
     /// `[depth, r, g, b]` in the index's order.
     pub fn flatten(&self, rect: PixelWindow) -> FlatSharp {
         let mut flat = FlatSharp {
+            rect,
             offsets: vec![0],
             entries: Vec::new(),
         };
