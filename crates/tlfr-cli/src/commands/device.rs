@@ -24,14 +24,14 @@ pub enum Backend {
     /// The CPU back end on the current thread pool.
     Cpu,
     /// A GPU adapter.
-    Gpu(Gpu),
+    Gpu(Box<Gpu>),
 }
 
 impl Backend {
     /// The back end `args` ask for.
     pub fn open(args: &DeviceArgs) -> anyhow::Result<Backend> {
         Ok(match Gpu::open(args.device)? {
-            Some(gpu) => Backend::Gpu(gpu),
+            Some(gpu) => Backend::Gpu(Box::new(gpu)),
             None => Backend::Cpu,
         })
     }
