@@ -8,7 +8,8 @@
 # where no Vulkan driver manifest is installed, NVIDIA's is used from /usr/local/nvidia.
 # Without network, cargo builds from its local registry (CARGO_NET_OFFLINE is set when the
 # registry cannot be reached). Timings are printed and written to $OUT/gpu-check.txt when
-# OUT is set.
+# OUT is set. WIDTH and HEIGHT change the bench's size (a dry run on a software rasteriser:
+# WIDTH=64 HEIGHT=36 scripts/gpu-check.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 start=$(date +%s)
@@ -55,12 +56,14 @@ cargo test --release -p tlfr-gpu --no-run 2>&1 | tail -n 3
 say "== GPU tests ($(elapsed))"
 cargo test --release -p tlfr-gpu -- --nocapture 2>&1 | tee -a "$log" | grep -E 'dB|test result|FAILED|panicked'
 
+width=${WIDTH:-1280}
+height=${HEIGHT:-720}
 bench() {
-    target/release/tlfr bench --device "$1" --scene butterflies --spp 16 --width 1280 \
-        --height 720 --rps 128 --quiet 2>&1 | tee -a "$log"
+    target/release/tlfr bench --device "$1" --scene butterflies --spp 16 --width "$width" \
+        --height "$height" --rps 128 --quiet 2>&1 | tee -a "$log"
 }
-say "== 720p on the GPU ($(elapsed))"
+say "== ${width}x${height} on the GPU ($(elapsed))"
 bench gpu
-say "== 720p on the CPU ($(elapsed))"
+say "== ${width}x${height} on the CPU ($(elapsed))"
 bench cpu
 say "== done in $(elapsed)"

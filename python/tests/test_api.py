@@ -114,6 +114,20 @@ def test_reconstruct_shape_dtype_and_stats():
     assert stats["queries"] == 48 * 27 * 16 and stats["nominal_spp"] == 2
 
 
+def test_reconstruction_on_a_gpu_agrees_with_the_cpu():
+    # CI's lavapipe serves as the GPU.
+    buf = tlfr.render("chairs", 2, 48, 27, seed=3)
+    cpu, cpu_stats = tlfr.reconstruct(buf, rps=8, stats=True)
+    gpu, gpu_stats = tlfr.reconstruct(buf, rps=8, stats=True, device="gpu")
+    assert cpu_stats["device"] == "cpu" and gpu_stats["device"].startswith("gpu: ")
+    assert gpu.shape == cpu.shape and np.isfinite(gpu).all()
+    mse = float(np.mean((np.clip(gpu, 0, 1) - np.clip(cpu, 0, 1)) ** 2))
+    assert mse <= 1e-6, mse
+    assert np.array_equal(gpu, tlfr.reconstruct(buf, rps=8, device="gpu"))
+    with pytest.raises(ValueError, match="cpu, gpu or auto"):
+        tlfr.reconstruct(buf, device="tpu")
+
+
 def test_box_blend_can_be_left_out():
     buf = tlfr.render("chairs", 16, 48, 27, seed=3)
     combined = tlfr.reconstruct(buf, rps=16)

@@ -89,6 +89,11 @@ fn measure(args: &Args) -> anyhow::Result<String> {
         None => format!("{label:<34} {:>10} (no /proc/self/status)\n", "unknown"),
     };
     let total = stats.hierarchy_seconds + stats.reconstruct_seconds;
+    // The GPU back end counts neither candidates nor regathers.
+    let per_query = |count: u64, digits: usize| match backend {
+        Backend::Cpu => format!("{:.digits$}", count as f64 / stats.queries.max(1) as f64),
+        Backend::Gpu(_) => "n/a".to_string(),
+    };
     Ok(format!(
         "{scene} {w}x{h}, {spp} spp, {rps} rps, {threads} threads, on {device}\n\
          {:<34} {:>10.3} s\n\
@@ -98,8 +103,8 @@ fn measure(args: &Args) -> anyhow::Result<String> {
          {:<34} {:>10.3} s\n\
          {:<34} {:>10.3} M/s ({:.3} M/s per thread)\n\
          {:<34} {:>10}\n\
-         {:<34} {:>10.1}\n\
-         {:<34} {:>10.4}\n\
+         {:<34} {:>10}\n\
+         {:<34} {:>10}\n\
          {:<34} {:>10}\n\
          {:<34} {:>10} ({} unbounded trajectories)\n\
          {:<34} {:>10.1} MiB ({} samples)\n\
@@ -119,9 +124,9 @@ fn measure(args: &Args) -> anyhow::Result<String> {
         "queries",
         stats.queries,
         "candidates reprojected per query",
-        stats.candidates as f64 / stats.queries.max(1) as f64,
+        per_query(stats.candidates, 1),
         "regathers per query",
-        stats.regathers as f64 / stats.queries.max(1) as f64,
+        per_query(stats.regathers, 4),
         "samples dropped behind the camera",
         stats.dropped_behind_camera,
         "gather radius (px)",
