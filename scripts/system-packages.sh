@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The system packages `make test` needs beyond Rust: make and a C linker, Python 3 with venv
-# (the Python tests' virtual environment) and Chromium (headless check of the evaluation
-# report). Run as root where apt-get exists, it installs what is missing; otherwise it names
+# (the Python tests' virtual environment), Chromium (headless check of the evaluation
+# report) and the Vulkan loader with lavapipe (the GPU back end's tests, on the CPU). Run as root where apt-get exists, it installs what is missing; otherwise it names
 # what is missing in one line and fails, before any build. Debian's libllvm19 is optional:
 # without it Mitsuba runs its scalar_rgb variant instead of llvm_ad_rgb, which is only noted.
 set -euo pipefail
@@ -16,6 +16,8 @@ elif ! python3 -c 'import ensurepip, venv' >/dev/null 2>&1; then
 fi
 command -v chromium >/dev/null 2>&1 || command -v chromium-browser >/dev/null 2>&1 ||
     missing+=(chromium)
+ldconfig -p 2>/dev/null | grep -q 'libvulkan\.so\.1' || missing+=(libvulkan1)
+ls /usr/share/vulkan/icd.d/lvp_icd.*.json >/dev/null 2>&1 || missing+=(mesa-vulkan-drivers)
 
 if [ "${#missing[@]}" -gt 0 ]; then
     if [ "$(id -u)" -eq 0 ] && command -v apt-get >/dev/null 2>&1; then

@@ -115,6 +115,7 @@ def reconstruct(
     stats: Literal[False] = False,
     box_blend: bool = True,
     tent_radius: float = 2.0,
+    device: Literal["cpu", "gpu", "auto"] = "cpu",
 ) -> _Image: ...
 @overload
 def reconstruct(
@@ -129,7 +130,8 @@ def reconstruct(
     stats: Literal[True],
     box_blend: bool = True,
     tent_radius: float = 2.0,
-) -> Tuple[_Image, Dict[str, float]]: ...
+    device: Literal["cpu", "gpu", "auto"] = "cpu",
+) -> Tuple[_Image, Dict[str, Union[float, str]]]: ...
 def render(
     scene: str,
     spp: int,

@@ -5,6 +5,7 @@ pub mod check;
 pub mod compare;
 pub mod convert;
 pub mod demo;
+pub mod device;
 pub mod info;
 pub mod reconstruct;
 pub mod refocus;

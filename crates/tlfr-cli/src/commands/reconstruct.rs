@@ -1,5 +1,6 @@
 //! `tlfr reconstruct IN -o OUT`: turn a sample buffer into an image.
 
+use super::device::{Backend, DeviceArgs};
 use super::refocus::{FocusArgs, Input};
 use super::{finite_f32, refuse_to_overwrite};
 use crate::progress::{should_draw, spinner, with_threads, Timer};
@@ -9,8 +10,9 @@ use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use tlfr_core::image::{self, Image, WriteOptions};
 use tlfr_core::recon::preprocess::MAX_RADIANCE;
-use tlfr_core::recon::{self, DroppedCounts, ReconstructOptions, ReconstructStats, MAX_RPS};
+use tlfr_core::recon::{DroppedCounts, ReconstructOptions, ReconstructStats, MAX_RPS};
 use tlfr_core::{box_filter, files, tent_filter, SampleBuffer};
+use tlfr_gpu::GpuStats;
 
 /// Arguments of `tlfr reconstruct`.
 #[derive(clap::Args)]
@@ -63,6 +65,9 @@ pub struct Args {
     /// Radius of the tent in pixels (method `tent`).
     #[arg(long, default_value_t = tent_filter::DEFAULT_RADIUS)]
     pub tent_radius: f32,
+    /// The device that reconstructs (method `tlfr`).
+    #[command(flatten)]
+    pub device: DeviceArgs,
 }
 
 /// How a sample buffer becomes an image.
@@ -156,13 +161,17 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         if let Some(note) = input.guard_band_note.as_ref().filter(|_| !args.quiet) {
             eprintln!("{note}");
         }
+        let backend = match args.method {
+            Method::Box | Method::Tent => Backend::Cpu,
+            Method::Tlfr => Backend::open(&args.device)?,
+        };
         let timer = Timer::start(
             &format!("{} reconstruction", args.method.name()),
             args.quiet,
         );
         let image = match &input.shadow {
-            Some(_) => reconstruct_shadowed(input, args)?,
-            None => reconstruct(&input.camera, input.keeps_rays, args)?,
+            Some(_) => reconstruct_shadowed(input, args, &backend)?,
+            None => reconstruct(&input.camera, input.keeps_rays, args, &backend)?,
         };
         timer.report();
         Ok(image)
@@ -192,7 +201,7 @@ fn ensure_method_options(args: &Args) -> anyhow::Result<()> {
 }
 
 /// Soft shadows from the camera samples and the shadow light field.
-fn reconstruct_shadowed(input: Input, args: &Args) -> anyhow::Result<Image> {
+fn reconstruct_shadowed(input: Input, args: &Args, backend: &Backend) -> anyhow::Result<Image> {
     if args.method.filters_in_place() {
         bail!(
             "{}: the samples were rendered for soft-shadow reconstruction and traced no shadow \
@@ -221,18 +230,23 @@ fn reconstruct_shadowed(input: Input, args: &Args) -> anyhow::Result<Image> {
         bar.set_position(done);
     };
     let camera = input.camera.clone();
-    let result = input.reconstruct(camera, &options, &progress);
+    let result = input.reconstruct(camera, &options, &progress, backend);
     bar.finish_and_clear();
     let (image, stats) = result.with_context(|| args.input.display().to_string())?;
     if !args.quiet {
-        eprintln!("{}", summary(&stats));
+        eprintln!("{}", summary(&stats, &backend.describe()));
     }
     Ok(image)
 }
 
 /// `buffer` reconstructed as `args` ask; its box estimate is combined in unless asked not to
 /// or the samples no longer carry their own lens's rays (`keeps_rays`).
-fn reconstruct(buffer: &SampleBuffer, keeps_rays: bool, args: &Args) -> anyhow::Result<Image> {
+fn reconstruct(
+    buffer: &SampleBuffer,
+    keeps_rays: bool,
+    args: &Args,
+    backend: &Backend,
+) -> anyhow::Result<Image> {
     match args.method {
         Method::Box => Ok(box_filter::box_integrate(buffer)),
         Method::Tent => Ok(tent_filter::tent_filter(buffer, args.tent_radius)?),
@@ -243,20 +257,21 @@ fn reconstruct(buffer: &SampleBuffer, keeps_rays: bool, args: &Args) -> anyhow::
                 seed: args.seed,
                 blend_with_box: keeps_rays && !args.no_box_blend,
             };
-            let (image, _) = tlfr_with_progress(buffer, &options, args.quiet)
+            let (image, _) = tlfr_with_progress(buffer, &options, args.quiet, backend)
                 .with_context(|| args.input.display().to_string())?;
             Ok(image)
         }
     }
 }
 
-/// Temporal light field reconstruction with a progress bar (unless quiet or not on a
-/// terminal), then a summary on stderr unless quiet: time per stage, queries per second and
-/// the samples dropped behind the camera.
+/// Temporal light field reconstruction on `backend` with a progress bar (unless quiet or not
+/// on a terminal), then a summary on stderr unless quiet: the device, time per stage,
+/// queries per second and the samples dropped behind the camera.
 pub fn tlfr_with_progress(
     buffer: &SampleBuffer,
     options: &ReconstructOptions,
     quiet: bool,
+    backend: &Backend,
 ) -> anyhow::Result<(Image, ReconstructStats)> {
     let bar = ProgressBar::with_draw_target(
         None,
@@ -275,15 +290,18 @@ pub fn tlfr_with_progress(
         bar.set_length(total);
         bar.set_position(done);
     };
-    let result = recon::reconstruct(buffer, options, &progress);
+    let result = backend.reconstruct(buffer, options, &progress);
     bar.finish_and_clear();
-    let (image, stats) = result?;
+    let (image, stats, gpu_stats) = result?;
     // Not silenced by --quiet: they say the image lacks or changed something.
     for warning in warnings(&stats, buffer) {
         eprintln!("{warning}");
     }
     if !quiet {
-        eprintln!("{}", summary(&stats));
+        eprintln!("{}", summary(&stats, &backend.describe()));
+        if let Some(gpu) = &gpu_stats {
+            eprintln!("{}", gpu_stages(gpu));
+        }
         if let Some(hint) = locations_hint(stats.nominal_spp, options.rps) {
             eprintln!("{hint}");
         }
@@ -334,11 +352,11 @@ pub fn warnings(stats: &ReconstructStats, buffer: &SampleBuffer) -> Vec<String> 
     lines
 }
 
-/// One line about a reconstruction: stages, throughput, dropped samples.
-pub fn summary(stats: &ReconstructStats) -> String {
+/// One line about a reconstruction: device, stages, throughput, dropped samples.
+pub fn summary(stats: &ReconstructStats, device: &str) -> String {
     let rate = stats.queries as f64 / stats.reconstruct_seconds.max(1e-9);
     format!(
-        "tlfr: {} queries in {:.3} s ({:.2} M queries/s), hierarchy {:.3} s; \
+        "tlfr: {} queries in {:.3} s ({:.2} M queries/s) on {device}, hierarchy {:.3} s; \
          {} spp assumed, radius {} px; {} samples dropped behind the camera, {} out of range",
         stats.queries,
         stats.reconstruct_seconds,
@@ -348,6 +366,21 @@ pub fn summary(stats: &ReconstructStats) -> String {
         stats.radius,
         stats.dropped_behind_camera,
         stats.dropped_out_of_range,
+    )
+}
+
+/// One line of a GPU reconstruction's stages.
+pub fn gpu_stages(gpu: &GpuStats) -> String {
+    format!(
+        "tlfr: GPU stages: hierarchy {:.3} s, upload {:.3} s, queries {:.3} s, download {:.3} s, \
+         blend {:.3} s; {} tiles, {} locations on the CPU",
+        gpu.hierarchy_seconds,
+        gpu.upload_seconds,
+        gpu.query_seconds,
+        gpu.download_seconds,
+        gpu.blend_seconds,
+        gpu.tiles,
+        gpu.on_cpu,
     )
 }
 
