@@ -343,6 +343,7 @@ fn info_reports_counts_and_ranges() {
     assert_eq!(info["spp_min"], SPP);
     assert_eq!(info["spp_max"], SPP);
     assert_eq!(info["behind_camera"], 0);
+    assert_eq!(info["far_edge"], 0);
     assert_eq!(info["camera"]["c0"], -15.242497);
     let w_min = records.iter().map(|r| r[3]).fold(f32::INFINITY, f32::min);
     assert_eq!(
@@ -427,7 +428,7 @@ fn runtime_errors_exit_1_with_a_message() {
 
 #[test]
 fn usage_errors_exit_2() {
-    let cases: [&[&str]; 7] = [
+    let cases: [&[&str]; 12] = [
         &[],
         &["frobnicate"],
         &["info"],
@@ -435,6 +436,24 @@ fn usage_errors_exit_2() {
         &["reconstruct", "a.bin", "-o", "a.pfm", "--method", "nope"],
         &["reconstruct", "a.bin", "-o", "a.pfm", "--at", "0.9,0.9,0.5"],
         &["reconstruct", "a.bin", "-o", "a.pfm", "--rps", "0"],
+        &["reconstruct", "a.bin", "-o", "a.pfm", "--rps", "65537"],
+        &["reconstruct", "a.bin", "-o", "a.png", "--exposure", "nan"],
+        &["reconstruct", "a.bin", "-o", "a.png", "--exposure", "inf"],
+        &[
+            "refocus",
+            "a.bin",
+            "--from",
+            "1",
+            "--to",
+            "2",
+            "-o",
+            "d",
+            "--exposure",
+            "-inf",
+        ],
+        &[
+            "refocus", "a.bin", "--from", "1", "--to", "2", "-o", "d", "--rps", "70000",
+        ],
     ];
     for args in cases {
         let run = tlfr(args);
@@ -536,4 +555,274 @@ fn info_refuses_every_malformed_file_cleanly() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Runs `tlfr` with `args`, killing it and failing the test if it runs past `seconds`.
+fn tlfr_within(args: &[&str], seconds: u64) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_tlfr"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("the tlfr binary runs");
+    let start = std::time::Instant::now();
+    while child.try_wait().expect("waiting for tlfr").is_none() {
+        if start.elapsed().as_secs() >= seconds {
+            let _ = child.kill();
+            panic!("tlfr {args:?} still runs after {seconds} s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.wait_with_output().expect("tlfr output")
+}
+
+#[cfg(unix)]
+#[test]
+fn inputs_that_are_not_regular_files_are_refused_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().join("folder.tlfr");
+    std::fs::create_dir(&folder).unwrap();
+    let fifo = dir.path().join("pipe.bin");
+    let made = Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .expect("mkfifo runs");
+    assert!(made.success());
+    std::fs::write(header_path(&fifo), "Version 1.3\n").unwrap();
+    let image_folder = dir.path().join("folder.exr");
+    std::fs::create_dir(&image_folder).unwrap();
+    let out = dir.path().join("out.pfm");
+    let (converted, rendered) = (dir.path().join("c.bin"), dir.path().join("r.tlfr"));
+    let (folder, fifo) = (path_str(&folder), path_str(&fifo));
+    let cases: [(&[&str], &str); 6] = [
+        (&["info", folder], "folder.tlfr: is a directory"),
+        (&["info", fifo], "pipe.bin: is not a regular file"),
+        (
+            &["reconstruct", fifo, "-o", path_str(&out)],
+            "is not a regular file",
+        ),
+        (&["convert", folder, path_str(&converted)], "is a directory"),
+        (
+            &["compare", path_str(&image_folder), path_str(&out)],
+            "folder.exr: is a directory",
+        ),
+        (
+            &["render", folder, "--spp", "1", "-o", path_str(&rendered)],
+            "is a directory",
+        ),
+    ];
+    for (args, fragment) in cases {
+        let run = tlfr_within(args, 20);
+        assert_clean_error(&run, fragment);
+        assert_eq!(
+            stderr(&run).lines().count(),
+            1,
+            "{args:?}: {}",
+            stderr(&run)
+        );
+    }
+}
+
+#[test]
+fn outputs_are_checked_before_any_work_and_errors_said_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("scene.bin");
+    write_v13_binary(&input, &make_records());
+    let input = path_str(&input);
+    let file = dir.path().join("plain-file");
+    std::fs::write(&file, b"x").unwrap();
+    let missing = dir.path().join("missing").join("out.exr");
+    let below_file = file.join("out.tlfr");
+    let folder = dir.path().join("folder.exr");
+    std::fs::create_dir(&folder).unwrap();
+    let (missing, below_file) = (path_str(&missing), path_str(&below_file));
+    let cases: [(&[&str], &str); 6] = [
+        (
+            &["reconstruct", input, "-o", missing],
+            "missing does not exist",
+        ),
+        (
+            &["reconstruct", input, "-o", path_str(&folder)],
+            "is a directory",
+        ),
+        (
+            &["convert", input, below_file],
+            "plain-file is not a directory",
+        ),
+        (
+            &["render", "chairs", "--spp", "1", "-o", below_file],
+            "is not a directory",
+        ),
+        (
+            &["render", "chairs", "--spp", "1", "--image", missing],
+            "does not exist",
+        ),
+        (
+            &[
+                "refocus", input, "--from", "1", "--to", "2", "-o", below_file,
+            ],
+            "plain-file",
+        ),
+    ];
+    for (args, fragment) in cases {
+        let run = tlfr(args);
+        assert_clean_error(&run, fragment);
+        let err = stderr(&run);
+        // One line, the fault said once, and nothing done before it.
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+        assert_eq!(err.matches(fragment).count(), 1, "{args:?}: {err}");
+        assert!(!err.contains("took"), "{args:?} worked first: {err}");
+    }
+}
+
+#[test]
+fn info_notes_positions_on_the_far_edge() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("edge.bin");
+    let mut records = make_records();
+    // The last pixel's first sample, as a float32 writer rounds a y just below the height.
+    let last = records.len() - SPP as usize;
+    records[last][1] = HEIGHT as f32;
+    write_v13_binary(&input, &records);
+    let run = tlfr(&["info", "--json", path_str(&input)]);
+    assert_success(&run);
+    let info: serde_json::Value = serde_json::from_str(&stdout(&run)).unwrap();
+    assert_eq!(info["far_edge"], 1);
+    assert_eq!(info["spp_min"], SPP);
+    let text = stdout(&tlfr(&["info", path_str(&input)]));
+    assert!(
+        text.contains("far edge        1 samples at x = 5 or y = 4"),
+        "{text}"
+    );
+    records[last][1] = f32::from_bits((HEIGHT as f32).to_bits() + 1);
+    write_v13_binary(&input, &records);
+    assert_clean_error(&tlfr(&["info", path_str(&input)]), "field `y` is 4.0000005");
+}
+
+#[test]
+fn convert_refuses_to_lose_data_unless_lossy() {
+    let dir = tempfile::tempdir().unwrap();
+    let native = dir.path().join("shadows.tlfr");
+    let render = [
+        "render",
+        "shadows",
+        "--spp",
+        "1",
+        "--width",
+        "8",
+        "--height",
+        "6",
+        "--shadow-spp",
+        "1",
+        "-q",
+        "-o",
+    ];
+    assert_success(&tlfr(&[&render[..], &[path_str(&native)]].concat()));
+    let v13 = dir.path().join("shadows.bin");
+    let refused = tlfr(&["convert", path_str(&native), path_str(&v13)]);
+    assert_clean_error(&refused, "v1.3 binary cannot hold the thin lens");
+    for lost in ["`direct`", "the shadow light field", "--lossy"] {
+        assert!(
+            stderr(&refused).contains(lost),
+            "{lost}: {}",
+            stderr(&refused)
+        );
+    }
+    assert!(!v13.exists(), "nothing is written");
+
+    let lossy = tlfr(&[
+        "convert",
+        "--lossy",
+        "-q",
+        path_str(&native),
+        path_str(&v13),
+    ]);
+    assert_success(&lossy);
+    assert!(
+        stderr(&lossy).starts_with("note: dropped the thin lens"),
+        "{}",
+        stderr(&lossy)
+    );
+    assert!(v13.exists());
+
+    // Native to native keeps everything, the shadow light field included.
+    let copy = dir.path().join("copy.tlfr");
+    let kept = tlfr(&["convert", "-q", path_str(&native), path_str(&copy)]);
+    assert_success(&kept);
+    assert!(stderr(&kept).is_empty(), "{}", stderr(&kept));
+    assert_eq!(
+        std::fs::read(&copy).unwrap(),
+        std::fs::read(&native).unwrap()
+    );
+}
+
+#[test]
+fn samples_left_out_are_reported_and_a_buffer_with_none_left_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("scene.bin");
+    let out = dir.path().join("out.pfm");
+    let run = |records: &[[f32; 16]]| {
+        write_v13_binary(&input, records);
+        tlfr(&[
+            "reconstruct",
+            path_str(&input),
+            "-o",
+            path_str(&out),
+            "--quiet",
+            "--rps",
+            "4",
+        ])
+    };
+    let mut behind = make_records();
+    for r in &mut behind {
+        (r[3], r[13]) = (-1.0, 0.0);
+    }
+    assert_clean_error(
+        &run(&behind),
+        "scene.bin: nothing to reconstruct: all 60 samples are left out (60 behind the camera",
+    );
+    // Three of them: a warning, even with --quiet, and an image.
+    let mut some = make_records();
+    some[..3].clone_from_slice(&behind[..3]);
+    let partly = run(&some);
+    assert_success(&partly);
+    assert!(
+        stderr(&partly).contains("warning: 3 of 60 samples left out: 3 behind the camera"),
+        "{}",
+        stderr(&partly)
+    );
+    // Absurd coefficients: every circle of confusion is out of range.
+    write_v13_binary(&input, &make_records());
+    let header = std::fs::read_to_string(header_path(&input)).unwrap();
+    std::fs::write(header_path(&input), header.replace("-15.242497", "-1e30")).unwrap();
+    let absurd = tlfr(&["reconstruct", path_str(&input), "-o", path_str(&out)]);
+    assert_clean_error(&absurd, "60 with a circle of confusion over 1024 px");
+    let info = tlfr(&["info", "--json", path_str(&input)]);
+    let info: serde_json::Value = serde_json::from_str(&stdout(&info)).unwrap();
+    assert_eq!(info["out_of_range"], 60);
+}
+
+#[test]
+fn huge_radiance_gives_a_finite_image_and_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("bright.bin");
+    let out = dir.path().join("bright.pfm");
+    let mut records = make_records();
+    for r in records.iter_mut().step_by(2) {
+        r[7..10].copy_from_slice(&[3.0e38, -3.0e38, f32::MAX]);
+    }
+    write_v13_binary(&input, &records);
+    let run = tlfr(&[
+        "reconstruct",
+        path_str(&input),
+        "-o",
+        path_str(&out),
+        "-q",
+        "--rps",
+        "8",
+    ]);
+    assert_success(&run);
+    assert!(stderr(&run).contains("warning: 30 samples have a radiance beyond 1e15"));
+    let (_, _, pixels) = read_pfm(&out);
+    assert!(pixels.iter().flatten().all(|v| v.is_finite()));
 }

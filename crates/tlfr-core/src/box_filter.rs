@@ -7,7 +7,8 @@
 
 use crate::camera::PixelWindow;
 use crate::image::Image;
-use crate::sample::{Sample, SampleBuffer};
+use crate::recon::preprocess::clamp_radiance;
+use crate::sample::{pixel_of, Sample, SampleBuffer};
 use rayon::prelude::*;
 
 /// The box-filtered image of `buffer`: each pixel is the mean radiance of the samples whose
@@ -39,14 +40,6 @@ pub(crate) fn integrated_window(buffer: &SampleBuffer) -> PixelWindow {
         Some(w) if w.fits(width, height) => w,
         _ => PixelWindow::full(width, height),
     }
-}
-
-/// The pixel `(column, row)` a sample at `(x, y)` falls in, or `None` outside the image
-/// (NaN included).
-pub(crate) fn pixel_of(x: f32, y: f32, width: u32, height: u32) -> Option<(u32, u32)> {
-    let inside = x >= 0.0 && y >= 0.0 && x < width as f32 && y < height as f32;
-    let (px, py) = (x as u32, y as u32);
-    (inside && px < width && py < height).then_some((px, py))
 }
 
 /// Row-major pixel index of a sample, `usize::MAX` for samples outside the image, so that
@@ -297,7 +290,8 @@ pub struct BoxMoment {
 }
 
 /// Each pixel's [`BoxMoment`], over the same pixels and samples as [`box_integrate`] (the
-/// display window when there is one), in row-major order. Sums in f64, in storage order.
+/// display window when there is one), in row-major order, of the radiance as reconstruction
+/// takes it ([`crate::recon::preprocess::clamp_radiance`]). Sums in f64, in storage order.
 pub fn box_moments(buffer: &SampleBuffer) -> Vec<BoxMoment> {
     let (width, height) = (buffer.width, buffer.height);
     // Per pixel: sums of the radiance, of its squares over the channels, and the count.
@@ -305,7 +299,7 @@ pub fn box_moments(buffer: &SampleBuffer) -> Vec<BoxMoment> {
     for s in &buffer.samples {
         if let Some((px, py)) = pixel_of(s.x, s.y, width, height) {
             let (sum, squares, count) = &mut sums[py as usize * width as usize + px as usize];
-            for (total, &value) in sum.iter_mut().zip(&s.radiance) {
+            for (total, value) in sum.iter_mut().zip(clamp_radiance(s.radiance)) {
                 *total += value as f64;
                 *squares += (value as f64).powi(2);
             }
@@ -348,7 +342,8 @@ mod tests {
         assert_eq!(pixel_of(0.0, 0.0, 2, 2), Some((0, 0)));
         assert_eq!(pixel_of(1.999, 1.5, 2, 2), Some((1, 1)));
         assert_eq!(pixel_of(-0.25, 0.0, 2, 2), None);
-        assert_eq!(pixel_of(2.0, 0.0, 2, 2), None);
+        assert_eq!(pixel_of(2.0, 0.0, 2, 2), Some((1, 0)));
+        assert_eq!(pixel_of(2.001, 0.0, 2, 2), None);
         assert_eq!(pixel_of(f32::NAN, 0.0, 2, 2), None);
     }
 

@@ -5,7 +5,9 @@
 
 pub mod box_filter;
 pub mod camera;
+pub mod check;
 pub mod error;
+pub mod files;
 pub mod format;
 pub mod image;
 pub mod metrics;

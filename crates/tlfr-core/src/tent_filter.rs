@@ -7,10 +7,11 @@
 //! kept in f64 in a fixed order (neighbouring pixels row by row, each pixel's samples in
 //! storage order), so the image is the same for any thread count.
 
-use crate::box_filter::{integrated_window, pixel_of};
+use crate::box_filter::integrated_window;
 use crate::camera::PixelWindow;
 use crate::error::{Error, Result};
 use crate::image::Image;
+use crate::sample::pixel_of;
 use crate::sample::{Sample, SampleBuffer};
 use rayon::prelude::*;
 

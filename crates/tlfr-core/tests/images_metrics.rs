@@ -145,7 +145,7 @@ fn greyscale_pfm_is_replicated_in_both_byte_orders() {
 fn malformed_pfm_files_are_rejected_with_the_file_name() {
     let dir = tempfile::tempdir().unwrap();
     let twelve = [0.5f32; 12];
-    let cases: [(&str, Vec<u8>, &str); 9] = [
+    let cases: [(&str, Vec<u8>, &str); 10] = [
         (
             "truncated.pfm",
             pfm_bytes("PF\n2 2\n-1.0\n", &twelve[..11], false),
@@ -183,6 +183,12 @@ fn malformed_pfm_files_are_rejected_with_the_file_name() {
         ),
         ("empty.pfm", Vec::new(), "magic"),
         ("header_only.pfm", b"PF\n2 2".to_vec(), "scale"),
+        // 2^31 x 2^31 x 4 bytes wraps to 0 in 64-bit arithmetic: no data must not pass.
+        (
+            "wrapping.pfm",
+            b"Pf 2147483648 2147483648 -1.0\n".to_vec(),
+            "more than 2^64 bytes",
+        ),
     ];
     for (name, bytes, mentions) in cases {
         let path = temp_path(&dir, name);
@@ -253,6 +259,10 @@ fn missing_files_and_unknown_extensions_are_errors() {
     let dir = tempfile::tempdir().unwrap();
     let missing = temp_path(&dir, "missing.exr");
     assert!(matches!(image::read(&missing), Err(Error::Io { .. })));
+    let folder = temp_path(&dir, "folder.pfm");
+    std::fs::create_dir(&folder).unwrap();
+    let message = assert_error_names_file(image::read(&folder), &folder);
+    assert!(message.ends_with("is a directory"), "{message}");
     let unknown = temp_path(&dir, "picture.tiff");
     let image = Image::new(2, 2);
     let error = image::write(&image, &unknown, &WriteOptions::default()).unwrap_err();
@@ -587,7 +597,13 @@ fn box_integrate_handles_sorted_and_scattered_storage_alike() {
 fn box_integrate_ignores_samples_outside_the_image() {
     let mut buffer = scattered_buffer(5, 4, 100);
     let expected = box_integrate(&buffer);
-    for (x, y) in [(-0.5, 1.0), (5.0, 1.0), (1.0, 4.0), (f32::NAN, 0.5)] {
+    let beyond = |edge: f32| f32::from_bits(edge.to_bits() + 1);
+    for (x, y) in [
+        (-0.5, 1.0),
+        (beyond(5.0), 1.0),
+        (1.0, beyond(4.0)),
+        (f32::NAN, 0.5),
+    ] {
         let mut outside = buffer.samples[0];
         (outside.x, outside.y) = (x, y);
         buffer.samples.push(outside);
@@ -597,6 +613,12 @@ fn box_integrate_ignores_samples_outside_the_image() {
         box_integrate(&SampleBuffer::new(3, 2, Camera::default())),
         Image::new(3, 2)
     );
+    // Exactly on the far edges: the last column's and row's samples (float32 rounding puts
+    // positions taken just inside the edge there).
+    let mut corner = SampleBuffer::new(5, 4, Camera::default());
+    corner.samples = vec![buffer.samples[0]];
+    (corner.samples[0].x, corner.samples[0].y) = (5.0, 4.0);
+    assert_eq!(box_integrate(&corner).get(4, 3), corner.samples[0].radiance);
 }
 
 fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
@@ -638,7 +660,7 @@ fn box_accumulator_matches_box_integrate() {
     for s in &buffer.samples {
         streamed.add(s);
     }
-    streamed.add_at(11.0, 0.0, [1.0; 3]);
+    streamed.add_at(f32::from_bits(11.0f32.to_bits() + 1), 0.0, [1.0; 3]);
     assert_eq!(streamed.outside_count(), 1);
     assert_bit_exact(&streamed.into_image(), &box_integrate(&buffer));
 

@@ -2,7 +2,7 @@
 
 use crate::arrays::{image_to_numpy, numpy_to_image};
 use crate::buffer::PySampleBuffer;
-use crate::errors::{core_error, render_error};
+use crate::errors::{core_error, gpu_error, render_error};
 use numpy::PyArray3;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -10,14 +10,16 @@ use pyo3::types::PyDict;
 use std::borrow::Cow;
 use std::path::PathBuf;
 use tlfr_core::image::Image;
-use tlfr_core::recon::{ReconstructOptions, ReconstructStats};
+use tlfr_core::recon::{ReconstructOptions, ReconstructStats, Reconstructor};
 use tlfr_core::refocus::focus_buffer_at;
 use tlfr_core::SampleBuffer;
+use tlfr_gpu::{DeviceChoice, Gpu, GpuSettings};
 use tlfr_render::{RenderOptions, Sampler};
 
 /// Adds the functions to the extension module.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(load, m)?)?;
+    m.add_function(wrap_pyfunction!(check, m)?)?;
     m.add_function(wrap_pyfunction!(reconstruct, m)?)?;
     m.add_function(wrap_pyfunction!(render, m)?)?;
     m.add_function(wrap_pyfunction!(render_reference, m)?)?;
@@ -35,6 +37,17 @@ fn load(py: Python<'_>, path: PathBuf) -> PyResult<PySampleBuffer> {
         .detach(|| tlfr_core::format::load(&path))
         .map_err(core_error)?;
     Ok(PySampleBuffer { inner })
+}
+
+/// Tests the buffer's conventions against its own samples, as `tlfr check` does: a dict
+/// with `consistent` (no field suspect), `samples_used`, `samples_tested` and `fields`, one
+/// dict per field (`lens`, `time`, `coc`, `motion`, `y`) with `status` ("consistent",
+/// "suspect" or "not testable"), `message`, `alternative` and `evidence`.
+#[pyfunction]
+fn check<'py>(py: Python<'py>, buffer: &PySampleBuffer) -> PyResult<Bound<'py, PyAny>> {
+    let source = &buffer.inner;
+    let text = py.detach(|| tlfr_core::check::check(source).to_json().to_string());
+    py.import("json")?.call_method1("loads", (text,))
 }
 
 /// Runs `work` on a rayon pool of `threads` threads, or on the global pool.
@@ -79,6 +92,8 @@ fn stats_dict<'py>(py: Python<'py>, stats: &ReconstructStats) -> PyResult<Bound<
     let d = PyDict::new(py);
     d.set_item("queries", stats.queries)?;
     d.set_item("dropped_behind_camera", stats.dropped_behind_camera)?;
+    d.set_item("dropped_out_of_range", stats.dropped_out_of_range)?;
+    d.set_item("clamped_radiance", stats.clamped_radiance)?;
     d.set_item("hierarchy_seconds", stats.hierarchy_seconds)?;
     d.set_item("reconstruct_seconds", stats.reconstruct_seconds)?;
     d.set_item("nominal_spp", stats.nominal_spp)?;
@@ -95,11 +110,14 @@ fn stats_dict<'py>(py: Python<'py>, stats: &ReconstructStats) -> PyResult<Bound<
 /// `box_blend=False` keeps the mean of the reconstructed locations without combining it with
 /// each pixel's box estimate (a blend by their variances, then a correction of the local bias
 /// box reveals; never after a change of aperture). `method="tent"` weights the samples within
-/// `tent_radius` pixels of each pixel centre by `1 - distance / tent_radius`.
+/// `tent_radius` pixels of each pixel centre by `1 - distance / tent_radius`. `device` is
+/// `"cpu"`, `"gpu"` (any GPU adapter, a CPU software rasteriser included; an error without
+/// one) or `"auto"` (a hardware GPU when there is one, else the CPU); `stats["device"]` names
+/// what reconstructed.
 #[pyfunction]
 #[pyo3(signature = (
     buffer, rps=128, method="tlfr", threads=None, focus_distance=None, aperture=None, seed=0,
-    stats=false, box_blend=true, tent_radius=tlfr_core::tent_filter::DEFAULT_RADIUS
+    stats=false, box_blend=true, tent_radius=tlfr_core::tent_filter::DEFAULT_RADIUS, device="cpu"
 ))]
 #[allow(clippy::too_many_arguments)]
 fn reconstruct<'py>(
@@ -114,7 +132,9 @@ fn reconstruct<'py>(
     stats: bool,
     box_blend: bool,
     tent_radius: f32,
+    device: &str,
 ) -> PyResult<Bound<'py, PyAny>> {
+    let choice: DeviceChoice = device.parse().map_err(PyValueError::new_err)?;
     let source = &buffer.inner;
     let target: Cow<'_, SampleBuffer> = if focus_distance.is_some() || aperture.is_some() {
         Cow::Owned(py.detach(|| refocused(source, focus_distance, aperture))?)
@@ -122,7 +142,7 @@ fn reconstruct<'py>(
         Cow::Borrowed(source)
     };
     let target = target.as_ref();
-    let (image, run_stats): (Image, ReconstructStats) = match method {
+    let (image, run_stats, used): (Image, ReconstructStats, String) = match method {
         "tlfr" => {
             let options = ReconstructOptions {
                 rps,
@@ -131,17 +151,12 @@ fn reconstruct<'py>(
                     && tlfr_core::refocus::keeps_rays(&source.camera, &target.camera),
                 ..Default::default()
             };
-            py.detach(|| {
-                on_pool(threads, || {
-                    tlfr_core::recon::reconstruct(target, &options, &|_, _| {})
-                })
-            })?
-            .map_err(core_error)?
+            py.detach(|| on_pool(threads, || reconstruct_on(choice, target, &options)))??
         }
         "box" => {
             let image =
                 py.detach(|| on_pool(threads, || tlfr_core::box_filter::box_integrate(target)))?;
-            (image, ReconstructStats::default())
+            (image, ReconstructStats::default(), "cpu".to_string())
         }
         "tent" => {
             let image = py
@@ -151,7 +166,7 @@ fn reconstruct<'py>(
                     })
                 })?
                 .map_err(core_error)?;
-            (image, ReconstructStats::default())
+            (image, ReconstructStats::default(), "cpu".to_string())
         }
         other => {
             return Err(PyValueError::new_err(format!(
@@ -161,11 +176,33 @@ fn reconstruct<'py>(
     };
     let array = image_to_numpy(py, image)?.into_any();
     if stats {
-        Ok((array, stats_dict(py, &run_stats)?)
-            .into_pyobject(py)?
-            .into_any())
+        let dict = stats_dict(py, &run_stats)?;
+        dict.set_item("device", used)?;
+        Ok((array, dict).into_pyobject(py)?.into_any())
     } else {
         Ok(array)
+    }
+}
+
+/// Reconstructs `buffer` on the device `choice` asks for; also names the device used.
+fn reconstruct_on(
+    choice: DeviceChoice,
+    buffer: &SampleBuffer,
+    options: &ReconstructOptions,
+) -> PyResult<(Image, ReconstructStats, String)> {
+    match Gpu::open(choice).map_err(gpu_error)? {
+        None => {
+            let (image, stats) =
+                tlfr_core::recon::reconstruct(buffer, options, &|_, _| {}).map_err(core_error)?;
+            Ok((image, stats, "cpu".to_string()))
+        }
+        Some(gpu) => {
+            let reconstructor = Reconstructor::new(buffer).map_err(core_error)?;
+            let (image, stats, _) = gpu
+                .reconstruct(&reconstructor, options, &GpuSettings::default())
+                .map_err(gpu_error)?;
+            Ok((image, stats, format!("gpu: {}", gpu.description())))
+        }
     }
 }
 

@@ -12,6 +12,7 @@ use rayon::prelude::*;
 use std::path::Path;
 use tlfr_core::format::native::NativeWriter;
 use tlfr_core::image::Image;
+use tlfr_core::sample::validate_sample;
 use tlfr_core::{Channel, Sample, SampleBuffer};
 
 /// What to render.
@@ -61,6 +62,25 @@ pub const MAX_SPP: u32 = 1 << 20;
 
 /// Samples rendered per batch when streaming to a file (memory bound of the writer path).
 const STREAM_BATCH_SAMPLES: u64 = 1 << 22;
+
+/// Camera samples the pilot of [`pilot_rate`] traces.
+const PILOT_SAMPLES: u32 = 2048;
+
+/// Camera samples per second that one thread renders of `scene` as `options` describe it,
+/// measured on a pilot of a few thousand samples spread over the film (shading included, so
+/// the area light's shadow rays count).
+pub fn pilot_rate(scene: &Scene, options: &RenderOptions) -> Result<f64, RenderError> {
+    let (camera, film) = prepare(scene, options)?;
+    let pixels = film.width as u64 * film.height as u64;
+    let start = std::time::Instant::now();
+    for k in 0..PILOT_SAMPLES {
+        let pixel = (tlfr_core::sampling::hash_u32(k) as u64 * pixels) >> 32;
+        let (x, y) = (pixel % film.width as u64, pixel / film.width as u64);
+        let p = sample_point_from(film.sampler, x as u32, y as u32, k % film.spp, film.seed);
+        std::hint::black_box(shade(scene, &camera, &p, None));
+    }
+    Ok(PILOT_SAMPLES as f64 / start.elapsed().as_secs_f64().max(1e-9))
+}
 
 /// Checks `options` and prepares the camera; the options returned describe the whole film
 /// (the image and its guard band), which is what the render loops cover.
@@ -170,6 +190,7 @@ pub fn render_samples(
     if options.extra_channels {
         buffer.channels = split_channels(&EXTRA_CHANNELS, &extra);
     }
+    check_rendered_buffer(&buffer)?;
     Ok(buffer)
 }
 
@@ -194,6 +215,50 @@ pub(crate) fn split_channels(layout: &[(&str, u32)], interleaved: &[f32]) -> Vec
             }
         })
         .collect()
+}
+
+/// Refuses a rendered sample that no reader would accept (a non-finite value or one out of
+/// range), with its extra-channel values: the scene's values overflowed 32-bit floats.
+pub(crate) fn check_rendered(
+    sample: &Sample,
+    extra: &[f32],
+    width: u32,
+    height: u32,
+) -> Result<(), RenderError> {
+    let problem = validate_sample(sample, width, height).or_else(|| {
+        extra
+            .iter()
+            .position(|v| !v.is_finite())
+            .map(|i| ("extra channel", format!("value {i} is not finite")))
+    });
+    match problem {
+        None => Ok(()),
+        Some((field, problem)) => Err(overflow_error(
+            (sample.x.max(0.0) as u32, sample.y.max(0.0) as u32),
+            &format!("field `{field}` {problem}"),
+        )),
+    }
+}
+
+/// The error for a render whose values at `pixel` are unusable.
+pub(crate) fn overflow_error((x, y): (u32, u32), what: &str) -> RenderError {
+    RenderError::Invalid(format!(
+        "the render of pixel ({x}, {y}) gave a sample whose {what}: the scene's light \
+         radiance, colours or sizes overflow 32-bit floats"
+    ))
+}
+
+/// Checks every sample of a rendered buffer with [`check_rendered`].
+pub(crate) fn check_rendered_buffer(buffer: &SampleBuffer) -> Result<(), RenderError> {
+    let mut extra = Vec::new();
+    for (index, sample) in buffer.samples.iter().enumerate() {
+        extra.clear();
+        for channel in &buffer.channels {
+            extra.extend_from_slice(channel.get(index));
+        }
+        check_rendered(sample, &extra, buffer.width, buffer.height)?;
+    }
+    Ok(())
 }
 
 /// Renders straight into a `.tlfr` file, a batch of pixels at a time, so buffers larger
@@ -231,7 +296,9 @@ pub fn render_to_native(
         for (samples, extra) in tasks {
             let mut values = extra.chunks_exact(EXTRA_VALUES);
             for s in &samples {
-                writer.push(s, values.next().unwrap_or(&[]))?;
+                let extra = values.next().unwrap_or(&[]);
+                check_rendered(s, extra, options.width, options.height)?;
+                writer.push(s, extra)?;
             }
             progress(samples.len() as u64);
         }
@@ -273,9 +340,38 @@ pub fn render_image(
             row
         })
         .collect();
-    Ok(Image {
+    let image = Image {
         width: options.width,
         height: options.height,
         pixels: rows.into_iter().flatten().collect(),
-    })
+    };
+    if let Some(i) = image
+        .pixels
+        .iter()
+        .position(|p| p.iter().any(|v| !v.is_finite()))
+    {
+        let pixel = ((i as u32) % options.width, (i as u32) / options.width);
+        return Err(overflow_error(pixel, "mean radiance is not finite"));
+    }
+    Ok(image)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pilot_rate_is_positive_and_checks_options() {
+        let scene = crate::load_scene("shadows").unwrap();
+        let options = RenderOptions {
+            width: 64,
+            height: 36,
+            spp: 4,
+            ..RenderOptions::default()
+        };
+        let rate = pilot_rate(&scene, &options).unwrap();
+        assert!(rate.is_finite() && rate > 0.0, "{rate}");
+        let bad = RenderOptions { spp: 0, ..options };
+        assert!(pilot_rate(&scene, &bad).is_err());
+    }
 }

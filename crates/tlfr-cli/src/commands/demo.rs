@@ -8,6 +8,7 @@ use anyhow::Context;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use tlfr_core::box_filter::box_integrate;
+use tlfr_core::files;
 use tlfr_core::image::{self, Image, WriteOptions};
 use tlfr_core::metrics::psnr;
 use tlfr_core::recon::ReconstructOptions;
@@ -43,14 +44,19 @@ pub struct Args {
 pub fn run(args: &Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
+    files::check_output(&args.out.join("side_by_side.png"))?;
     let (scene, options, buffer, render_seconds) =
         render_input(&args.scene, args.width, args.height, args.spp, args.quiet)?;
 
     let start = Instant::now();
     let boxed = box_integrate(&buffer);
     let box_seconds = start.elapsed().as_secs_f64();
-    let (reconstruction, stats) =
-        tlfr_with_progress(&buffer, &ReconstructOptions::default(), args.quiet)?;
+    let (reconstruction, stats) = tlfr_with_progress(
+        &buffer,
+        &ReconstructOptions::default(),
+        args.quiet,
+        &super::device::Backend::Cpu,
+    )?;
     let tlfr_seconds = stats.hierarchy_seconds + stats.reconstruct_seconds;
 
     let reference_options = RenderOptions {

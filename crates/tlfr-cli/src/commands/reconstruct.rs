@@ -1,15 +1,18 @@
 //! `tlfr reconstruct IN -o OUT`: turn a sample buffer into an image.
 
+use super::device::{Backend, DeviceArgs};
 use super::refocus::{FocusArgs, Input};
-use super::refuse_to_overwrite;
+use super::{finite_f32, refuse_to_overwrite};
 use crate::progress::{should_draw, spinner, with_threads, Timer};
-use anyhow::bail;
+use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use tlfr_core::image::{self, Image, WriteOptions};
-use tlfr_core::recon::{self, ReconstructOptions, ReconstructStats};
-use tlfr_core::{box_filter, tent_filter, SampleBuffer};
+use tlfr_core::recon::preprocess::MAX_RADIANCE;
+use tlfr_core::recon::{DroppedCounts, ReconstructOptions, ReconstructStats, MAX_RPS};
+use tlfr_core::{box_filter, files, tent_filter, SampleBuffer};
+use tlfr_gpu::GpuStats;
 
 /// Arguments of `tlfr reconstruct`.
 #[derive(clap::Args)]
@@ -25,8 +28,8 @@ pub struct Args {
     pub method: Method,
     /// Reconstructed locations per pixel (method `tlfr`). Their average integrates the
     /// reconstructed light field over the pixel: inputs of 64 spp and more gain from more
-    /// (512 cut the error of 64-spp `chairs` 2.4x).
-    #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u32).range(1..))]
+    /// (512 cut the error of 64-spp `chairs` 2.4x). 1 to 65536.
+    #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u32).range(1..=MAX_RPS as i64))]
     pub rps: u32,
     /// Seed of the per-pixel scrambling of the reconstructed locations (method `tlfr`):
     /// another seed gives another, equally good, integration of the same light field.
@@ -41,7 +44,7 @@ pub struct Args {
     #[arg(long, value_name = "U,V,T", allow_hyphen_values = true)]
     pub at: Option<LensTime>,
     /// Exposure in stops applied to PNG output (float formats store radiance unchanged).
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = finite_f32)]
     pub exposure: f32,
     /// Print neither progress nor timing.
     #[arg(long, short)]
@@ -50,7 +53,8 @@ pub struct Args {
     #[command(flatten)]
     pub focus: FocusArgs,
     /// Ignore the shadow light field of a .tlfr file: reconstruct the camera samples' own
-    /// radiance instead of soft shadows.
+    /// radiance instead of soft shadows (for `render --shadow-spp` buffers, whose camera
+    /// samples trace no shadow rays, an image without shadows).
     #[arg(long)]
     pub no_shadows: bool,
     /// Keep the mean of the reconstructed locations as it is, without combining it with each
@@ -61,6 +65,9 @@ pub struct Args {
     /// Radius of the tent in pixels (method `tent`).
     #[arg(long, default_value_t = tent_filter::DEFAULT_RADIUS)]
     pub tent_radius: f32,
+    /// The device that reconstructs (method `tlfr`).
+    #[command(flatten)]
+    pub device: DeviceArgs,
 }
 
 /// How a sample buffer becomes an image.
@@ -142,6 +149,7 @@ impl FromStr for LensTime {
 /// Loads the buffer, reconstructs with the chosen method and writes the image.
 pub fn run(args: &Args) -> anyhow::Result<()> {
     ensure_image_extension(&args.output)?;
+    files::check_output(&args.output)?;
     ensure_method_options(args)?;
     refuse_to_overwrite(&args.input, &args.output)?;
     let threads = args.threads.map(|n| n as usize);
@@ -153,13 +161,17 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         if let Some(note) = input.guard_band_note.as_ref().filter(|_| !args.quiet) {
             eprintln!("{note}");
         }
+        let backend = match args.method {
+            Method::Box | Method::Tent => Backend::Cpu,
+            Method::Tlfr => Backend::open(&args.device)?,
+        };
         let timer = Timer::start(
             &format!("{} reconstruction", args.method.name()),
             args.quiet,
         );
         let image = match &input.shadow {
-            Some(_) => reconstruct_shadowed(input, args)?,
-            None => reconstruct(&input.camera, input.keeps_rays, args)?,
+            Some(_) => reconstruct_shadowed(input, args, &backend)?,
+            None => reconstruct(&input.camera, input.keeps_rays, args, &backend)?,
         };
         timer.report();
         Ok(image)
@@ -189,7 +201,7 @@ fn ensure_method_options(args: &Args) -> anyhow::Result<()> {
 }
 
 /// Soft shadows from the camera samples and the shadow light field.
-fn reconstruct_shadowed(input: Input, args: &Args) -> anyhow::Result<Image> {
+fn reconstruct_shadowed(input: Input, args: &Args, backend: &Backend) -> anyhow::Result<Image> {
     if args.method.filters_in_place() {
         bail!(
             "{}: the samples were rendered for soft-shadow reconstruction and traced no shadow \
@@ -218,14 +230,23 @@ fn reconstruct_shadowed(input: Input, args: &Args) -> anyhow::Result<Image> {
         bar.set_position(done);
     };
     let camera = input.camera.clone();
-    let image = input.reconstruct(camera, &options, &progress);
+    let result = input.reconstruct(camera, &options, &progress, backend);
     bar.finish_and_clear();
-    image
+    let (image, stats) = result.with_context(|| args.input.display().to_string())?;
+    if !args.quiet {
+        eprintln!("{}", summary(&stats, &backend.describe()));
+    }
+    Ok(image)
 }
 
 /// `buffer` reconstructed as `args` ask; its box estimate is combined in unless asked not to
 /// or the samples no longer carry their own lens's rays (`keeps_rays`).
-fn reconstruct(buffer: &SampleBuffer, keeps_rays: bool, args: &Args) -> anyhow::Result<Image> {
+fn reconstruct(
+    buffer: &SampleBuffer,
+    keeps_rays: bool,
+    args: &Args,
+    backend: &Backend,
+) -> anyhow::Result<Image> {
     match args.method {
         Method::Box => Ok(box_filter::box_integrate(buffer)),
         Method::Tent => Ok(tent_filter::tent_filter(buffer, args.tent_radius)?),
@@ -236,18 +257,21 @@ fn reconstruct(buffer: &SampleBuffer, keeps_rays: bool, args: &Args) -> anyhow::
                 seed: args.seed,
                 blend_with_box: keeps_rays && !args.no_box_blend,
             };
-            Ok(tlfr_with_progress(buffer, &options, args.quiet)?.0)
+            let (image, _) = tlfr_with_progress(buffer, &options, args.quiet, backend)
+                .with_context(|| args.input.display().to_string())?;
+            Ok(image)
         }
     }
 }
 
-/// Temporal light field reconstruction with a progress bar (unless quiet or not on a
-/// terminal), then a summary on stderr unless quiet: time per stage, queries per second and
-/// the samples dropped behind the camera.
+/// Temporal light field reconstruction on `backend` with a progress bar (unless quiet or not
+/// on a terminal), then a summary on stderr unless quiet: the device, time per stage,
+/// queries per second and the samples dropped behind the camera.
 pub fn tlfr_with_progress(
     buffer: &SampleBuffer,
     options: &ReconstructOptions,
     quiet: bool,
+    backend: &Backend,
 ) -> anyhow::Result<(Image, ReconstructStats)> {
     let bar = ProgressBar::with_draw_target(
         None,
@@ -266,11 +290,18 @@ pub fn tlfr_with_progress(
         bar.set_length(total);
         bar.set_position(done);
     };
-    let result = recon::reconstruct(buffer, options, &progress);
+    let result = backend.reconstruct(buffer, options, &progress);
     bar.finish_and_clear();
-    let (image, stats) = result?;
+    let (image, stats, gpu_stats) = result?;
+    // Not silenced by --quiet: they say the image lacks or changed something.
+    for warning in warnings(&stats, buffer) {
+        eprintln!("{warning}");
+    }
     if !quiet {
-        eprintln!("{}", summary(&stats));
+        eprintln!("{}", summary(&stats, &backend.describe()));
+        if let Some(gpu) = &gpu_stats {
+            eprintln!("{}", gpu_stages(gpu));
+        }
         if let Some(hint) = locations_hint(stats.nominal_spp, options.rps) {
             eprintln!("{hint}");
         }
@@ -295,12 +326,38 @@ fn locations_hint(nominal_spp: u32, rps: u32) -> Option<String> {
     })
 }
 
-/// One line about a reconstruction: stages, throughput, dropped samples.
-pub fn summary(stats: &ReconstructStats) -> String {
+/// A line for each thing a reconstruction of `buffer` left out or changed: samples behind
+/// the camera or out of range, radiance clamped.
+pub fn warnings(stats: &ReconstructStats, buffer: &SampleBuffer) -> Vec<String> {
+    let dropped = DroppedCounts {
+        behind_camera: stats.dropped_behind_camera,
+        out_of_range: stats.dropped_out_of_range,
+    };
+    let mut lines = Vec::new();
+    if dropped.total() > 0 {
+        lines.push(format!(
+            "warning: {} of {} samples left out: {}",
+            dropped.total(),
+            buffer.len(),
+            dropped.reasons(&buffer.camera.coc, buffer.width, buffer.height)
+        ));
+    }
+    if stats.clamped_radiance > 0 {
+        lines.push(format!(
+            "warning: {} samples have a radiance beyond {MAX_RADIANCE:e} in magnitude, clamped \
+             to it",
+            stats.clamped_radiance
+        ));
+    }
+    lines
+}
+
+/// One line about a reconstruction: device, stages, throughput, dropped samples.
+pub fn summary(stats: &ReconstructStats, device: &str) -> String {
     let rate = stats.queries as f64 / stats.reconstruct_seconds.max(1e-9);
     format!(
-        "tlfr: {} queries in {:.3} s ({:.2} M queries/s), hierarchy {:.3} s; \
-         {} spp assumed, radius {} px; {} samples dropped behind the camera",
+        "tlfr: {} queries in {:.3} s ({:.2} M queries/s) on {device}, hierarchy {:.3} s; \
+         {} spp assumed, radius {} px; {} samples dropped behind the camera, {} out of range",
         stats.queries,
         stats.reconstruct_seconds,
         rate * 1e-6,
@@ -308,6 +365,22 @@ pub fn summary(stats: &ReconstructStats) -> String {
         stats.nominal_spp,
         stats.radius,
         stats.dropped_behind_camera,
+        stats.dropped_out_of_range,
+    )
+}
+
+/// One line of a GPU reconstruction's stages.
+pub fn gpu_stages(gpu: &GpuStats) -> String {
+    format!(
+        "tlfr: GPU stages: hierarchy {:.3} s, upload {:.3} s, queries {:.3} s, download {:.3} s, \
+         blend {:.3} s; {} tiles, {} locations on the CPU",
+        gpu.hierarchy_seconds,
+        gpu.upload_seconds,
+        gpu.query_seconds,
+        gpu.download_seconds,
+        gpu.blend_seconds,
+        gpu.tiles,
+        gpu.on_cpu,
     )
 }
 

@@ -1,19 +1,21 @@
 //! `tlfr refocus IN --from D1 --to D2 --frames N -o DIR`: a focus pull reconstructed after the
 //! fact from one sample buffer, and the focus options `tlfr reconstruct` shares.
 
+use super::device::{Backend, DeviceArgs};
+use super::finite_f32;
 use crate::progress::{should_draw, with_threads};
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 use tlfr_core::camera::focus_pull;
 use tlfr_core::format::{native, FormatKind};
 use tlfr_core::image::Image;
 use tlfr_core::image::{self, WriteOptions};
-use tlfr_core::recon::shadow::reconstruct_shadowed;
-use tlfr_core::recon::{ReconstructOptions, Reconstructor};
+use tlfr_core::recon::{ReconstructOptions, ReconstructStats, MAX_RPS};
 use tlfr_core::refocus::{self, focus_buffer_at, refocus_buffer};
 use tlfr_core::shadow::{ShadowBuffer, ShadowedBuffer};
-use tlfr_core::{format, Camera, Refocus, SampleBuffer};
+use tlfr_core::{files, format, Camera, Refocus, SampleBuffer};
 
 /// Focus and aperture options of `tlfr reconstruct` (method `tlfr`).
 #[derive(clap::Args, Clone, Debug, Default)]
@@ -110,26 +112,28 @@ impl Input {
         })
     }
 
-    /// Reconstructs `camera` (this input's samples, possibly refocused) with soft shadows
-    /// when this input has a shadow light field.
+    /// Reconstructs `camera` (this input's samples, possibly refocused) on `backend`, with
+    /// soft shadows when this input has a shadow light field.
     pub fn reconstruct(
         &self,
         camera: SampleBuffer,
         options: &ReconstructOptions,
         progress: &(dyn Fn(u64, u64) + Sync),
-    ) -> anyhow::Result<Image> {
+        backend: &Backend,
+    ) -> anyhow::Result<(Image, ReconstructStats)> {
         Ok(match &self.shadow {
             None => {
-                Reconstructor::new(&camera)?
-                    .reconstruct(options, progress)?
-                    .0
+                let (image, stats, _) = backend.reconstruct(&camera, options, progress)?;
+                (image, stats)
             }
             Some(shadow) => {
                 let shadowed = ShadowedBuffer {
                     camera,
                     shadow: shadow.clone(),
                 };
-                reconstruct_shadowed(&shadowed, options, progress)?
+                let (image, stats, _) =
+                    backend.reconstruct_shadowed(&shadowed, options, progress)?;
+                (image, stats)
             }
         })
     }
@@ -175,8 +179,8 @@ pub struct Args {
     /// Directory for the frames `frame_NNNN.exr` and `frame_NNNN.png` (created if missing).
     #[arg(short, long)]
     pub output: PathBuf,
-    /// Reconstructed locations per pixel.
-    #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u32).range(1..))]
+    /// Reconstructed locations per pixel, 1 to 65536.
+    #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u32).range(1..=MAX_RPS as i64))]
     pub rps: u32,
     /// Seed of the reconstruction locations, the same for every frame.
     #[arg(long, default_value_t = 0)]
@@ -185,11 +189,14 @@ pub struct Args {
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub threads: Option<u32>,
     /// Exposure in stops applied to the PNG frames.
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = finite_f32)]
     pub exposure: f32,
-    /// Print no progress.
+    /// Print neither progress nor the closing summary.
     #[arg(long, short)]
     pub quiet: bool,
+    /// The device that reconstructs.
+    #[command(flatten)]
+    pub device: DeviceArgs,
 }
 
 /// Reconstructs every frame of the focus pull independently from the same samples and seed
@@ -201,9 +208,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("cannot create {}", args.output.display()))?;
+    files::check_output(&args.output.join("frame_0000.exr"))?;
     let threads = args.threads.map(|n| n as usize);
     with_threads(threads, || -> anyhow::Result<()> {
         let input = Input::load(&args.input, &FocusArgs::default(), false)?;
+        let backend = Backend::open(&args.device)?;
         let buffer = &input.camera;
         // Check every frame's focus before the first long reconstruction.
         let cameras = distances
@@ -224,6 +233,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             eprintln!("{note}");
         }
         let bar = progress_bar(args.frames as u64, args.quiet);
+        let start = Instant::now();
+        let mut queries = 0u64;
         let write = WriteOptions {
             exposure: args.exposure,
         };
@@ -234,8 +245,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 seed: args.seed,
                 blend_with_box: refocus::keeps_rays(&buffer.camera, &camera),
             };
-            let frame =
-                input.reconstruct(refocus::with_camera(buffer, camera), &options, &|_, _| ())?;
+            let (frame, stats) = input.reconstruct(
+                refocus::with_camera(buffer, camera),
+                &options,
+                &|_, _| (),
+                &backend,
+            )?;
+            queries += stats.queries;
             let stem = args.output.join(format!("frame_{index:04}"));
             image::write(
                 &frame,
@@ -246,8 +262,23 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             bar.inc(1);
         }
         bar.finish_and_clear();
+        if !args.quiet {
+            eprintln!("{}", summary(args, queries, start.elapsed().as_secs_f64()));
+        }
         Ok(())
     })?
+}
+
+/// The line printed once every frame is written (whether or not stderr is a terminal).
+fn summary(args: &Args, queries: u64, seconds: f64) -> String {
+    format!(
+        "refocus: {} frames, focus {} to {}, written to {} in {seconds:.2} s ({:.2} M queries/s)",
+        args.frames,
+        args.from,
+        args.to,
+        args.output.display(),
+        queries as f64 / seconds.max(1e-9) * 1e-6
+    )
 }
 
 fn progress_bar(total: u64, quiet: bool) -> ProgressBar {

@@ -1,16 +1,19 @@
 //! `tlfr render SCENE`: render a preset or scene file with the built-in ray tracer, to a
 //! sample buffer (`-o`, format by extension) or a box-filtered image (`--image`).
 
+use super::check_buffer_output;
 use crate::progress::{should_draw, with_threads};
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+use tlfr_core::files;
 use tlfr_core::format::{self, native, FormatKind};
 use tlfr_core::image::{self, WriteOptions};
 use tlfr_render::shadow_field::{render_shadowed, ShadowOptions};
 use tlfr_render::{
-    load_scene, render_image, render_samples, render_to_native, RenderOptions, Sampler, Scene,
+    load_scene, pilot_rate, render_image, render_samples, render_to_native, RenderOptions, Sampler,
+    Scene,
 };
 
 /// Arguments of `tlfr render`.
@@ -85,8 +88,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
     // Check output names before the (possibly long) render.
     let target = match (&args.output, &args.image) {
-        (Some(out), None) => Target::Samples(FormatKind::from_path(out)?, out.clone()),
-        (None, Some(img)) => Target::Image(check_image_name(img)?),
+        (Some(out), None) => {
+            let kind = FormatKind::from_path(out)?;
+            check_buffer_output(out, kind)?;
+            Target::Samples(kind, out.clone())
+        }
+        (None, Some(img)) => {
+            let path = check_image_name(img)?;
+            files::check_output(&path)?;
+            Target::Image(path)
+        }
         _ => bail!("give exactly one of -o/--output and --image"),
     };
     if args.overscan > 0 && !matches!(target, Target::Samples(FormatKind::Native, _)) {
@@ -107,8 +118,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if let (Some(shadow), Target::Samples(_, path)) = (shadow, &target) {
         return render_with_shadows(&scene, &options, &shadow, path, args);
     }
-    let film = |side: u32| side as u64 + 2 * options.overscan as u64;
-    let total = film(options.width) * film(options.height) * options.spp as u64;
+    let total = film_samples(&options);
+    if !args.quiet {
+        let threads = args
+            .threads
+            .unwrap_or_else(rayon::current_num_threads)
+            .max(1);
+        if let Some(note) = long_render_note(&scene, &options, total, threads)? {
+            eprintln!("{note}");
+        }
+    }
     let bar = progress_bar(total, args.quiet);
     let start = Instant::now();
     let tick = |n: u64| bar.inc(n);
@@ -125,6 +144,61 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Renders expected to take longer than this get a note with the estimate first.
+const LONG_RENDER_SECONDS: f64 = 60.0;
+
+/// Renders of fewer camera samples than this are not estimated (they take seconds at most).
+const ESTIMATED_FROM_SAMPLES: u64 = 1 << 20;
+
+/// A note with the estimated time of a long render, from a pilot of its own samples;
+/// `None` for short ones.
+fn long_render_note(
+    scene: &Scene,
+    options: &RenderOptions,
+    total: u64,
+    threads: usize,
+) -> anyhow::Result<Option<String>> {
+    if total < ESTIMATED_FROM_SAMPLES {
+        return Ok(None);
+    }
+    let rate = pilot_rate(scene, options)?;
+    let seconds = total as f64 / (rate * threads as f64);
+    if seconds < LONG_RENDER_SECONDS {
+        return Ok(None);
+    }
+    let shadow_rays = scene.light.map_or(0, |light| light.samples.max(1));
+    Ok(Some(format!(
+        "note: {:.1} M camera samples with {shadow_rays} shadow ray{} each take about {} on \
+         {threads} thread{} (a pilot rendered {:.0} k samples/s per thread); fewer samples \
+         per pixel or pixels shorten it",
+        total as f64 * 1e-6,
+        if shadow_rays == 1 { "" } else { "s" },
+        duration(seconds),
+        if threads == 1 { "" } else { "s" },
+        rate * 1e-3
+    )))
+}
+
+/// `seconds` in words: `45 s`, `13 min`, `2.5 h`.
+fn duration(seconds: f64) -> String {
+    if seconds < 90.0 {
+        format!("{seconds:.0} s")
+    } else if seconds < 5400.0 {
+        format!("{:.0} min", seconds / 60.0)
+    } else {
+        format!("{:.1} h", seconds / 3600.0)
+    }
+}
+
+/// Samples of the whole film (image and guard band), saturating: the renderer refuses sizes
+/// whose count would not fit.
+fn film_samples(options: &RenderOptions) -> u64 {
+    let film = |side: u32| side as u64 + 2 * options.overscan as u64;
+    film(options.width)
+        .saturating_mul(film(options.height))
+        .saturating_mul(options.spp as u64)
+}
+
 /// The shadow light field's options, when `--shadow-spp` asks for one.
 fn shadow_options(args: &Args) -> anyhow::Result<Option<ShadowOptions>> {
     let Some(spp) = args.shadow_spp else {
@@ -132,8 +206,8 @@ fn shadow_options(args: &Args) -> anyhow::Result<Option<ShadowOptions>> {
     };
     let (width, height) = match &args.shadow_grid {
         None => (
-            args.width.saturating_add(2 * args.overscan),
-            args.height.saturating_add(2 * args.overscan),
+            args.width.saturating_add(args.overscan.saturating_mul(2)),
+            args.height.saturating_add(args.overscan.saturating_mul(2)),
         ),
         Some(text) => parse_grid(text)?,
     };
@@ -158,9 +232,8 @@ fn render_with_shadows(
     path: &Path,
     args: &Args,
 ) -> anyhow::Result<()> {
-    let film = |side: u32| side as u64 + 2 * options.overscan as u64;
-    let camera_rays = film(options.width) * film(options.height) * options.spp as u64;
-    let total = camera_rays + shadow.width as u64 * shadow.height as u64 * shadow.spp as u64;
+    let light_rays = (shadow.width as u64 * shadow.height as u64).saturating_mul(shadow.spp as u64);
+    let total = film_samples(options).saturating_add(light_rays);
     let bar = progress_bar(total, args.quiet);
     let start = Instant::now();
     let tick = |n: u64| bar.inc(n);
@@ -170,7 +243,8 @@ fn render_with_shadows(
     bar.finish_and_clear();
     native::write_with_shadow(&shadowed.camera, Some(&shadowed.shadow), path)?;
     if !args.quiet {
-        let pixels = film(options.width) as f64 * film(options.height) as f64;
+        let film = |side: u32| side as f64 + 2.0 * options.overscan as f64;
+        let pixels = film(options.width) * film(options.height);
         eprintln!(
             "{}: {} camera rays + {} light-space rays ({:.1} rays per rendered pixel) in {:.2} s",
             args.scene,
@@ -235,4 +309,28 @@ fn progress_bar(total: u64, quiet: bool) -> ProgressBar {
     .unwrap_or_else(|_| ProgressStyle::default_bar());
     bar.set_style(style);
     bar
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn durations_read_naturally() {
+        assert_eq!(duration(45.2), "45 s");
+        assert_eq!(duration(780.0), "13 min");
+        assert_eq!(duration(9000.0), "2.5 h");
+    }
+
+    #[test]
+    fn short_renders_get_no_note() {
+        let scene = load_scene("shadows").unwrap();
+        let options = RenderOptions {
+            width: 32,
+            height: 18,
+            spp: 4,
+            ..RenderOptions::default()
+        };
+        assert_eq!(long_render_note(&scene, &options, 2304, 2).unwrap(), None);
+    }
 }
