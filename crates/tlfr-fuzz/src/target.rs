@@ -220,6 +220,7 @@ const SCENE_FILM: RenderOptions = RenderOptions {
     seed: 1,
     extra_channels: true,
     overscan: 1,
+    sampler: tlfr_render::Sampler::Sobol,
 };
 
 /// Files a scene may refer to, written beside it: a 2x2 PNG texture and a one-triangle OBJ.
