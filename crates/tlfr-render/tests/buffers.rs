@@ -12,6 +12,7 @@ fn options(extra_channels: bool) -> RenderOptions {
         seed: 3,
         extra_channels,
         overscan: 0,
+        ..Default::default()
     }
 }
 
