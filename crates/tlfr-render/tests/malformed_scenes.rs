@@ -30,6 +30,7 @@ const FILM: RenderOptions = RenderOptions {
     seed: 1,
     extra_channels: true,
     overscan: 0,
+    sampler: tlfr_render::Sampler::Sobol,
 };
 
 /// Writes `BASE` with `from` replaced by `to` as `dir/name.json`.
