@@ -8,7 +8,7 @@ use crate::light::RectLight;
 use crate::math::{Ray, Vec3};
 use crate::scene::Scene;
 use tlfr_core::sampling::{
-    bits_to_unit, hash_u32, hash_words, owen_scramble, pixel_coordinate, sobol_bits_all,
+    bits_to_unit, hash_words, owen_scramble, pixel_coordinate, sobol_bits,
     square_to_disk,
 };
 use tlfr_core::Sample;
@@ -88,14 +88,24 @@ impl Sampler {
 
 /// Sample `index` of pixel `(px, py)` for `global_seed`, from the Sobol sampler.
 ///
-/// Dimension `d` equals `tlfr_core::sampling::sample(index, d, seed)`; the index shuffle it
-/// starts with is shared by all dimensions here.
+/// Padded: each 2D sample of the point (pixel position, lens, time, light) is the first two
+/// Sobol dimensions, a (0, 2)-sequence, under its own index shuffle and scrambling. Higher
+/// Sobol dimensions taken together with the lower ones are correlated at some sample counts
+/// (defocus at 1024 spp had 2.5 times the variance of 256 or 4096 spp, per sample); padded
+/// pairs are stratified each, and independent of one another.
 pub fn sample_point(px: u32, py: u32, index: u32, global_seed: u32) -> SamplePoint {
     let seed = pixel_seed(px, py, global_seed);
-    let bits = sobol_bits_all(owen_scramble(index, hash_u32(seed)));
-    let d = |dim: usize| bits_to_unit(owen_scramble(bits[dim], hash_words(&[seed, dim as u32])));
+    let d = |dim: usize| {
+        let pair = (dim / 2) as u32;
+        let shuffled = owen_scramble(index, hash_words(&[seed, pair, SHUFFLE_STREAM]));
+        let bits = sobol_bits(shuffled, dim % 2);
+        bits_to_unit(owen_scramble(bits, hash_words(&[seed, dim as u32])))
+    };
     point_of(px, py, d)
 }
+
+/// Mixed into the hashes of the padded pairs' index shuffles.
+const SHUFFLE_STREAM: u32 = 0x7061_6473;
 
 /// Sample `index` of pixel `(px, py)` for `global_seed`, from `sampler`.
 pub fn sample_point_from(

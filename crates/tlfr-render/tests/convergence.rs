@@ -1,4 +1,7 @@
-//! Convergence: box-filtered error against a high-spp reference falls at least as 1/spp.
+//! Convergence: the error of box-filtered renders falls at least as 1/spp.
+//!
+//! The error is measured without a reference, whose own noise would be a floor: half the
+//! mean squared difference of two renders with independent seeds is the variance of one.
 
 use tlfr_core::image::Image;
 use tlfr_render::{load_scene, preset_names, render_image, RenderOptions};
@@ -28,18 +31,10 @@ fn error_falls_as_one_over_spp_on_every_preset() {
             seed,
             ..RenderOptions::default()
         };
-        let reference = render_image(&scene, &options(4096, 99), &|_| {}).unwrap();
+        let render = |spp, seed| render_image(&scene, &options(spp, seed), &|_| {}).unwrap();
         let errors: Vec<(u32, f64)> = [16, 64, 256, 1024]
             .iter()
-            .map(|&spp| {
-                (
-                    spp,
-                    mse(
-                        &render_image(&scene, &options(spp, 1), &|_| {}).unwrap(),
-                        &reference,
-                    ),
-                )
-            })
+            .map(|&spp| (spp, 0.5 * mse(&render(spp, 1), &render(spp, 2))))
             .collect();
         let (base_spp, base) = errors[0];
         for &(spp, e) in &errors[1..] {
