@@ -265,9 +265,13 @@ impl Arrays {
     }
 
     fn push_sharp(&mut self, sharp: &tlfr_core::recon::sharp::FlatSharp) {
-        let base = self.entries.len() as u32;
+        // Two vectors per entry: its depth and colour, then its position.
+        let base = self.entries.len() as u32 / 2;
         self.offsets.extend(sharp.offsets.iter().map(|&o| base + o));
-        self.entries.extend_from_slice(&sharp.entries);
+        for (entry, &[x, y]) in sharp.entries.iter().zip(&sharp.positions) {
+            self.entries.push(*entry);
+            self.entries.push([x, y, 0.0, 0.0]);
+        }
     }
 
     /// The NaN of unused slots of extra planes becomes 0 (never read: no gather keeps them).

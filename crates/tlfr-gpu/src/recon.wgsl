@@ -107,7 +107,7 @@ struct Hit {
 @group(0) @binding(2) var<storage, read> leaves: array<vec4<u32>>;
 @group(0) @binding(3) var<storage, read> planes: array<f32>;
 @group(0) @binding(4) var<storage, read> offsets: array<u32>;
-// [depth, r, g, b] of each sharp sample.
+// Two vectors per sharp sample: [depth, r, g, b], then [x, y, 0, 0].
 @group(0) @binding(5) var<storage, read> entries: array<vec4<f32>>;
 // The reversed Sobol byte tables of the locations (5 x 4 x 256), then the Sobol direction
 // numbers (8 x 32).
@@ -131,6 +131,9 @@ const MIN_DEPTH: f32 = 1e-6;
 const MAX_TRIANGLE_VERTICES: u32 = 12u;
 const SHARP_REACH: f32 = 0.3;
 const SHARP_DEPTH_TOLERANCE: f32 = 0.02;
+const SHARP_NEIGHBOURS: u32 = 3u;
+const SHARP_SUPPORT_SCALE: f32 = 1.2;
+const SHARP_MAX_SUPPORT: i32 = 2;
 const SHADOW_DEPTH_TOLERANCE: f32 = 0.02;
 const SQRT_2: f32 = 1.4142135;
 const FRAC_PI_4: f32 = 0.7853982;
@@ -627,21 +630,163 @@ fn footprint(src: Source, channel: u32, c: Covering, q: Location) -> vec4<f32> {
     let margin = SHARP_DEPTH_TOLERANCE * hi + (hi - lo);
     lo = lo - margin;
     hi = hi + margin;
-    let pixel = (py - src.sharp_y) * src.sharp_w + (px - src.sharp_x);
-    let base = src.offsets_base + channel * (src.sharp_w * src.sharp_h + 1u);
-    var sum = vec3<f32>(0.0);
-    var count = 0u;
-    for (var e = offsets[base + pixel]; e < offsets[base + pixel + 1u]; e += 1u) {
-        let entry = entries[e];
-        if entry.x >= lo && entry.x <= hi {
-            sum += entry.yzw;
-            count += 1u;
+    let query = SharpQuery(q.x, q.y, i32(px), i32(py), lo, hi,
+        src.offsets_base + channel * (src.sharp_w * src.sharp_h + 1u));
+    // `SharpIndex::support`.
+    var nearest = array<f32, SHARP_NEIGHBOURS>(3.4028235e38, 3.4028235e38, 3.4028235e38);
+    var searched = Pixels(0, -1, 0, -1);
+    var wanted = pixels_within(src, query, 0.0);
+    for (var round = 0; round <= 2 * SHARP_MAX_SUPPORT; round += 1) {
+        for (var y = wanted.y0; y <= wanted.y1; y += 1) {
+            for (var x = wanted.x0; x <= wanted.x1; x += 1) {
+                if holds(searched, x, y) {
+                    continue;
+                }
+                let range = sharp_range(src, query, x, y);
+                for (var e = range.x; e < range.y; e += 1u) {
+                    let entry = entries[2u * e];
+                    if entry.x < query.lo || entry.x > query.hi {
+                        continue;
+                    }
+                    let d2 = sharp_distance2(query, e);
+                    if d2 < nearest[SHARP_NEIGHBOURS - 1u] {
+                        var at = SHARP_NEIGHBOURS - 1u;
+                        while at > 0u && nearest[at - 1u] > d2 {
+                            nearest[at] = nearest[at - 1u];
+                            at -= 1u;
+                        }
+                        nearest[at] = d2;
+                    }
+                }
+            }
+        }
+        searched = union_of(searched, wanted);
+        let kth = nearest[SHARP_NEIGHBOURS - 1u];
+        if kth < 3.4028235e38 {
+            wanted = pixels_within(src, query, SHARP_SUPPORT_SCALE * sqrt(kth));
+        } else {
+            wanted = grown(searched, pixels_within(src, query, f32(SHARP_MAX_SUPPORT)));
+        }
+        if contains(searched, wanted) {
+            break;
         }
     }
-    if count == 0u {
+    var farthest_d2 = -1.0;
+    for (var i = 0u; i < SHARP_NEIGHBOURS; i += 1u) {
+        if nearest[i] < 3.4028235e38 {
+            farthest_d2 = nearest[i];
+        }
+    }
+    if farthest_d2 < 0.0 {
         return vec4<f32>(-1.0);
     }
-    return vec4<f32>(sum / f32(count), weight);
+    let radius = min(SHARP_SUPPORT_SCALE * sqrt(farthest_d2), f32(SHARP_MAX_SUPPORT));
+    // `SharpIndex::tent`.
+    let within = pixels_within(src, query, radius);
+    var sum = vec3<f32>(0.0);
+    var total = 0.0;
+    var closest = 3.4028235e38;
+    var closest_rgb = vec3<f32>(0.0);
+    for (var y = within.y0; y <= within.y1; y += 1) {
+        for (var x = within.x0; x <= within.x1; x += 1) {
+            if !holds(searched, x, y) {
+                continue;
+            }
+            let range = sharp_range(src, query, x, y);
+            for (var e = range.x; e < range.y; e += 1u) {
+                let entry = entries[2u * e];
+                if entry.x < query.lo || entry.x > query.hi {
+                    continue;
+                }
+                let d = sqrt(sharp_distance2(query, e));
+                if d < closest {
+                    closest = d;
+                    closest_rgb = entry.yzw;
+                }
+                let w = 1.0 - d / radius;
+                if w > 0.0 {
+                    sum += w * entry.yzw;
+                    total += w;
+                }
+            }
+        }
+    }
+    if total > 0.0 {
+        return vec4<f32>(sum / total, weight);
+    }
+    return vec4<f32>(closest_rgb, weight);
+}
+
+// Where the sharp filter is evaluated: the location, its pixel, the surface's depth range and
+// the first offset of the quantity's sharp rectangle.
+struct SharpQuery {
+    x: f32,
+    y: f32,
+    px: i32,
+    py: i32,
+    lo: f32,
+    hi: f32,
+    offsets: u32,
+}
+
+// A rectangle of pixels, x0..=x1 by y0..=y1 (empty when x0 > x1).
+struct Pixels {
+    x0: i32,
+    x1: i32,
+    y0: i32,
+    y1: i32,
+}
+
+fn is_empty(a: Pixels) -> bool {
+    return a.x0 > a.x1 || a.y0 > a.y1;
+}
+
+fn holds(a: Pixels, x: i32, y: i32) -> bool {
+    return x >= a.x0 && x <= a.x1 && y >= a.y0 && y <= a.y1;
+}
+
+fn contains(a: Pixels, b: Pixels) -> bool {
+    return is_empty(b) || (!is_empty(a) && a.x0 <= b.x0 && b.x1 <= a.x1 && a.y0 <= b.y0
+        && b.y1 <= a.y1);
+}
+
+fn union_of(a: Pixels, b: Pixels) -> Pixels {
+    if is_empty(a) {
+        return b;
+    }
+    if is_empty(b) {
+        return a;
+    }
+    return Pixels(min(a.x0, b.x0), max(a.x1, b.x1), min(a.y0, b.y0), max(a.y1, b.y1));
+}
+
+fn grown(a: Pixels, bounds: Pixels) -> Pixels {
+    return Pixels(max(a.x0 - 1, bounds.x0), min(a.x1 + 1, bounds.x1), max(a.y0 - 1, bounds.y0),
+        min(a.y1 + 1, bounds.y1));
+}
+
+// `SharpIndex::pixels_within`.
+fn pixels_within(src: Source, q: SharpQuery, radius: f32) -> Pixels {
+    let x0 = max(clamp(i32(floor(q.x - radius)), q.px - SHARP_MAX_SUPPORT, q.px), 0);
+    let x1 = min(clamp(i32(floor(q.x + radius)), q.px, q.px + SHARP_MAX_SUPPORT),
+        i32(src.width) - 1);
+    let y0 = max(clamp(i32(floor(q.y - radius)), q.py - SHARP_MAX_SUPPORT, q.py), 0);
+    let y1 = min(clamp(i32(floor(q.y + radius)), q.py, q.py + SHARP_MAX_SUPPORT),
+        i32(src.height) - 1);
+    return Pixels(x0, x1, y0, y1);
+}
+
+// The entries of image pixel (x, y), which lies in the source's sharp rectangle.
+fn sharp_range(src: Source, q: SharpQuery, x: i32, y: i32) -> vec2<u32> {
+    let pixel = u32(y - i32(src.sharp_y)) * src.sharp_w + u32(x - i32(src.sharp_x));
+    return vec2<u32>(offsets[q.offsets + pixel], offsets[q.offsets + pixel + 1u]);
+}
+
+fn sharp_distance2(q: SharpQuery, e: u32) -> f32 {
+    let p = entries[2u * e + 1u];
+    let dx = p.x - q.x;
+    let dy = p.y - q.y;
+    return dx * dx + dy * dy;
 }
 
 // `filter::tent`, the nearest sample's value where no sample has weight.

@@ -78,7 +78,7 @@ fn assert_agrees(gpu: &Image, cpu: &Image, what: &str) {
 #[test]
 fn every_preset_agrees_with_the_cpu_at_several_sample_rates() {
     let gpu = gpu();
-    for scene in ["butterflies", "chairs", "foliage", "shadows", "excavator"] {
+    for scene in tlfr_render::preset_names() {
         for spp in [1, 4, 16] {
             let buffer = render(scene, spp, 0);
             let opts = options(16);

@@ -8,8 +8,7 @@ use crate::light::RectLight;
 use crate::math::{Ray, Vec3};
 use crate::scene::Scene;
 use tlfr_core::sampling::{
-    bits_to_unit, hash_words, owen_scramble, pixel_coordinate, sobol_bits,
-    square_to_disk,
+    bits_to_unit, hash_words, owen_scramble, pixel_coordinate, sobol_bits, square_to_disk,
 };
 use tlfr_core::Sample;
 

@@ -447,14 +447,19 @@ impl Reconstructor {
     }
 
     /// The pixels whose sharp samples the locations of `rect` may read: `rect` and the column
-    /// and row after it (a location's coordinate can round up to its pixel's far edge),
-    /// within the buffer.
+    /// and row after it (a location's coordinate can round up to its pixel's far edge), grown
+    /// by the sharp filter's largest support, within the buffer.
     fn sharp_rect(&self, rect: PixelWindow) -> PixelWindow {
         let (width, height) = (self.params.size.0 as u32, self.params.size.1 as u32);
+        let reach = sharp::MAX_SUPPORT;
+        let (x0, y0) = (rect.x.saturating_sub(reach), rect.y.saturating_sub(reach));
+        let x1 = (rect.x + rect.width + 1 + reach).min(width);
+        let y1 = (rect.y + rect.height + 1 + reach).min(height);
         PixelWindow {
-            width: (rect.width + 1).min(width - rect.x),
-            height: (rect.height + 1).min(height - rect.y),
-            ..rect
+            x: x0,
+            y: y0,
+            width: x1 - x0,
+            height: y1 - y0,
         }
     }
 
