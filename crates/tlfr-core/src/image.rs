@@ -161,6 +161,28 @@ fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
 // ---------------------------------------------------------------------------------------
 // PFM
 
+/// Writes the first component of each pixel of `image` as a greyscale PFM (`Pf`, little
+/// endian), the format of a single-channel image such as depth.
+pub fn write_grey_pfm(image: &Image, path: &Path) -> Result<()> {
+    if image.width == 0 || image.height == 0 {
+        return Err(Error::Invalid(format!(
+            "cannot write {}: the image is empty ({}x{})",
+            path.display(),
+            image.width,
+            image.height
+        )));
+    }
+    let header = format!("Pf\n{} {}\n-1.0\n", image.width, image.height);
+    let mut bytes = Vec::with_capacity(header.len() + image.pixels.len() * 4);
+    bytes.extend_from_slice(header.as_bytes());
+    for y in (0..image.height).rev() {
+        for pixel in image.row(y) {
+            bytes.extend_from_slice(&pixel[0].to_le_bytes());
+        }
+    }
+    write_file(path, &bytes)
+}
+
 fn encode_pfm(image: &Image) -> Vec<u8> {
     let header = format!("PF\n{} {}\n-1.0\n", image.width, image.height);
     let mut bytes = Vec::with_capacity(header.len() + image.pixels.len() * 12);
@@ -315,21 +337,108 @@ const EXR_MAX_PIXELS_PER_BYTE: u64 = 2048;
 const EXR_MAX_PIXELS: u64 = 1 << 30;
 
 fn write_exr(image: &Image, path: &Path) -> Result<()> {
-    use exr::prelude::{Encoding, SpecificChannels, Vec2, WritableImage};
-    let width = image.width as usize;
-    let channels = SpecificChannels::rgb(|Vec2(x, y): Vec2<usize>| {
-        let [r, g, b] = image.pixels[y * width + x];
-        (r, g, b)
-    });
-    let exr_image = exr::image::Image::from_encoded_channels(
-        (width, image.height as usize),
+    write_exr_with_layers(image, &[], path)
+}
+
+/// Channels written beside an image's RGB in one EXR, named `name.CHANNEL` (the layer
+/// convention of OpenEXR's channel names: `albedo.R`, `depth.Z`).
+#[derive(Clone, Copy, Debug)]
+pub struct ExrLayer<'a> {
+    /// The layer's name, the prefix of its channels.
+    pub name: &'a str,
+    /// The names of its channels: channel `i` holds component `i` of `image` (one to three).
+    pub channels: &'a [&'a str],
+    /// The values, of the size of the image they are written beside.
+    pub image: &'a Image,
+}
+
+/// Writes `image` as the `R`, `G`, `B` channels of a float32 EXR (ZIP compressed, one part)
+/// with the channels of `layers` beside them.
+pub fn write_exr_with_layers(image: &Image, layers: &[ExrLayer], path: &Path) -> Result<()> {
+    use exr::prelude::{
+        AnyChannel, AnyChannels, Encoding, FlatSamples, Layer, LayerAttributes, SmallVec, Vec2,
+        WritableImage,
+    };
+    let component = |image: &Image, c: usize| -> FlatSamples {
+        FlatSamples::F32(image.pixels.iter().map(|p| p[c]).collect())
+    };
+    let mut channels: Vec<AnyChannel<FlatSamples>> = ["R", "G", "B"]
+        .iter()
+        .enumerate()
+        .map(|(c, name)| AnyChannel::new(*name, component(image, c)))
+        .collect();
+    for layer in layers {
+        let same_size = (layer.image.width, layer.image.height) == (image.width, image.height);
+        if !same_size || layer.channels.is_empty() || layer.channels.len() > 3 {
+            return Err(Error::Invalid(format!(
+                "cannot write {}: layer `{}` has {} channels of a {}x{} image beside a {}x{} \
+                 image",
+                path.display(),
+                layer.name,
+                layer.channels.len(),
+                layer.image.width,
+                layer.image.height,
+                image.width,
+                image.height
+            )));
+        }
+        for (c, channel) in layer.channels.iter().enumerate() {
+            let name = format!("{}.{channel}", layer.name);
+            channels.push(AnyChannel::new(name.as_str(), component(layer.image, c)));
+        }
+    }
+    let layer = Layer::new(
+        Vec2(image.width as usize, image.height as usize),
+        LayerAttributes::default(),
         Encoding::SMALL_LOSSLESS,
-        channels,
+        AnyChannels::sort(SmallVec::from_vec(channels)),
     );
-    exr_image
+    exr::image::Image::from_layer(layer)
         .write()
         .to_file(path)
         .map_err(|e| exr_error(path, e))
+}
+
+/// Reads the channels `name.CHANNEL` of an EXR's first layer as an image (channel `i` in
+/// component `i`, the others zero); `name` empty reads the channels named `channels` alone.
+/// An error names the file and the channel missing.
+pub fn read_exr_layer(path: &Path, name: &str, channels: &[&str]) -> Result<Image> {
+    use exr::prelude::{read, FlatSamples, ReadChannels, ReadLayers};
+    let bytes = read_file(path)?;
+    check_exr_size(path, &bytes)?;
+    let decoded = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_buffered(Cursor::new(bytes))
+        .map_err(|e| exr_error(path, e))?;
+    let layer = &decoded.layer_data;
+    let size = layer.size;
+    let mut image = Image::new(size.0 as u32, size.1 as u32);
+    for (c, channel) in channels.iter().take(3).enumerate() {
+        let full = if name.is_empty() {
+            channel.to_string()
+        } else {
+            format!("{name}.{channel}")
+        };
+        let found = layer
+            .channel_data
+            .list
+            .iter()
+            .find(|ch| ch.name.to_string() == full)
+            .ok_or_else(|| Error::format(path, format!("EXR has no channel `{full}`")))?;
+        let values: Vec<f32> = match &found.sample_data {
+            FlatSamples::F16(v) => v.iter().map(|h| h.to_f32()).collect(),
+            FlatSamples::F32(v) => v.clone(),
+            FlatSamples::U32(v) => v.iter().map(|&u| u as f32).collect(),
+        };
+        for (pixel, value) in image.pixels.iter_mut().zip(values) {
+            pixel[c] = value;
+        }
+    }
+    Ok(image)
 }
 
 fn read_exr(path: &Path, bytes: &[u8]) -> Result<Image> {
@@ -457,6 +566,56 @@ mod tests {
     fn overlong_token_is_rejected() {
         let bytes = [b'1'; 100];
         assert_eq!(next_token(&bytes, &mut 0), None);
+    }
+
+    #[test]
+    fn exr_layers_and_grey_pfm_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let colour = Image::from_fn(3, 2, |x, y| [x as f32, y as f32, 0.25]);
+        let albedo = Image::from_fn(3, 2, |x, y| [0.5, x as f32 * 0.1, y as f32 + 7.0]);
+        let depth = Image::from_fn(3, 2, |x, y| [(x + 10 * y) as f32; 3]);
+        let layers = [
+            ExrLayer {
+                name: "albedo",
+                channels: &["R", "G", "B"],
+                image: &albedo,
+            },
+            ExrLayer {
+                name: "depth",
+                channels: &["Z"],
+                image: &depth,
+            },
+        ];
+        let path = dir.path().join("layers.exr");
+        write_exr_with_layers(&colour, &layers, &path).unwrap();
+        assert_eq!(read(&path).unwrap(), colour);
+        assert_eq!(
+            read_exr_layer(&path, "albedo", &["R", "G", "B"]).unwrap(),
+            albedo
+        );
+        let z = read_exr_layer(&path, "depth", &["Z"]).unwrap();
+        assert!(z
+            .pixels
+            .iter()
+            .zip(&depth.pixels)
+            .all(|(a, b)| a == &[b[0], 0.0, 0.0]));
+        let missing = read_exr_layer(&path, "normal", &["X"])
+            .unwrap_err()
+            .to_string();
+        assert!(missing.contains("no channel `normal.X`"), "{missing}");
+        let wrong_size = ExrLayer {
+            image: &Image::new(2, 2),
+            ..layers[0]
+        };
+        assert!(write_exr_with_layers(&colour, &[wrong_size], &path).is_err());
+
+        let grey = dir.path().join("depth.pfm");
+        write_grey_pfm(&depth, &grey).unwrap();
+        assert_eq!(read(&grey).unwrap(), depth);
+        assert_eq!(
+            std::fs::read(&grey).unwrap().len(),
+            "Pf\n3 2\n-1.0\n".len() + 24
+        );
     }
 
     #[test]

@@ -8,12 +8,14 @@
 //! [`coverage`] picks the front-most surface covering the location and [`filter`] averages its
 //! samples ([`location`] chains these for one location); [`pattern`] places the locations of
 //! each pixel, [`dense`] averages them per pixel, in parallel on the current rayon pool, and
-//! [`blend`] combines the result with box integration.
+//! [`blend`] combines the result with box integration. [`features`] reconstructs the samples'
+//! albedo, normal and depth over the surfaces the colour comes from.
 
 pub mod blend;
 pub mod coverage;
 pub mod dense;
 pub mod dispersion;
+pub mod features;
 pub mod filter;
 pub mod gather;
 pub mod hierarchy;

@@ -73,7 +73,11 @@ fn channel<'a>(buffer: &'a SampleBuffer, name: &str) -> Result<&'a [f32]> {
 
 /// `buffer` with the radiance of every sample replaced by its values of channel `name`,
 /// times `weights[i]` when given.
-fn with_radiance(buffer: &SampleBuffer, values: &[f32], weights: Option<&[f32]>) -> SampleBuffer {
+pub(super) fn with_radiance(
+    buffer: &SampleBuffer,
+    values: &[f32],
+    weights: Option<&[f32]>,
+) -> SampleBuffer {
     let mut out = SampleBuffer::new(buffer.width, buffer.height, buffer.camera.clone());
     out.samples = buffer
         .samples

@@ -6,7 +6,7 @@
 
 use tlfr_core::camera::{Camera, CocCoefficients};
 use tlfr_core::image::Image;
-use tlfr_core::sample::{Sample, SampleBuffer};
+use tlfr_core::sample::{channel_names, Channel, Sample, SampleBuffer};
 use tlfr_core::sampling::{hash_words, sample, square_to_disk};
 
 /// One layer: the points whose mid-shutter pinhole positions lie in a disc (or everywhere),
@@ -37,6 +37,44 @@ impl Layer {
         };
         self.colour.map(|c| c * pattern * checker)
     }
+
+    /// Albedo of the point with mid-shutter pinhole position `(x0, y0)`: the checker of the
+    /// texture in the base colour (the texture's wave pattern stands for shading).
+    pub fn albedo(&self, x0: f32, y0: f32) -> [f32; 3] {
+        let checker = if ((x0 / 7.0).floor() + (y0 / 7.0).floor()) as i32 % 2 == 0 {
+            1.0
+        } else {
+            0.6
+        };
+        self.colour.map(|c| c * checker)
+    }
+}
+
+/// The features of a surface point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Features {
+    /// Albedo.
+    pub albedo: [f32; 3],
+    /// Unit normal.
+    pub normal: [f32; 3],
+    /// Camera-space depth.
+    pub depth: f32,
+}
+
+/// The normal of layer `i`, one direction per layer (the layers are drawn as fronto-parallel,
+/// but their normals tell them apart).
+pub fn layer_normal(i: usize) -> [f32; 3] {
+    unit([(i as f32).sin(), 0.3, (i as f32).cos()])
+}
+
+/// `v` made unit length (zero stays zero).
+pub fn unit(v: [f32; 3]) -> [f32; 3] {
+    let length = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    if length > 0.0 {
+        v.map(|c| c / length)
+    } else {
+        v
+    }
 }
 
 /// A scene of layers seen by a thin-lens camera.
@@ -55,8 +93,24 @@ pub struct Scene {
 impl Scene {
     /// The radiance, depth and layer index seen at `(x, y)` through lens point `(u, v)` at `t`.
     pub fn trace(&self, x: f32, y: f32, u: f32, v: f32, t: f32) -> Option<([f32; 3], f32, usize)> {
+        self.hit(x, y, u, v, t)
+            .map(|(i, x0, y0, w)| (self.layers[i].texture(x0, y0), w, i))
+    }
+
+    /// The albedo, normal and depth seen at `(x, y)` through lens point `(u, v)` at `t`.
+    pub fn features(&self, x: f32, y: f32, u: f32, v: f32, t: f32) -> Option<Features> {
+        self.hit(x, y, u, v, t).map(|(i, x0, y0, w)| Features {
+            albedo: self.layers[i].albedo(x0, y0),
+            normal: layer_normal(i),
+            depth: w,
+        })
+    }
+
+    /// The layer index, mid-shutter pinhole position and depth of the front-most layer seen
+    /// at `(x, y)` through lens point `(u, v)` at `t`.
+    fn hit(&self, x: f32, y: f32, u: f32, v: f32, t: f32) -> Option<(usize, f32, f32, f32)> {
         let s = t - 0.5;
-        let mut best: Option<([f32; 3], f32, usize)> = None;
+        let mut best: Option<(usize, f32, f32, f32)> = None;
         for (i, layer) in self.layers.iter().enumerate() {
             let w = layer.depth + s * layer.motion[2];
             if w <= 0.0 {
@@ -69,11 +123,67 @@ impl Scene {
                 None => true,
                 Some((c, r)) => (x0 - c[0]).powi(2) + (y0 - c[1]).powi(2) <= r * r,
             };
-            if inside && best.is_none_or(|b| w < b.1) {
-                best = Some((layer.texture(x0, y0), w, i));
+            if inside && best.is_none_or(|b| w < b.3) {
+                best = Some((i, x0, y0, w));
             }
         }
         best
+    }
+
+    /// [`Scene::buffer`] with `albedo` and `normal` channels.
+    pub fn buffer_with_features(&self, spp: u32, seed: u32) -> SampleBuffer {
+        let mut buffer = self.buffer(spp, seed);
+        let (mut albedo, mut normal) = (Vec::new(), Vec::new());
+        for s in &buffer.samples {
+            let f = self
+                .features(s.x, s.y, s.u, s.v, s.t)
+                .expect("a sample sees a layer");
+            albedo.extend(f.albedo);
+            normal.extend(f.normal);
+        }
+        for (name, data) in [
+            (channel_names::ALBEDO, albedo),
+            (channel_names::NORMAL, normal),
+        ] {
+            buffer.channels.push(Channel {
+                name: name.to_string(),
+                components: 3,
+                data,
+            });
+        }
+        buffer
+    }
+
+    /// The box-filtered albedo, normal (the mean made unit length) and depth (in all three
+    /// channels) from `spp` samples per pixel (references when `spp` is large).
+    pub fn render_features(&self, spp: u32, seed: u32) -> [Image; 3] {
+        let mut images = [0; 3].map(|_| Image::new(self.width, self.height));
+        for py in 0..self.height {
+            for px in 0..self.width {
+                let pixel_seed = hash_words(&[px, py, seed, 0xa5]);
+                let mut sums = [[0.0f64; 3]; 3];
+                for i in 0..spp {
+                    let x = px as f32 + sample(i, 0, pixel_seed);
+                    let y = py as f32 + sample(i, 1, pixel_seed);
+                    let (u, v) = square_to_disk(sample(i, 2, pixel_seed), sample(i, 3, pixel_seed));
+                    let t = sample(i, 4, pixel_seed);
+                    if let Some(f) = self.features(x, y, u, v, t) {
+                        for (sum, value) in sums.iter_mut().zip([f.albedo, f.normal, [f.depth; 3]])
+                        {
+                            for c in 0..3 {
+                                sum[c] += value[c] as f64;
+                            }
+                        }
+                    }
+                }
+                let at = (py * self.width + px) as usize;
+                for (image, sum) in images.iter_mut().zip(sums) {
+                    image.pixels[at] = sum.map(|s| (s / spp as f64) as f32);
+                }
+                images[1].pixels[at] = unit(images[1].pixels[at]);
+            }
+        }
+        images
     }
 
     /// A sample buffer with `spp` stratified samples per pixel.
