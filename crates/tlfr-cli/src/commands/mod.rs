@@ -6,6 +6,7 @@ pub mod compare;
 pub mod convert;
 pub mod demo;
 pub mod device;
+pub mod features;
 pub mod info;
 pub mod reconstruct;
 pub mod refocus;

@@ -1,6 +1,7 @@
 //! `tlfr reconstruct IN -o OUT`: turn a sample buffer into an image.
 
 use super::device::{Backend, DeviceArgs};
+use super::features;
 use super::refocus::{FocusArgs, Input};
 use super::{finite_f32, refuse_to_overwrite};
 use crate::progress::{should_draw, spinner, with_threads, Timer};
@@ -68,6 +69,13 @@ pub struct Args {
     /// The device that reconstructs (method `tlfr`).
     #[command(flatten)]
     pub device: DeviceArgs,
+    /// Also reconstruct the albedo, shading normal and depth of every pixel with the
+    /// visibility of its colour, for a denoiser (method `tlfr`, on the CPU; the samples need
+    /// `albedo` and `normal` channels). An .exr output holds them as the layers `albedo.R/G/B`,
+    /// `normal.X/Y/Z` and `depth.Z`; a .pfm output gets OUT.albedo.pfm, OUT.normal.pfm and
+    /// OUT.depth.pfm beside it.
+    #[arg(long)]
+    pub aux: bool,
 }
 
 /// How a sample buffer becomes an image.
@@ -146,20 +154,27 @@ impl FromStr for LensTime {
     }
 }
 
-/// Loads the buffer, reconstructs with the chosen method and writes the image.
+/// Loads the buffer, reconstructs with the chosen method and writes the image (and its
+/// features with `--aux`).
 pub fn run(args: &Args) -> anyhow::Result<()> {
     ensure_image_extension(&args.output)?;
     files::check_output(&args.output)?;
     ensure_method_options(args)?;
     refuse_to_overwrite(&args.input, &args.output)?;
+    if args.aux {
+        features::check_outputs(&args.input, &args.output)?;
+    }
     let threads = args.threads.map(|n| n as usize);
     // Loading is parallel too, so it runs on the requested pool as well.
-    let image = with_threads(threads, || -> anyhow::Result<Image> {
+    let (image, features) = with_threads(threads, || -> anyhow::Result<_> {
         let progress = spinner(&format!("reading {}", args.input.display()), args.quiet);
         let input = Input::load(&args.input, &args.focus, args.no_shadows)?;
         progress.finish_and_clear();
         if let Some(note) = input.guard_band_note.as_ref().filter(|_| !args.quiet) {
             eprintln!("{note}");
+        }
+        if args.aux {
+            features::ensure_channels(&input.camera, &args.input)?;
         }
         let backend = match args.method {
             Method::Box | Method::Tent => Backend::Cpu,
@@ -169,18 +184,45 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             &format!("{} reconstruction", args.method.name()),
             args.quiet,
         );
+        let features = match args.aux {
+            true => Some(
+                features::reconstruct(&input.camera, &tlfr_options(args, false), args.quiet)
+                    .with_context(|| args.input.display().to_string())?,
+            ),
+            false => None,
+        };
         let image = match &input.shadow {
             Some(_) => reconstruct_shadowed(input, args, &backend)?,
             None => reconstruct(&input.camera, input.keeps_rays, args, &backend)?,
         };
         timer.report();
-        Ok(image)
+        Ok((image, features))
     })??;
     let options = WriteOptions {
         exposure: args.exposure,
     };
-    image::write(&image, &args.output, &options)?;
+    match &features {
+        Some(features) => {
+            let written = features::write(&image, features, &args.output, &options)?;
+            if !args.quiet && !written.is_empty() {
+                let names: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
+                eprintln!("features written to {}", names.join(", "));
+            }
+        }
+        None => image::write(&image, &args.output, &options)?,
+    }
     Ok(())
+}
+
+/// The options of a `tlfr` reconstruction as `args` ask, combined with box integration when
+/// `blend_with_box`.
+fn tlfr_options(args: &Args, blend_with_box: bool) -> ReconstructOptions {
+    ReconstructOptions {
+        rps: args.rps,
+        at: args.at.map(|at| [at.u, at.v, at.t]),
+        seed: args.seed,
+        blend_with_box,
+    }
 }
 
 /// Fails early, before a long load, on options the chosen method cannot honour.
@@ -197,6 +239,12 @@ fn ensure_method_options(args: &Args) -> anyhow::Result<()> {
     if args.method == Method::Tent {
         tent_filter::check_radius(args.tent_radius)?;
     }
+    if args.method.filters_in_place() && args.aux {
+        bail!(
+            "--aux needs --method tlfr: the features are reconstructed with the visibility of \
+             tlfr's colour"
+        );
+    }
     Ok(())
 }
 
@@ -211,12 +259,7 @@ fn reconstruct_shadowed(input: Input, args: &Args, backend: &Backend) -> anyhow:
             args.method.name()
         );
     }
-    let options = ReconstructOptions {
-        rps: args.rps,
-        at: args.at.map(|at| [at.u, at.v, at.t]),
-        seed: args.seed,
-        ..Default::default()
-    };
+    let options = tlfr_options(args, true);
     let bar = ProgressBar::with_draw_target(
         None,
         if should_draw(args.quiet) {
@@ -251,12 +294,7 @@ fn reconstruct(
         Method::Box => Ok(box_filter::box_integrate(buffer)),
         Method::Tent => Ok(tent_filter::tent_filter(buffer, args.tent_radius)?),
         Method::Tlfr => {
-            let options = ReconstructOptions {
-                rps: args.rps,
-                at: args.at.map(|at| [at.u, at.v, at.t]),
-                seed: args.seed,
-                blend_with_box: keeps_rays && !args.no_box_blend,
-            };
+            let options = tlfr_options(args, keeps_rays && !args.no_box_blend);
             let (image, _) = tlfr_with_progress(buffer, &options, args.quiet, backend)
                 .with_context(|| args.input.display().to_string())?;
             Ok(image)
