@@ -10,6 +10,10 @@ Rust with the interpreter released, so Python threads can reconstruct in paralle
 >>> image.shape
 (90, 160, 3)
 
+``tlfr.reconstruct(buf, denoise="oidn")`` also removes the samples' shading noise with Intel
+Open Image Denoise, guided by the albedo and normal that :func:`reconstruct_features`
+reconstructs with the colour's visibility (``pip install tlfr[oidn]``).
+
 Submodules: :mod:`tlfr.metrics` (PSNR, relMSE, SSIM, NVIDIA FLIP), :mod:`tlfr.mitsuba`
 (sample buffers from Mitsuba 3 scenes) and :mod:`tlfr.evaluate` (the comparison report
 against OIDN and brute force, ``python -m tlfr.evaluate``).
@@ -21,10 +25,11 @@ from ._tlfr import (
     check,
     load,
     preset_names,
-    reconstruct,
+    reconstruct_features,
     render,
     render_reference,
 )
+from .denoise import reconstruct
 
 __all__ = [
     "SampleBuffer",
@@ -33,6 +38,7 @@ __all__ = [
     "metrics",
     "preset_names",
     "reconstruct",
+    "reconstruct_features",
     "render",
     "render_reference",
 ]

@@ -132,6 +132,22 @@ def reconstruct(
     tent_radius: float = 2.0,
     device: Literal["cpu", "gpu", "auto"] = "cpu",
 ) -> Tuple[_Image, Dict[str, Union[float, str]]]: ...
+class Features(TypedDict, total=False):
+    """Reconstructed features: ``depth`` always, ``albedo`` and ``normal`` when the samples
+    carry those channels."""
+
+    albedo: _Image
+    normal: _Image
+    depth: _Image
+
+def reconstruct_features(
+    buffer: SampleBuffer,
+    rps: int = 128,
+    threads: Optional[int] = None,
+    focus_distance: Optional[float] = None,
+    aperture: Optional[float] = None,
+    seed: int = 0,
+) -> Features: ...
 def render(
     scene: str,
     spp: int,

@@ -1,9 +1,9 @@
 //! Module-level functions: loading, reconstruction with refocusing, rendering, metrics.
 
-use crate::arrays::{image_to_numpy, numpy_to_image};
+use crate::arrays::{image_to_numpy, numpy_to_image, vector};
 use crate::buffer::PySampleBuffer;
 use crate::errors::{core_error, gpu_error, render_error};
-use numpy::PyArray3;
+use numpy::{PyArray3, PyArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -21,6 +21,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(load, m)?)?;
     m.add_function(wrap_pyfunction!(check, m)?)?;
     m.add_function(wrap_pyfunction!(reconstruct, m)?)?;
+    m.add_function(wrap_pyfunction!(reconstruct_features, m)?)?;
     m.add_function(wrap_pyfunction!(render, m)?)?;
     m.add_function(wrap_pyfunction!(render_reference, m)?)?;
     m.add_function(wrap_pyfunction!(preset_names, m)?)?;
@@ -182,6 +183,61 @@ fn reconstruct<'py>(
     } else {
         Ok(array)
     }
+}
+
+/// Reconstructs the auxiliary features of a sample buffer with the visibility of its colour:
+/// every location of `tlfr.reconstruct` (same `rps`, `seed` and refocusing) filters the
+/// samples' albedo, normal and depth over the surface its colour comes from, and each pixel
+/// takes the mean of its locations (never blended with box; normals made unit length).
+///
+/// Returns a dict: `depth`, a `(height, width)` float32 array of camera-space depth, always;
+/// `albedo` and `normal`, `(height, width, 3)` float32 arrays, when the samples carry those
+/// channels (`tlfr.render(..., extra_channels=True)` stores them). On the CPU.
+#[pyfunction]
+#[pyo3(signature = (buffer, rps=128, threads=None, focus_distance=None, aperture=None, seed=0))]
+fn reconstruct_features<'py>(
+    py: Python<'py>,
+    buffer: &PySampleBuffer,
+    rps: u32,
+    threads: Option<usize>,
+    focus_distance: Option<f64>,
+    aperture: Option<f64>,
+    seed: u32,
+) -> PyResult<Bound<'py, PyDict>> {
+    let source = &buffer.inner;
+    let target: Cow<'_, SampleBuffer> = if focus_distance.is_some() || aperture.is_some() {
+        Cow::Owned(py.detach(|| refocused(source, focus_distance, aperture))?)
+    } else {
+        Cow::Borrowed(source)
+    };
+    let options = ReconstructOptions {
+        rps,
+        seed,
+        blend_with_box: false,
+        ..Default::default()
+    };
+    let target = target.as_ref();
+    let features = py
+        .detach(|| {
+            on_pool(threads, || {
+                tlfr_core::recon::features::reconstruct_features(target, &options, &|_, _| {})
+            })
+        })?
+        .map_err(core_error)?;
+    let d = PyDict::new(py);
+    if let Some(albedo) = features.albedo {
+        d.set_item("albedo", image_to_numpy(py, albedo)?)?;
+    }
+    if let Some(normal) = features.normal {
+        d.set_item("normal", image_to_numpy(py, normal)?)?;
+    }
+    let (height, width) = (
+        features.depth.height as usize,
+        features.depth.width as usize,
+    );
+    let depth: Vec<f32> = features.depth.pixels.iter().map(|p| p[0]).collect();
+    d.set_item("depth", vector(py, depth).reshape([height, width])?)?;
+    Ok(d)
 }
 
 /// Reconstructs `buffer` on the device `choice` asks for; also names the device used.
