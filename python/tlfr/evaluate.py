@@ -1,8 +1,9 @@
 """Evaluation report: tlfr against box integration (brute force) and Intel Open Image Denoise.
 
 ``python -m tlfr.evaluate --out DIR [--scenes ...] [--spp 1,4,16]`` renders every scene at
-each input sample rate, reconstructs it with box integration, tlfr and OIDN (on the box
-image, colour only and with the albedo / normal averaged from the samples), measures PSNR,
+each input sample rate, reconstructs it with box integration, tlfr, OIDN (on the box image,
+colour only and with the albedo / normal averaged from the samples) and OIDN on tlfr's image
+with tlfr's reconstructed albedo / normal (``tlfr_oidn``), measures PSNR,
 relMSE, NVIDIA FLIP and time against a high-spp reference, and writes ``DIR/index.html``
 (side-by-side images with zoomed crops, FLIP maps, PSNR-vs-spp and PSNR-vs-rps plots, a
 table), ``DIR/results.json`` and ``DIR/table.md``, and prints the PSNR table.
@@ -34,6 +35,7 @@ import numpy as np
 
 import tlfr
 from tlfr import metrics
+from tlfr.denoise import oidn
 
 #: Presets of the kinds of scene to tune on: strong defocus over thin layers (``defocus_*``),
 #: one sample per pixel over static, in-focus texture (``texture_*``), defocus with motion
@@ -47,7 +49,7 @@ DEFAULT_SCENES = ("butterflies", "chairs", "foliage", "shadows", "excavator", *T
 #: Name of the Mitsuba scene.
 MITSUBA_SCENE = "cornell"
 #: The report's columns.
-METHODS = ("box", "oidn", "oidn_aux", "tlfr")
+METHODS = ("box", "oidn", "oidn_aux", "tlfr", "tlfr_oidn")
 #: tlfr's variants: locations per pixel (None: the configured rate) and the blend with box.
 TLFR_VARIANTS = {
     "tlfr": (None, True),
@@ -56,7 +58,7 @@ TLFR_VARIANTS = {
     "tlfr_512_no_blend": (512, False),
 }
 #: Every method ``--methods`` can name.
-ALL_METHODS = ("box", "tent", "oidn", "oidn_aux", *TLFR_VARIANTS)
+ALL_METHODS = ("box", "tent", "oidn", "oidn_aux", *TLFR_VARIANTS, "tlfr_oidn")
 LABELS = {
     "box": "box (brute force)",
     "tent": "tent (radius 2 px)",
@@ -66,6 +68,7 @@ LABELS = {
     "tlfr_no_blend": "tlfr, no box blend",
     "tlfr_512": "tlfr, 512 rps",
     "tlfr_512_no_blend": "tlfr, 512 rps, no box blend",
+    "tlfr_oidn": "tlfr + OIDN (tlfr's albedo, normal)",
 }
 #: Seed of every reference render.
 REFERENCE_SEED = 12345
@@ -148,18 +151,6 @@ def pixel_mean(buffer, values: np.ndarray) -> np.ndarray:
     return (sums / np.maximum(counts, 1)).reshape(h, w, -1).astype(np.float32)
 
 
-def oidn_denoise(box: np.ndarray, albedo=None, normal=None) -> np.ndarray:
-    """OIDN's RT filter (HDR, high quality, CPU) on a box image, with optional aux images."""
-    import pyoidn
-
-    color = np.ascontiguousarray(np.maximum(box, 0.0), dtype=np.float32)
-    if albedo is None:
-        return np.asarray(pyoidn.denoise(color, hdr=True), dtype=np.float32)
-    albedo = np.ascontiguousarray(np.clip(albedo, 0.0, 1.0), dtype=np.float32)
-    normal = np.ascontiguousarray(np.clip(normal, -1.0, 1.0), dtype=np.float32)
-    return np.asarray(pyoidn.denoise(color, albedo, normal, hdr=True), dtype=np.float32)
-
-
 def scene_name(scene: str) -> str:
     """The name a scene is reported under: a scene file's stem, else the preset's name."""
     return Path(scene).stem if scene.endswith(".json") else scene
@@ -235,13 +226,13 @@ def run_methods(buffer, config: Config) -> Dict[str, Outcome]:
         image, s = timed(lambda: tlfr.reconstruct(buffer, method="tent", threads=threads))
         out["tent"] = Outcome(image, s)
     if "oidn" in wanted:
-        denoised, s = timed(lambda: oidn_denoise(box))
+        denoised, s = timed(lambda: oidn(box))
         out["oidn"] = Outcome(denoised, box_s + s)
     names = set(buffer.channel_names)
     if "oidn_aux" in wanted and {"albedo", "normal"} <= names:
         albedo = pixel_mean(buffer, buffer.channel("albedo"))
         normal = pixel_mean(buffer, buffer.channel("normal"))
-        denoised, s = timed(lambda: oidn_denoise(box, albedo, normal))
+        denoised, s = timed(lambda: oidn(box, albedo, normal))
         out["oidn_aux"] = Outcome(denoised, box_s + s)
     for method, (rps, blend) in TLFR_VARIANTS.items():
         if method in wanted:
@@ -249,6 +240,10 @@ def run_methods(buffer, config: Config) -> Dict[str, Outcome]:
                 buffer, rps=rps or config.rps, seed=config.seed, threads=threads,
                 box_blend=blend))
             out[method] = Outcome(image, s)
+    if "tlfr_oidn" in wanted and {"albedo", "normal"} <= names:
+        image, s = timed(lambda: tlfr.reconstruct(
+            buffer, rps=config.rps, seed=config.seed, threads=threads, denoise="oidn"))
+        out["tlfr_oidn"] = Outcome(image, s)
     return out
 
 
