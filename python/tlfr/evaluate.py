@@ -12,7 +12,7 @@ Scenes: the built-in presets (rendered by tlfr's ray tracer), scene files (a ``.
 or a folder of them) and ``cornell`` (Mitsuba 3's Cornell box with a thin lens, sampled by
 :mod:`tlfr.mitsuba`; its reference is Mitsuba's own render with a box filter).
 
-``--methods`` adds baselines to the four columns of the report: a tent filter over the
+``--methods`` adds baselines to the five columns of the report: a tent filter over the
 samples (``tent``) and tlfr without the combination with box and/or at 512 locations per
 pixel. ``--table-only`` measures PSNR alone and writes no page; ``--cache DIR`` keeps the
 references between runs; ``--maps DIR`` writes error maps.
