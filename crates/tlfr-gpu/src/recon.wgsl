@@ -131,8 +131,8 @@ const MIN_DEPTH: f32 = 1e-6;
 const MAX_TRIANGLE_VERTICES: u32 = 12u;
 const SHARP_REACH: f32 = 0.3;
 const SHARP_DEPTH_TOLERANCE: f32 = 0.02;
-const SHARP_NEIGHBOURS: u32 = 3u;
-const SHARP_SUPPORT_SCALE: f32 = 1.2;
+const SHARP_NEIGHBOURS: u32 = 1u;
+const SHARP_SUPPORT_SCALE: f32 = 2.0;
 const SHARP_MAX_SUPPORT: i32 = 2;
 const SHADOW_DEPTH_TOLERANCE: f32 = 0.02;
 const SQRT_2: f32 = 1.4142135;
@@ -633,7 +633,7 @@ fn footprint(src: Source, channel: u32, c: Covering, q: Location) -> vec4<f32> {
     let query = SharpQuery(q.x, q.y, i32(px), i32(py), lo, hi,
         src.offsets_base + channel * (src.sharp_w * src.sharp_h + 1u));
     // `SharpIndex::support`.
-    var nearest = array<f32, SHARP_NEIGHBOURS>(3.4028235e38, 3.4028235e38, 3.4028235e38);
+    var nearest = array<f32, SHARP_NEIGHBOURS>(3.4028235e38);
     var searched = Pixels(0, -1, 0, -1);
     var wanted = pixels_within(src, query, 0.0);
     for (var round = 0; round <= 2 * SHARP_MAX_SUPPORT; round += 1) {

@@ -7,10 +7,11 @@
 //! The tent of the gather radius blurs there (it widens the pixel footprint by R, whatever the
 //! sampling density), so sharp surfaces are filtered instead by a tent whose support adapts to
 //! the density of their samples: its radius is [`SUPPORT_SCALE`] times the distance to the
-//! [`NEIGHBOURS`]-th nearest sharp sample of the surface. Where samples are many (16 spp and
+//! nearest sharp sample of the surface ([`NEIGHBOURS`]). Where samples are many (16 spp and
 //! more) it is a fraction of a pixel, and the pixel's locations together converge to what box
 //! filtering converges to; at 1 spp it reaches into the neighbouring pixels, so that a pixel's
-//! value does not rest on its one sample.
+//! value does not rest on its one sample. Its cost: on edges the samples' stratification
+//! already resolves (axis-aligned edges at 4 spp and more), it blurs a little.
 //!
 //! The footprint's weight falls linearly from 1 for a surface that does not move at all to 0
 //! at [`SHARP_REACH`], the tent of the gather radius taking the rest. A switch at one reach
@@ -31,12 +32,14 @@ pub const SHARP_REACH: f32 = 0.3;
 /// Depth tolerance, relative, of the depth window selecting a surface's samples.
 pub const DEPTH_TOLERANCE: f32 = 0.02;
 
-/// The sharp filter's radius is [`SUPPORT_SCALE`] times the distance to this nearest sample.
-pub const NEIGHBOURS: usize = 3;
+/// The sharp filter's radius is [`SUPPORT_SCALE`] times the distance to this nearest sample
+/// (1: the nearest).
+pub const NEIGHBOURS: usize = 1;
 
 /// The sharp filter's radius in units of the distance to the [`NEIGHBOURS`]-th nearest
-/// sample: a little more, so that the tent always weighs that many samples.
-pub const SUPPORT_SCALE: f32 = 1.2;
+/// sample. Chosen on `texture_checker` and `texture_waves` (1 to 16 spp, Sobol and
+/// independent samples) among 1 to 3 neighbours and scales of 1 to 2.
+pub const SUPPORT_SCALE: f32 = 2.0;
 
 /// The sharp filter's largest radius in pixels: the pixels searched for samples are those
 /// within this many of the location's own pixel.
@@ -443,18 +446,17 @@ mod tests {
 
     #[test]
     fn sharp_surfaces_interpolate_their_nearest_samples() {
-        // Three samples 0.1, 0.2 and 0.3 px from the query: the tent's radius is 1.2 times the
-        // third distance, so the sample 1 px away has no weight.
+        // The nearest sample is 0.1 px from the query: the tent's radius is twice that, so
+        // the samples 0.15 px away weigh in and the ones beyond 0.2 px do not.
         let samples = [
             sample(4.6, 4.5, 4.0, 1.0),
-            sample(4.5, 4.7, 4.0, 2.0),
+            sample(4.5, 4.65, 4.0, 2.0),
             sample(4.2, 4.5, 4.0, 4.0),
             sample(5.5, 4.5, 4.0, 100.0),
         ];
-        let radius = 1.2 * 0.3;
-        let weights = [0.1f32, 0.2, 0.3].map(|d| 1.0 - d / radius);
-        let expected =
-            (weights[0] + 2.0 * weights[1] + 4.0 * weights[2]) / weights.iter().sum::<f32>();
+        let radius = SUPPORT_SCALE * 0.1;
+        let weights = [0.1f32, 0.15].map(|d| 1.0 - d / radius);
+        let expected = (weights[0] + 2.0 * weights[1]) / weights.iter().sum::<f32>();
         let value = filtered(&samples, 4.5, 4.5).unwrap();
         assert!((value - expected).abs() < 1e-5, "{value} {expected}");
     }
