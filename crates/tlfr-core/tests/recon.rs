@@ -545,7 +545,9 @@ fn a_tile_with_its_guard_band_holds_every_sample_its_locations_gather() {
             );
         }
     }
-    assert_eq!(tile.sharp.offsets.len(), 7 * 6 + 1);
+    // The tile, the column and row after it, and the sharp filter's support around them.
+    let support = 2 * tlfr_core::recon::sharp::MAX_SUPPORT as usize;
+    assert_eq!(tile.sharp.offsets.len(), (7 + support) * (6 + support) + 1);
     let coc = constants.coc;
     let mut direct = Vec::<Hit>::new();
     let mut total = 0;
