@@ -288,18 +288,36 @@ mod tests {
     use super::*;
 
     #[test]
-    fn sample_points_follow_the_shared_sampler() {
-        let seed = pixel_seed(3, 5, 9);
-        for i in 0..32 {
-            let p = sample_point(3, 5, i, 9);
-            assert_eq!(
-                p.x,
-                pixel_coordinate(3, tlfr_core::sampling::sample(i, 0, seed))
-            );
-            assert_eq!(p.t, tlfr_core::sampling::sample(i, 4, seed));
-            assert_eq!(p.light.1, tlfr_core::sampling::sample(i, 6, seed));
+    fn each_pair_of_dimensions_is_stratified_on_its_own() {
+        let points: Vec<SamplePoint> = (0..16).map(|i| sample_point(3, 5, i, 9)).collect();
+        // The strata of 16 points in [0, 1), 16 of one dimension or 4 x 4 of a pair.
+        let strata = |f: &dyn Fn(&SamplePoint) -> (f32, f32), cells: f32| {
+            let mut seen: Vec<(u32, u32)> = points
+                .iter()
+                .map(|p| f(p))
+                .map(|(a, b)| ((a * cells) as u32, (b * cells) as u32))
+                .collect();
+            seen.sort_unstable();
+            seen.dedup();
+            seen.len()
+        };
+        let pixel = |p: &SamplePoint| (p.x - 3.0, p.y - 5.0);
+        let lens = |p: &SamplePoint| (0.5 * (p.u + 1.0), 0.5 * (p.v + 1.0));
+        assert_eq!(strata(&|p| (pixel(p).0, 0.0), 16.0), 16);
+        assert_eq!(strata(&|p| (0.0, pixel(p).1), 16.0), 16);
+        assert_eq!(strata(&pixel, 4.0), 16);
+        assert_eq!(strata(&|p| (p.t, 0.0), 16.0), 16);
+        assert_eq!(strata(&|p| p.light, 4.0), 16);
+        for p in &points {
             assert!(p.u * p.u + p.v * p.v <= 1.0 + 1e-6);
+            assert!((0.0..=1.0).contains(&lens(p).0));
         }
+        // Each pair has its own shuffle: the pixel's strata and the time's come in another
+        // order.
+        let order = |f: &dyn Fn(&SamplePoint) -> f32| -> Vec<u32> {
+            points.iter().map(|p| (f(p) * 16.0) as u32).collect()
+        };
+        assert_ne!(order(&|p| pixel(p).0), order(&|p| p.t));
     }
 
     /// A floor point a quarter in the shadow of a blocker under a square light, seen from above.
