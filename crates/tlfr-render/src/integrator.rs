@@ -294,7 +294,7 @@ mod tests {
         let strata = |f: &dyn Fn(&SamplePoint) -> (f32, f32), cells: f32| {
             let mut seen: Vec<(u32, u32)> = points
                 .iter()
-                .map(|p| f(p))
+                .map(f)
                 .map(|(a, b)| ((a * cells) as u32, (b * cells) as u32))
                 .collect();
             seen.sort_unstable();
