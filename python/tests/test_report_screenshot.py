@@ -140,7 +140,7 @@ def test_screenshot_checks_fail_without_the_fixes(report, tmp_path):
 def test_plot_text_is_large_and_does_not_overlap():
     import matplotlib.text
 
-    result = evaluate.SceneResult("chairs", 64, 36, 0.0, np.zeros((36, 64, 3)))
+    result = evaluate.SceneResult("chairs", 64, 36, 0.0, np.zeros((36, 64, 3)), 1024)
     for spp, psnr in ((1, (15.3, 21.2, 19.7, 21.6)), (2, (18.8, 23.2, 20.2, 23.8))):
         result.runs[spp] = {m: evaluate.Outcome(np.zeros(1), 0.0, psnr=p)
                             for m, p in zip(evaluate.METHODS, psnr)}
