@@ -9,7 +9,7 @@ use tlfr_core::image::{self, Image, WriteOptions};
 use tlfr_core::recon::shadow::reconstruct_shadowed;
 use tlfr_core::recon::{self, ReconstructOptions};
 use tlfr_core::shadow::{ShadowBuffer, ShadowedBuffer};
-use tlfr_core::{box_filter, format, metrics, refocus, Refocus, SampleBuffer};
+use tlfr_core::{box_filter, format, metrics, refocus, PixelWindow, Refocus, SampleBuffer};
 
 /// Buffers of at most this many pixels go on past the read.
 pub const SMALL_PIXELS: u64 = 32 * 32;
@@ -186,9 +186,34 @@ fn native_round_trip(buffer: &SampleBuffer, shadow: Option<&ShadowBuffer>, path:
             );
             assert_eq!(a.projection, b.projection, "the light projection changed");
         }
-        (None, None) => {}
+        (None, None) => indexed_round_trip(buffer, path),
         _ => panic!("the round trip lost or invented a shadow light field"),
     }
+}
+
+/// Index tiles of the indexed round trip: small, so that even tiny buffers have several.
+const FUZZ_INDEX_TILE: u32 = 3;
+
+/// Writes an accepted buffer with a spatial index: it must read back sorted by tile, and a
+/// region read through the index must hold the same samples as the whole file.
+fn indexed_round_trip(buffer: &SampleBuffer, path: &Path) {
+    let native = format::native::write_indexed(buffer, path, FUZZ_INDEX_TILE);
+    native.unwrap_or_else(|e| panic!("an accepted buffer cannot be written indexed: {e}"));
+    let again = format::native::read(path)
+        .unwrap_or_else(|e| panic!("an indexed buffer cannot be read back: {e}"));
+    let sorted = format::native::sorted_by_tile(buffer, FUZZ_INDEX_TILE)
+        .unwrap_or_else(|e| panic!("an accepted buffer cannot be sorted by tile: {e}"));
+    assert_same_buffer(&sorted, &again, "the indexed round trip");
+    let whole = PixelWindow::full(buffer.width, buffer.height);
+    let mut region = format::native::read_region(path, whole, 0)
+        .unwrap_or_else(|e| panic!("an indexed buffer's region cannot be read: {e}"));
+    assert_eq!(
+        region.camera.display_window,
+        Some(whole),
+        "the region's window"
+    );
+    region.camera.display_window = sorted.camera.display_window;
+    assert_same_buffer(&sorted, &region, "the region of the whole image");
 }
 
 fn in_pixel_order(buffer: &SampleBuffer) -> bool {

@@ -11,6 +11,7 @@ use crate::scene::Scene;
 use rayon::prelude::*;
 use std::path::Path;
 use tlfr_core::format::native::NativeWriter;
+use tlfr_core::format::tile_index::DEFAULT_TILE_SIZE;
 use tlfr_core::image::Image;
 use tlfr_core::sample::validate_sample;
 use tlfr_core::{Channel, Sample, SampleBuffer};
@@ -272,12 +273,13 @@ pub fn render_to_native(
     } else {
         &[]
     };
-    let mut writer = NativeWriter::create(
+    let mut writer = NativeWriter::create_indexed(
         path,
         options.width,
         options.height,
         &camera.core_camera(),
         channels,
+        DEFAULT_TILE_SIZE,
     )?;
     let pixels = options.width as u64 * options.height as u64;
     let batch = (STREAM_BATCH_SAMPLES / options.spp as u64).max(1);

@@ -1,6 +1,6 @@
 //! Sample buffers: v1.3 and native round trips, camera constants, determinism.
 
-use tlfr_core::format::{native, v13};
+use tlfr_core::format::{native, tile_index, v13};
 use tlfr_core::ThinLens;
 use tlfr_render::{load_scene, render_samples, render_to_native, RenderOptions};
 
@@ -89,6 +89,9 @@ fn native_streaming_matches_the_in_memory_buffer_with_channels() {
     let path = dir.path().join("s.tlfr");
     render_to_native(&scene, &o, &path, &|_| {}).unwrap();
     let back = native::read(&path).unwrap();
+    // The file stores the samples tile by tile, with its spatial index.
+    assert!(native::read_index(&path).unwrap().is_some());
+    let buffer = native::sorted_by_tile(&buffer, tile_index::DEFAULT_TILE_SIZE).unwrap();
     assert_eq!(back.samples, buffer.samples);
     for c in &buffer.channels {
         assert_eq!(back.channel(&c.name).unwrap().data, c.data, "{}", c.name);

@@ -4,7 +4,7 @@ use super::{check_buffer_output, refuse_to_overwrite};
 use crate::progress::{spinner, Timer};
 use anyhow::bail;
 use std::path::PathBuf;
-use tlfr_core::format::{self, native, FormatKind};
+use tlfr_core::format::{self, native, tile_index, FormatKind};
 
 /// Arguments of `tlfr convert`.
 #[derive(clap::Args)]
@@ -18,6 +18,11 @@ pub struct Args {
     /// print what was dropped.
     #[arg(long)]
     pub lossy: bool,
+    /// Pixels per side of the tiles of a .tlfr output's spatial index (its samples are
+    /// stored tile by tile, so that a region is read without scanning the file).
+    #[arg(long, default_value_t = tile_index::DEFAULT_TILE_SIZE,
+          value_parser = clap::value_parser!(u32).range(1..=tile_index::MAX_TILE_SIZE as i64))]
+    pub index_tile: u32,
     /// Print neither progress nor timing.
     #[arg(long, short)]
     pub quiet: bool,
@@ -57,7 +62,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     progress.set_message(format!("writing {}", args.output.display()));
     match to {
-        FormatKind::Native => native::write_with_shadow(&buffer, shadow.as_ref(), &args.output)?,
+        FormatKind::Native if shadow.is_some() => {
+            native::write_with_shadow(&buffer, shadow.as_ref(), &args.output)?
+        }
+        FormatKind::Native => native::write_indexed(&buffer, &args.output, args.index_tile)?,
         _ => format::save(&buffer, &args.output)?,
     }
     progress.finish_and_clear();

@@ -7,6 +7,7 @@
 
 pub mod native;
 mod records;
+pub mod tile_index;
 pub mod v13;
 
 use crate::error::{Error, Result};

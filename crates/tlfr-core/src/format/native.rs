@@ -17,10 +17,15 @@
 //! data length and the CRC-32 of its data. [`NativeWriter`] streams: it writes the header with
 //! the count and checksum unknown (`null`) but with room reserved for them, appends records,
 //! and on [`NativeWriter::finish`] rewrites the header in place; a file whose writer never
-//! finished is refused as incomplete. `docs/FORMAT.md` has the full description.
+//! finished is refused as incomplete. An indexed file adds a second section, `camera_index`
+//! ([`tile_index`]): the records stored tile by tile and a table of where each tile starts,
+//! so that [`read_region`] reads the samples of an image region without scanning the file.
+//! `docs/FORMAT.md` has the full description.
 
 use super::records::{self, ExtraField, MappedData, RecordLayout};
+use super::tile_index::{self, IndexSection, TileGrid, TileIndex, INDEX_SECTION};
 use crate::camera::Camera;
+use crate::camera::PixelWindow;
 use crate::error::{Error, Result};
 use crate::files;
 use crate::sample::{check_image_size, validate_sample, Channel, Sample, SampleBuffer};
@@ -86,12 +91,6 @@ const CORE_BYTES: usize = 56;
 #[derive(Deserialize)]
 struct FileHeader {
     sections: Vec<serde_json::Value>,
-}
-
-/// The JSON header as written by this version: the camera samples only.
-#[derive(Serialize)]
-struct WrittenHeader<'a> {
-    sections: [&'a SamplesSection; 1],
 }
 
 /// Where a section's data lies; every section kind has these keys.
@@ -215,14 +214,13 @@ fn check_display_window(
         })
 }
 
-/// Serialises the header with the single section, padded with spaces to `len` bytes when
-/// given, or to the next multiple of [`ALIGNMENT`] (counting the prefix) otherwise.
-fn header_bytes(section: &SamplesSection, len: Option<usize>) -> Result<Vec<u8>> {
-    let header = WrittenHeader {
-        sections: [section],
-    };
-    let mut bytes = serde_json::to_vec(&header)
-        .map_err(|e| Error::Invalid(format!("cannot encode the .tlfr header: {e}")))?;
+/// Serialises the header with `sections` (each already encoded, so that its keys keep their
+/// order), padded with spaces to `len` bytes when given, or to the next multiple of
+/// [`ALIGNMENT`] (counting the prefix) otherwise.
+fn header_bytes(sections: &[Vec<u8>], len: Option<usize>) -> Result<Vec<u8>> {
+    let mut bytes = b"{\"sections\":[".to_vec();
+    bytes.extend_from_slice(&sections.join(&b','));
+    bytes.extend_from_slice(b"]}");
     let target = len.unwrap_or_else(|| {
         (PREFIX_BYTES + bytes.len() + 1).next_multiple_of(ALIGNMENT) - PREFIX_BYTES
     });
@@ -236,10 +234,27 @@ fn header_bytes(section: &SamplesSection, len: Option<usize>) -> Result<Vec<u8>>
     Ok(bytes)
 }
 
+/// The encoded header entries of a camera section and, when indexed, its index.
+fn written_sections(
+    section: &SamplesSection,
+    index: Option<&IndexSection>,
+) -> Result<Vec<Vec<u8>>> {
+    let encode =
+        |e: serde_json::Error| Error::Invalid(format!("cannot encode the .tlfr header: {e}"));
+    let mut sections = vec![serde_json::to_vec(section).map_err(encode)?];
+    if let Some(index) = index {
+        sections.push(serde_json::to_vec(index).map_err(encode)?);
+    }
+    Ok(sections)
+}
+
 /// Writes a `.tlfr` file sample by sample, so that a renderer need not keep its samples.
 ///
 /// The header is written first with the sample count and data checksum unknown; records are
-/// appended; [`NativeWriter::finish`] patches the header in place.
+/// appended; [`NativeWriter::finish`] patches the header in place. An indexed writer
+/// ([`NativeWriter::create_indexed`]) appends the records to a temporary file beside the
+/// output instead and, on `finish`, sorts them into their tiles in one pass, with memory
+/// bounded by [`SORT_BUFFER_BYTES`] whatever the number of samples.
 pub struct NativeWriter {
     path: PathBuf,
     out: BufWriter<File>,
@@ -249,11 +264,32 @@ pub struct NativeWriter {
     count: u64,
     crc: crc32fast::Hasher,
     record: Vec<u8>,
+    index: Option<Spill>,
+}
+
+/// Memory, in bytes, that an indexed writer's sort buffers records in, over all tiles.
+pub const SORT_BUFFER_BYTES: usize = 64 << 20;
+
+/// The records of an indexed writer before they are sorted into tiles.
+struct Spill {
+    path: PathBuf,
+    out: Option<BufWriter<File>>,
+    grid: TileGrid,
+    counts: Vec<u64>,
+    section: IndexSection,
+}
+
+impl Drop for Spill {
+    fn drop(&mut self) {
+        self.out = None;
+        let _ = std::fs::remove_file(&self.path);
+    }
 }
 
 impl NativeWriter {
     /// Creates `path` for a `width` x `height` buffer from `camera`, whose samples carry the
     /// extra channels `channels` (`(name, components)`, in the order their values are pushed).
+    /// The samples are stored in the order they are pushed, without an index.
     pub fn create(
         path: &Path,
         width: u32,
@@ -261,18 +297,58 @@ impl NativeWriter {
         camera: &Camera,
         channels: &[(&str, u32)],
     ) -> Result<Self> {
+        NativeWriter::open(path, width, height, camera, channels, None)
+    }
+
+    /// As [`NativeWriter::create`], but the samples are stored tile by tile, `tile_size`
+    /// pixels a side, with a spatial index ([`tile_index`]): whatever order they are pushed
+    /// in, [`read_region`] then reads the samples of a region without scanning the file. The
+    /// records wait in `PATH.unsorted` (created beside `path`, removed by `finish` or when
+    /// the writer is dropped).
+    pub fn create_indexed(
+        path: &Path,
+        width: u32,
+        height: u32,
+        camera: &Camera,
+        channels: &[(&str, u32)],
+        tile_size: u32,
+    ) -> Result<Self> {
+        let grid = TileGrid::new(width, height, tile_size).map_err(|m| Error::format(path, m))?;
+        NativeWriter::open(path, width, height, camera, channels, Some(grid))
+    }
+
+    fn open(
+        path: &Path,
+        width: u32,
+        height: u32,
+        camera: &Camera,
+        channels: &[(&str, u32)],
+        grid: Option<TileGrid>,
+    ) -> Result<Self> {
         check_layout(width, height, channels)
             .and_then(|_| check_display_window(width, height, camera))
             .map_err(|m| Error::format(path, m))?;
         let mut section = SamplesSection::new(width, height, camera, channels);
+        let index_section = grid.as_ref().map(IndexSection::new);
         // Reserve room for the largest values the final header can hold.
         let mut largest = section.clone();
         largest.sample_count = Some(u64::MAX);
         largest.data_offset = u64::MAX;
         largest.data_bytes = Some(u64::MAX);
         largest.data_crc32 = Some(u32::MAX);
-        let header_len = header_bytes(&largest, None)?.len();
+        let largest_index = index_section.clone().map(|mut index| {
+            index.data_offset = u64::MAX;
+            index.data_bytes = Some(u64::MAX);
+            index.data_crc32 = Some(u32::MAX);
+            index
+        });
+        let header_len =
+            header_bytes(&written_sections(&largest, largest_index.as_ref())?, None)?.len();
         section.data_offset = (PREFIX_BYTES + header_len) as u64;
+        let index = match (grid, index_section) {
+            (Some(grid), Some(index)) => Some(Spill::create(path, grid, index)?),
+            _ => None,
+        };
         let file = File::create(path).map_err(|e| Error::io(path, e))?;
         let mut writer = NativeWriter {
             path: path.to_path_buf(),
@@ -283,8 +359,9 @@ impl NativeWriter {
             header_len,
             count: 0,
             crc: crc32fast::Hasher::new(),
+            index,
         };
-        let header = header_bytes(&writer.section, Some(header_len))?;
+        let header = writer.header()?;
         let prefix = prefix(&header);
         writer
             .out
@@ -292,6 +369,15 @@ impl NativeWriter {
             .and_then(|_| writer.out.write_all(&header))
             .map_err(|e| Error::io(path, e))?;
         Ok(writer)
+    }
+
+    /// The header as it stands, in its reserved room.
+    fn header(&self) -> Result<Vec<u8>> {
+        let index = self.index.as_ref().map(|spill| &spill.section);
+        header_bytes(
+            &written_sections(&self.section, index)?,
+            Some(self.header_len),
+        )
     }
 
     /// Appends one sample and its extra-channel values (all channels' components,
@@ -325,25 +411,38 @@ impl NativeWriter {
         }
         self.record.clear();
         encode_record(sample, extra, &mut self.record);
-        self.crc.update(&self.record);
-        self.out
-            .write_all(&self.record)
-            .map_err(|e| Error::io(&self.path, e))?;
+        match &mut self.index {
+            Some(spill) => spill.push(sample, &self.record)?,
+            None => {
+                self.crc.update(&self.record);
+                self.out
+                    .write_all(&self.record)
+                    .map_err(|e| Error::io(&self.path, e))?;
+            }
+        }
         self.count += 1;
         Ok(())
     }
 
-    /// Completes the file: writes the final sample count and data checksum into the header.
-    /// A file whose image is out of all proportion to its samples (see
+    /// Completes the file: writes the final sample count and data checksum into the header
+    /// (for an indexed writer, after sorting the records into their tiles and appending the
+    /// index). A file whose image is out of all proportion to its samples (see
     /// [`check_image_size`]) is left incomplete, which readers refuse, and is an error.
     pub fn finish(mut self) -> Result<()> {
         let path = self.path.clone();
         check_image_size(self.section.width, self.section.height, self.count)
             .map_err(|m| Error::format(&path, format!("cannot write {m}")))?;
+        let data_bytes = self.count * self.section.record_bytes;
         self.section.sample_count = Some(self.count);
-        self.section.data_bytes = Some(self.count * self.section.record_bytes);
+        self.section.data_bytes = Some(data_bytes);
+        if let Some(spill) = &mut self.index {
+            let data_end = self.section.data_offset + data_bytes;
+            let (crc, index) = spill.sort_into(&mut self.out, &self.section, &path)?;
+            self.crc = crc;
+            spill.write_index(&mut self.out, &index, data_end, &path)?;
+        }
         self.section.data_crc32 = Some(self.crc.clone().finalize());
-        let header = header_bytes(&self.section, Some(self.header_len))?;
+        let header = self.header()?;
         let prefix = prefix(&header);
         let patch = |out: &mut BufWriter<File>| -> std::io::Result<()> {
             out.flush()?;
@@ -354,6 +453,143 @@ impl NativeWriter {
             file.flush()
         };
         patch(&mut self.out).map_err(|e| Error::io(&path, e))
+    }
+}
+
+impl Spill {
+    /// Creates the temporary file of the records bound for `path`.
+    fn create(path: &Path, grid: TileGrid, section: IndexSection) -> Result<Spill> {
+        let mut name = path.as_os_str().to_owned();
+        name.push(".unsorted");
+        let spill_path = PathBuf::from(name);
+        let file = File::options()
+            .read(true)
+            .write(true)
+            .create_new(true)
+            .open(&spill_path)
+            .map_err(|e| Error::io(&spill_path, e))?;
+        Ok(Spill {
+            out: Some(BufWriter::with_capacity(1 << 20, file)),
+            path: spill_path,
+            counts: vec![0; grid.count()],
+            grid,
+            section,
+        })
+    }
+
+    /// Appends the record of `sample`, counting it in its tile.
+    fn push(&mut self, sample: &Sample, record: &[u8]) -> Result<()> {
+        let tile = self.grid.tile_of(sample.x, sample.y).ok_or_else(|| {
+            Error::Invalid(format!(
+                "{}: a validated sample lies outside the image",
+                self.path.display()
+            ))
+        })?;
+        self.counts[tile] += 1;
+        let out = self.out.as_mut().expect("the spill is open until sorted");
+        out.write_all(record).map_err(|e| Error::io(&self.path, e))
+    }
+
+    /// Copies the records into `out` (positioned at the data of `section`) tile by tile,
+    /// each tile's in the order they came; returns the CRC-32 state of the sorted data and
+    /// the index.
+    fn sort_into(
+        &mut self,
+        out: &mut BufWriter<File>,
+        section: &SamplesSection,
+        path: &Path,
+    ) -> Result<(crc32fast::Hasher, TileIndex)> {
+        let stride = section.record_bytes as usize;
+        let tiles = self.grid.count();
+        let mut spill = self.out.take().expect("the spill is sorted once");
+        spill.flush().map_err(|e| Error::io(&self.path, e))?;
+        let mut spill = spill
+            .into_inner()
+            .map_err(|e| Error::io(&self.path, e.into_error()))?;
+        spill
+            .seek(SeekFrom::Start(0))
+            .map_err(|e| Error::io(&self.path, e))?;
+        out.flush().map_err(|e| Error::io(path, e))?;
+        let file = out.get_mut();
+        let mut cursors = Vec::with_capacity(tiles);
+        let mut at = section.data_offset;
+        for count in &self.counts {
+            cursors.push(at);
+            at += count * stride as u64;
+        }
+        let capacity = (SORT_BUFFER_BYTES / tiles.max(1)).clamp(stride, 1 << 20) / stride * stride;
+        let mut buffers: Vec<Vec<u8>> = vec![Vec::new(); tiles];
+        let mut crcs = vec![crc32fast::Hasher::new(); tiles];
+        let mut flush = |tile: usize, buffer: &mut Vec<u8>, cursors: &mut [u64]| {
+            crcs[tile].update(buffer);
+            file.seek(SeekFrom::Start(cursors[tile]))
+                .and_then(|_| file.write_all(buffer))
+                .map_err(|e| Error::io(path, e))?;
+            cursors[tile] += buffer.len() as u64;
+            buffer.clear();
+            Ok::<(), Error>(())
+        };
+        let mut chunk = vec![0u8; (8 << 20) / stride * stride];
+        let mut left = self.counts.iter().sum::<u64>() as usize * stride;
+        while left > 0 {
+            let n = left.min(chunk.len());
+            spill
+                .read_exact(&mut chunk[..n])
+                .map_err(|e| Error::io(&self.path, e))?;
+            left -= n;
+            for record in chunk[..n].chunks_exact(stride) {
+                let tile = tile_index::tile_of_record(&self.grid, record)
+                    .expect("the records were validated when pushed");
+                let buffer = &mut buffers[tile];
+                buffer.extend_from_slice(record);
+                if buffer.len() >= capacity {
+                    flush(tile, buffer, &mut cursors)?;
+                }
+            }
+        }
+        for (tile, buffer) in buffers.iter_mut().enumerate() {
+            if !buffer.is_empty() {
+                flush(tile, buffer, &mut cursors)?;
+            }
+        }
+        let mut total = crc32fast::Hasher::new();
+        for crc in &crcs {
+            total.combine(crc);
+        }
+        let starts = std::iter::once(0)
+            .chain(self.counts.iter().scan(0u64, |sum, count| {
+                *sum += count;
+                Some(*sum)
+            }))
+            .collect();
+        let index = TileIndex {
+            grid: self.grid,
+            starts,
+            crcs: crcs.into_iter().map(|c| c.finalize()).collect(),
+        };
+        Ok((total, index))
+    }
+
+    /// Appends `index` at the first multiple of [`ALIGNMENT`] from `data_end` and records
+    /// where it lies.
+    fn write_index(
+        &mut self,
+        out: &mut BufWriter<File>,
+        index: &TileIndex,
+        data_end: u64,
+        path: &Path,
+    ) -> Result<()> {
+        let offset = data_end.next_multiple_of(ALIGNMENT as u64);
+        let data = index.encode();
+        let file = out.get_mut();
+        file.seek(SeekFrom::Start(data_end))
+            .and_then(|_| file.write_all(&vec![0u8; (offset - data_end) as usize]))
+            .and_then(|_| file.write_all(&data))
+            .map_err(|e| Error::io(path, e))?;
+        self.section.data_offset = offset;
+        self.section.data_bytes = Some(data.len() as u64);
+        self.section.data_crc32 = Some(crc32fast::hash(&data));
+        Ok(())
     }
 }
 
@@ -395,8 +631,20 @@ fn check_channel_lengths(buffer: &SampleBuffer) -> Result<()> {
     Ok(())
 }
 
-/// Writes `buffer` to `path` as a `.tlfr` file, with all its channels and camera fields.
+/// Writes `buffer` to `path` as a `.tlfr` file, with all its channels and camera fields,
+/// its samples in their order.
 pub fn write(buffer: &SampleBuffer, path: &Path) -> Result<()> {
+    write_through(buffer, path, None)
+}
+
+/// Writes `buffer` to `path` as a `.tlfr` file with a spatial index of `tile_size`-pixel
+/// tiles ([`NativeWriter::create_indexed`]): the samples stored tile by tile, each tile's in
+/// their order in `buffer`.
+pub fn write_indexed(buffer: &SampleBuffer, path: &Path, tile_size: u32) -> Result<()> {
+    write_through(buffer, path, Some(tile_size))
+}
+
+fn write_through(buffer: &SampleBuffer, path: &Path, tile_size: Option<u32>) -> Result<()> {
     check_channel_lengths(buffer)?;
     buffer
         .check_size()
@@ -406,8 +654,11 @@ pub fn write(buffer: &SampleBuffer, path: &Path) -> Result<()> {
         .iter()
         .map(|c| (c.name.as_str(), c.components))
         .collect();
-    let mut writer =
-        NativeWriter::create(path, buffer.width, buffer.height, &buffer.camera, &channels)?;
+    let (width, height, camera) = (buffer.width, buffer.height, &buffer.camera);
+    let mut writer = match tile_size {
+        Some(tile) => NativeWriter::create_indexed(path, width, height, camera, &channels, tile)?,
+        None => NativeWriter::create(path, width, height, camera, &channels)?,
+    };
     let mut extra = Vec::with_capacity(writer.extra_values);
     for (index, sample) in buffer.samples.iter().enumerate() {
         extra.clear();
@@ -417,6 +668,30 @@ pub fn write(buffer: &SampleBuffer, path: &Path) -> Result<()> {
         writer.push(sample, &extra)?;
     }
     writer.finish()
+}
+
+/// `buffer` with its samples (and their channel values) in the order a file with a spatial
+/// index of `tile_size`-pixel tiles stores them: tile by tile, row-major, each tile's in
+/// their order in `buffer`; samples outside the image last.
+pub fn sorted_by_tile(buffer: &SampleBuffer, tile_size: u32) -> Result<SampleBuffer> {
+    let grid = TileGrid::new(buffer.width, buffer.height, tile_size).map_err(Error::Invalid)?;
+    let mut order: Vec<usize> = (0..buffer.len()).collect();
+    order.sort_by_key(|&i| {
+        let s = &buffer.samples[i];
+        grid.tile_of(s.x, s.y).unwrap_or(usize::MAX)
+    });
+    let mut sorted = SampleBuffer::new(buffer.width, buffer.height, buffer.camera.clone());
+    sorted.samples = order.iter().map(|&i| buffer.samples[i]).collect();
+    sorted.channels = buffer
+        .channels
+        .iter()
+        .map(|c| Channel {
+            name: c.name.clone(),
+            components: c.components,
+            data: order.iter().flat_map(|&i| c.get(i)).copied().collect(),
+        })
+        .collect();
+    Ok(sorted)
 }
 
 /// The core fields of one record.
@@ -608,8 +883,16 @@ fn samples_section(path: &Path, value: &serde_json::Value, name: &str) -> Result
     Ok(section)
 }
 
-/// Reads and validates the `.tlfr` file at `path`.
-pub fn read(path: &Path) -> Result<SampleBuffer> {
+/// A `.tlfr` file opened for reading: its checked camera section, its checked index when it
+/// has one, and the mapped file.
+struct Opened {
+    section: SamplesSection,
+    index: Option<TileIndex>,
+    map: Mmap,
+}
+
+/// Opens `path` and checks its prefix, header, section extents, camera section and index.
+fn open(path: &Path) -> Result<Opened> {
     let mut file = files::open_input(path)?;
     let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
     let (header_end, header) = read_header(path, &mut file, file_len)?;
@@ -618,15 +901,167 @@ pub fn read(path: &Path) -> Result<SampleBuffer> {
     // SAFETY: the file is only read and its size was checked against the header; truncating
     // it while it is mapped would be outside interference, as with any mapped reader.
     let map = unsafe { Mmap::map(&file) }.map_err(|e| Error::io(path, e))?;
-    decode_section(path, &map, section)
+    let index = match find_section(&header, INDEX_SECTION) {
+        None => None,
+        Some(value) => {
+            let entry: IndexSection = serde_json::from_value(value.clone()).map_err(|e| {
+                Error::format(path, format!("malformed `{INDEX_SECTION}` section: {e}"))
+            })?;
+            // The extents were checked against the file's length.
+            let start = entry.data_offset as usize;
+            let data = &map[start..start + entry.data_bytes.unwrap_or(0) as usize];
+            let image = (
+                section.width,
+                section.height,
+                section.sample_count.unwrap_or(0),
+            );
+            Some(TileIndex::decode(path, &entry, data, image)?)
+        }
+    };
+    Ok(Opened {
+        section,
+        index,
+        map,
+    })
 }
 
-/// Decodes and validates the records of `section` from the mapped file.
-fn decode_section(path: &Path, map: &Mmap, section: SamplesSection) -> Result<SampleBuffer> {
-    let count = section.sample_count.unwrap_or(0);
-    let count = usize::try_from(count)
-        .map_err(|_| Error::format(path, format!("header claims {count} samples, too many")))?;
-    let extras: Vec<ExtraField> = section
+/// Reads and validates the `.tlfr` file at `path` (with a spatial index, the index too: every
+/// sample must lie in the tile the index stores it in).
+pub fn read(path: &Path) -> Result<SampleBuffer> {
+    let opened = open(path)?;
+    let buffer = decode_section(path, &opened.map, opened.section)?;
+    if let Some(index) = &opened.index {
+        for tile in 0..index.grid.count() {
+            let range = index.samples_of(tile);
+            let samples = &buffer.samples[range.start as usize..range.end as usize];
+            let positions = samples.iter().map(|s| (s.x, s.y));
+            tile_index::check_tile_members(path, &index.grid, tile, range.start, positions)?;
+        }
+    }
+    Ok(buffer)
+}
+
+/// The spatial index of the `.tlfr` file at `path`, `None` for a file without one (written
+/// by [`write`] or an older writer), after the checks [`read_region`] makes.
+pub fn read_index(path: &Path) -> Result<Option<TileIndex>> {
+    Ok(open(path)?.index)
+}
+
+/// Records decoded at once when a region is read from a file without an index.
+const REGION_CHUNK: u64 = 1 << 20;
+
+/// Reads the samples of the pixels of `tile` and of a band `guard` pixels wide around it
+/// (within the image) from the `.tlfr` file at `path`: the whole image's size and camera,
+/// with `tile` as the display window, the samples in the file's order.
+///
+/// With a spatial index only the index's tiles that hold pixels of the region are read and
+/// checked (their checksums, samples and tiles); without one the whole file is read and
+/// checked, a chunk at a time, keeping the region's samples.
+pub fn read_region(path: &Path, tile: PixelWindow, guard: u32) -> Result<SampleBuffer> {
+    let opened = open(path)?;
+    let section = &opened.section;
+    let (width, height) = (section.width, section.height);
+    if !tile.fits(width, height) {
+        return Err(Error::format(
+            path,
+            format!(
+                "region {}x{} at ({}, {}) is not inside the {width}x{height} image",
+                tile.width, tile.height, tile.x, tile.y
+            ),
+        ));
+    }
+    let region = grown(tile, guard, width, height);
+    let mut part = SampleBuffer::new(width, height, section.camera.clone());
+    part.camera.display_window = Some(tile);
+    part.channels = section
+        .channels()
+        .map(|(name, components)| Channel {
+            name: name.to_string(),
+            components,
+            data: Vec::new(),
+        })
+        .collect();
+    match &opened.index {
+        Some(index) => {
+            for t in index.grid.tiles_in(region) {
+                let range = index.samples_of(t);
+                let decoded = decode_range(path, &opened.map, section, range.clone())?;
+                if decoded.crc32 != index.crcs[t] {
+                    return Err(Error::format(
+                        path,
+                        format!(
+                            "checksum mismatch in tile {t} of the index (stored {:08x}, \
+                             computed {:08x}): the sample data is corrupt",
+                            index.crcs[t], decoded.crc32
+                        ),
+                    ));
+                }
+                first_invalid(path, &decoded)?;
+                let positions = decoded.samples.iter().map(|s| (s.x, s.y));
+                tile_index::check_tile_members(path, &index.grid, t, range.start, positions)?;
+                keep_inside(&mut part, decoded, region);
+            }
+        }
+        None => {
+            let count = section.sample_count.unwrap_or(0);
+            let mut crc = crc32fast::Hasher::new();
+            for start in (0..count).step_by(REGION_CHUNK as usize) {
+                let range = start..(start + REGION_CHUNK).min(count);
+                let bytes = (range.end - range.start) * section.record_bytes;
+                let decoded = decode_range(path, &opened.map, section, range)?;
+                first_invalid(path, &decoded)?;
+                crc.combine(&crc32fast::Hasher::new_with_initial_len(
+                    decoded.crc32,
+                    bytes,
+                ));
+                keep_inside(&mut part, decoded, region);
+            }
+            check_data_crc(path, section, crc.finalize())?;
+        }
+    }
+    Ok(part)
+}
+
+/// `tile` grown by `guard` pixels on every side, within a `width` x `height` image.
+fn grown(tile: PixelWindow, guard: u32, width: u32, height: u32) -> PixelWindow {
+    let (x, y) = (tile.x.saturating_sub(guard), tile.y.saturating_sub(guard));
+    let end_x = (tile.x + tile.width).saturating_add(guard).min(width);
+    let end_y = (tile.y + tile.height).saturating_add(guard).min(height);
+    PixelWindow {
+        x,
+        y,
+        width: end_x - x,
+        height: end_y - y,
+    }
+}
+
+/// Appends the decoded samples whose pixel lies in `region`, with their channel values, to
+/// `part`.
+fn keep_inside(part: &mut SampleBuffer, decoded: records::Decoded, region: PixelWindow) {
+    let inside = |s: &Sample| {
+        s.pixel_in(part.width, part.height).is_some_and(|(px, py)| {
+            px >= region.x
+                && py >= region.y
+                && px < region.x + region.width
+                && py < region.y + region.height
+        })
+    };
+    let kept: Vec<usize> = (0..decoded.samples.len())
+        .filter(|&i| inside(&decoded.samples[i]))
+        .collect();
+    part.samples
+        .extend(kept.iter().map(|&i| decoded.samples[i]));
+    for (channel, values) in part.channels.iter_mut().zip(&decoded.extras) {
+        let n = channel.components as usize;
+        for &i in &kept {
+            channel.data.extend_from_slice(&values[i * n..(i + 1) * n]);
+        }
+    }
+}
+
+/// The extra channels of `section`'s records, as the record decoder reads them.
+fn extra_fields(section: &SamplesSection) -> Vec<ExtraField> {
+    section
         .channels()
         .scan(CORE_BYTES / 4, |offset, (name, components)| {
             let field = ExtraField {
@@ -638,38 +1073,76 @@ fn decode_section(path: &Path, map: &Mmap, section: SamplesSection) -> Result<Sa
             *offset += components as usize;
             Some(field)
         })
-        .collect();
+        .collect()
+}
+
+/// Decodes and validates the records `range` (sample indices) of `section` from the mapped
+/// file; the error for an invalid sample gives its index in the section.
+fn decode_range(
+    path: &Path,
+    map: &Mmap,
+    section: &SamplesSection,
+    range: std::ops::Range<u64>,
+) -> Result<records::Decoded> {
+    let too_many = || Error::format(path, format!("sample range {range:?} is too large"));
+    let count = usize::try_from(range.end - range.start).map_err(|_| too_many())?;
+    let offset = range
+        .start
+        .checked_mul(section.record_bytes)
+        .and_then(|bytes| bytes.checked_add(section.data_offset))
+        .and_then(|offset| usize::try_from(offset).ok())
+        .ok_or_else(too_many)?;
+    let extras = extra_fields(section);
     let layout = RecordLayout {
         stride: section.record_bytes as usize,
         core: decode_record,
         extras: &extras,
         checksum: true,
     };
-    let data = MappedData {
-        map,
-        offset: section.data_offset as usize,
-        count,
-    };
-    let decoded = records::decode(&data, &layout, section.width, section.height);
+    let data = MappedData { map, offset, count };
+    let mut decoded = records::decode(&data, &layout, section.width, section.height);
+    if let Some((index, _, _)) = &mut decoded.first_invalid {
+        *index += range.start;
+    }
+    Ok(decoded)
+}
+
+/// Refuses data whose CRC-32 `computed` is not the one `section` records.
+fn check_data_crc(path: &Path, section: &SamplesSection, computed: u32) -> Result<()> {
     let stored = section.data_crc32.unwrap_or(0);
-    if decoded.crc32 != stored {
+    if computed != stored {
         return Err(Error::format(
             path,
             format!(
-                "data checksum mismatch (stored {stored:08x}, computed {:08x}): the sample \
-                 data is corrupt",
-                decoded.crc32
+                "data checksum mismatch (stored {stored:08x}, computed {computed:08x}): the \
+                 sample data is corrupt"
             ),
         ));
     }
-    if let Some((index, field, problem)) = decoded.first_invalid {
-        return Err(Error::Sample {
+    Ok(())
+}
+
+/// The error for the first invalid sample of `decoded`, if any.
+fn first_invalid(path: &Path, decoded: &records::Decoded) -> Result<()> {
+    match &decoded.first_invalid {
+        Some((index, field, problem)) => Err(Error::Sample {
             path: path.to_path_buf(),
-            index,
+            index: *index,
             field,
-            problem,
-        });
+            problem: problem.clone(),
+        }),
+        None => Ok(()),
     }
+}
+
+/// Decodes and validates the records of `section` from the mapped file.
+fn decode_section(path: &Path, map: &Mmap, section: SamplesSection) -> Result<SampleBuffer> {
+    let count = section.sample_count.unwrap_or(0);
+    usize::try_from(count)
+        .map_err(|_| Error::format(path, format!("header claims {count} samples, too many")))?;
+    let decoded = decode_range(path, map, &section, 0..count)?;
+    check_data_crc(path, &section, decoded.crc32)?;
+    first_invalid(path, &decoded)?;
     let channels = section
         .channels()
         .zip(decoded.extras)
