@@ -11,6 +11,7 @@ pub mod files;
 pub mod format;
 pub mod image;
 pub mod metrics;
+pub mod out_of_core;
 pub mod recon;
 pub mod refocus;
 pub mod sample;

@@ -60,7 +60,7 @@ fn beats_box_filtering_of_the_same_samples() {
 fn blending_with_box_lowers_the_error_where_the_locations_are_few() {
     let scene = mixed_scene(96, 64);
     let reference = scene.render(1024, 1);
-    for (spp, rps, gain) in [(4u32, 64u32, 1.01f64), (64, 32, 0.5)] {
+    for (spp, rps, gain) in [(4u32, 64u32, 1.02f64), (64, 32, 0.5)] {
         let buffer = scene.buffer(spp, 7);
         let error = |blend_with_box| {
             let options = ReconstructOptions {

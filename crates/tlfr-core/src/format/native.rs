@@ -947,6 +947,60 @@ pub fn read_index(path: &Path) -> Result<Option<TileIndex>> {
     Ok(open(path)?.index)
 }
 
+/// What the header of a `.tlfr` file says of its camera samples.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Summary {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// The camera, display window included.
+    pub camera: Camera,
+    /// Number of camera samples.
+    pub sample_count: u64,
+    /// Bytes per sample record.
+    pub record_bytes: u64,
+    /// The spatial index's tiles, when the file has one.
+    pub index: Option<TileGrid>,
+}
+
+/// The camera samples of the `.tlfr` file at `path` as its header describes them, after the
+/// checks every read makes of the header and the index.
+pub fn summary(path: &Path) -> Result<Summary> {
+    let opened = open(path)?;
+    let s = opened.section;
+    Ok(Summary {
+        width: s.width,
+        height: s.height,
+        camera: s.camera,
+        sample_count: s.sample_count.unwrap_or(0),
+        record_bytes: s.record_bytes,
+        index: opened.index.map(|index| index.grid),
+    })
+}
+
+/// Decodes and validates the camera samples of the `.tlfr` file at `path` a batch at a time,
+/// in the file's order, handing each batch to `each`: one pass over a file of any size in
+/// bounded memory. The data checksum is compared once every batch has been seen.
+pub fn for_each_batch(path: &Path, mut each: impl FnMut(&[Sample]) -> Result<()>) -> Result<()> {
+    let opened = open(path)?;
+    let section = &opened.section;
+    let count = section.sample_count.unwrap_or(0);
+    let mut crc = crc32fast::Hasher::new();
+    for start in (0..count).step_by(REGION_CHUNK as usize) {
+        let range = start..(start + REGION_CHUNK).min(count);
+        let bytes = (range.end - range.start) * section.record_bytes;
+        let decoded = decode_range(path, &opened.map, section, range)?;
+        first_invalid(path, &decoded)?;
+        crc.combine(&crc32fast::Hasher::new_with_initial_len(
+            decoded.crc32,
+            bytes,
+        ));
+        each(&decoded.samples)?;
+    }
+    check_data_crc(path, section, crc.finalize())
+}
+
 /// Records decoded at once when a region is read from a file without an index.
 const REGION_CHUNK: u64 = 1 << 20;
 

@@ -18,7 +18,7 @@ use crate::camera::{CocCoefficients, PixelWindow};
 pub const BLOCK: u32 = 16;
 
 /// How locations are grouped for candidate gathering.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Grouping {
     /// Pixels per side of a tile sharing candidate lists.
     pub tile: u32,
@@ -74,36 +74,69 @@ pub fn block_groupings(
     coc: &CocCoefficients,
     window: PixelWindow,
 ) -> Vec<Grouping> {
-    let blocks_x = window.width.div_ceil(BLOCK) as usize;
-    let blocks_y = window.height.div_ceil(BLOCK) as usize;
-    let mut sums = vec![(0.0f64, 0.0f64, 0u64); blocks_x * blocks_y];
-    for p in samples {
-        if p.hw <= 0.0 {
-            continue;
-        }
-        let block = |h: f32, origin: u32, blocks: usize| {
-            let offset = (h / p.hw - origin as f32) / BLOCK as f32;
-            (offset.max(0.0) as usize).min(blocks - 1)
-        };
-        let b = block(p.hx, window.x, blocks_x) + blocks_x * block(p.hy, window.y, blocks_y);
-        let radius = coc.coc(p.hw).abs();
-        let motion = p.motion[0].hypot(p.motion[1]) / p.hw;
-        if radius.is_finite() && motion.is_finite() {
-            sums[b].0 += radius as f64;
-            sums[b].1 += motion as f64;
-            sums[b].2 += 1;
+    let mut blur = BlockBlur::new(window);
+    blur.add(samples, coc);
+    blur.groupings()
+}
+
+/// The sums behind [`block_groupings`], which samples can be added to a batch at a time (in
+/// the buffer's order, for the same sums), so that the groupings of a buffer too large for
+/// memory come from one pass over its file.
+#[derive(Clone, Debug)]
+pub struct BlockBlur {
+    window: PixelWindow,
+    /// Per block: sums of the samples' CoC radii and motions, and their count.
+    sums: Vec<(f64, f64, u64)>,
+}
+
+impl BlockBlur {
+    /// No samples yet over the blocks of `window`.
+    pub fn new(window: PixelWindow) -> BlockBlur {
+        let blocks = window.width.div_ceil(BLOCK) as usize * window.height.div_ceil(BLOCK) as usize;
+        BlockBlur {
+            window,
+            sums: vec![(0.0, 0.0, 0); blocks],
         }
     }
-    sums.iter()
-        .map(|&(radius, motion, n)| {
-            if n == 0 {
-                Grouping::default()
-            } else {
-                let mean = |sum: f64| (sum / n as f64) as f32;
-                Grouping::for_blur(mean(radius), mean(motion))
+
+    /// Adds `samples`, whose CoC coefficients are `coc`.
+    pub fn add(&mut self, samples: &[Prepared], coc: &CocCoefficients) {
+        let window = self.window;
+        let blocks_x = window.width.div_ceil(BLOCK) as usize;
+        let blocks_y = window.height.div_ceil(BLOCK) as usize;
+        for p in samples {
+            if p.hw <= 0.0 {
+                continue;
             }
-        })
-        .collect()
+            let block = |h: f32, origin: u32, blocks: usize| {
+                let offset = (h / p.hw - origin as f32) / BLOCK as f32;
+                (offset.max(0.0) as usize).min(blocks - 1)
+            };
+            let b = block(p.hx, window.x, blocks_x) + blocks_x * block(p.hy, window.y, blocks_y);
+            let radius = coc.coc(p.hw).abs();
+            let motion = p.motion[0].hypot(p.motion[1]) / p.hw;
+            if radius.is_finite() && motion.is_finite() {
+                self.sums[b].0 += radius as f64;
+                self.sums[b].1 += motion as f64;
+                self.sums[b].2 += 1;
+            }
+        }
+    }
+
+    /// The grouping of every block.
+    pub fn groupings(&self) -> Vec<Grouping> {
+        self.sums
+            .iter()
+            .map(|&(radius, motion, n)| {
+                if n == 0 {
+                    Grouping::default()
+                } else {
+                    let mean = |sum: f64| (sum / n as f64) as f32;
+                    Grouping::for_blur(mean(radius), mean(motion))
+                }
+            })
+            .collect()
+    }
 }
 
 /// Per-thread working memory of dense reconstruction.

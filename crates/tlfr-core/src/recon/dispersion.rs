@@ -18,8 +18,13 @@ const DISPERSION: [(u32, f32); 9] = [
 /// The input rate the method assumes: mean samples per pixel rounded up to a power of two
 /// (at least 1).
 pub fn nominal_spp(buffer: &SampleBuffer) -> u32 {
-    let pixels = (buffer.width as u64 * buffer.height as u64).max(1);
-    let mean = (buffer.len() as u64).div_ceil(pixels).max(1);
+    nominal_spp_of(buffer.width, buffer.height, buffer.len() as u64)
+}
+
+/// [`nominal_spp`] of a `width` x `height` buffer of `samples` samples.
+pub fn nominal_spp_of(width: u32, height: u32, samples: u64) -> u32 {
+    let pixels = (width as u64 * height as u64).max(1);
+    let mean = samples.div_ceil(pixels).max(1);
     u32::try_from(mean.next_power_of_two()).unwrap_or(1 << 31)
 }
 

@@ -138,6 +138,17 @@ impl ReconstructStats {
     }
 }
 
+/// What the reconstruction of a part of a buffer takes from the whole buffer, so that it
+/// computes exactly what the reconstruction of the whole computes for the part's pixels.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WholeBuffer {
+    /// The whole buffer's samples per pixel ([`dispersion::nominal_spp`]).
+    pub nominal_spp: u32,
+    /// The grouping of each block of the part's window, from the whole buffer's samples
+    /// ([`dense::block_groupings`] over the whole window).
+    pub groupings: Vec<Grouping>,
+}
+
 /// A per-sample quantity other than the radiance, in a [`Reconstructor`]'s sample order, with
 /// its own index of sharp samples: several quantities filtered over one gather.
 pub struct Payload {
@@ -176,7 +187,25 @@ impl Reconstructor {
         Ok((reconstructor, order.unwrap_or_default()))
     }
 
+    /// Prepares part of a buffer: `part` holds the samples of its display window and of a
+    /// guard band wide enough for every sample whose trajectory can reach the window, with
+    /// the whole image's size; `whole` what only the whole buffer tells. Reconstructing the
+    /// part then gives, for its window, the estimates and box moments the whole gives.
+    /// Checks that concern the whole buffer (its size against its samples, whether any sample
+    /// is left to reconstruct) are the caller's.
+    pub fn for_part(part: &SampleBuffer, whole: &WholeBuffer) -> Result<Reconstructor> {
+        Ok(Reconstructor::build_with(part, false, Some(whole))?.0)
+    }
+
     fn build(buffer: &SampleBuffer, with_order: bool) -> Result<(Reconstructor, Option<Vec<u32>>)> {
+        Reconstructor::build_with(buffer, with_order, None)
+    }
+
+    fn build_with(
+        buffer: &SampleBuffer,
+        with_order: bool,
+        whole: Option<&WholeBuffer>,
+    ) -> Result<(Reconstructor, Option<Vec<u32>>)> {
         let coc = buffer.camera.coc;
         if !(coc.c0.is_finite() && coc.c1.is_finite()) {
             return Err(Error::Invalid(format!(
@@ -190,23 +219,37 @@ impl Reconstructor {
                 buffer.width, buffer.height
             )));
         }
-        buffer
-            .check_size()
-            .map_err(|m| Error::Invalid(format!("cannot reconstruct {m}")))?;
+        if whole.is_none() {
+            buffer
+                .check_size()
+                .map_err(|m| Error::Invalid(format!("cannot reconstruct {m}")))?;
+        }
         if let Some(invalid) = buffer.find_invalid_sample() {
             return Err(invalid_sample(invalid));
         }
         let window = buffer.camera.output_window(buffer.width, buffer.height)?;
         let start = Instant::now();
         let (prepared, kept, dropped) = prepare(buffer, with_order);
-        if prepared.is_empty() && !buffer.is_empty() {
+        if prepared.is_empty() && !buffer.is_empty() && whole.is_none() {
             return Err(Error::Invalid(format!(
                 "nothing to reconstruct: all {} samples are left out ({})",
                 buffer.len(),
                 dropped.reasons(&coc, buffer.width, buffer.height)
             )));
         }
-        let groupings = dense::block_groupings(&prepared, &coc, window);
+        let groupings = match whole {
+            Some(whole) => {
+                let blocks = window.width.div_ceil(BLOCK) * window.height.div_ceil(BLOCK);
+                if whole.groupings.len() != blocks as usize {
+                    return Err(Error::Invalid(format!(
+                        "{} block groupings for a window of {blocks} blocks",
+                        whole.groupings.len()
+                    )));
+                }
+                whole.groupings.clone()
+            }
+            None => dense::block_groupings(&prepared, &coc, window),
+        };
         let sharp = SharpIndex::new(&buffer.samples, &coc, buffer.width, buffer.height);
         let (hierarchy, order) = match kept {
             Some(kept) => {
@@ -216,7 +259,7 @@ impl Reconstructor {
             }
             None => (Hierarchy::build(prepared, &coc), None),
         };
-        let nominal_spp = dispersion::nominal_spp(buffer);
+        let nominal_spp = whole.map_or_else(|| dispersion::nominal_spp(buffer), |w| w.nominal_spp);
         let radius = dispersion::dispersion(nominal_spp);
         let reconstructor = Reconstructor {
             hierarchy,
@@ -326,6 +369,20 @@ impl Reconstructor {
         options: &ReconstructOptions,
         progress: &(dyn Fn(u64, u64) + Sync),
     ) -> Result<(Image, ReconstructStats)> {
+        let start = Instant::now();
+        let (estimates, mut stats) = self.estimates(options, progress)?;
+        let image = self.finish(&estimates, options);
+        stats.reconstruct_seconds = start.elapsed().as_secs_f64();
+        Ok((image, stats))
+    }
+
+    /// Each pixel's estimate over the window (row-major), before [`Reconstructor::finish`]:
+    /// the part of [`Reconstructor::reconstruct`] that reads the samples.
+    pub fn estimates(
+        &self,
+        options: &ReconstructOptions,
+        progress: &(dyn Fn(u64, u64) + Sync),
+    ) -> Result<(Vec<Estimate>, ReconstructStats)> {
         validate_options(options)?;
         let start = Instant::now();
         let pattern = options.pattern();
@@ -371,9 +428,8 @@ impl Reconstructor {
             }
             stats.add_counters(&counters);
         }
-        let image = self.finish(&estimates, options);
         stats.reconstruct_seconds = start.elapsed().as_secs_f64();
-        Ok((image, stats))
+        Ok((estimates, stats))
     }
 
     /// The image of the window from each pixel's estimate (row-major over the window), as
@@ -381,16 +437,13 @@ impl Reconstructor {
     /// ([`ReconstructOptions::blends`]).
     pub fn finish(&self, estimates: &[Estimate], options: &ReconstructOptions) -> Image {
         let w = self.window;
-        let mut image = Image::new(w.width, w.height);
-        for (pixel, estimate) in image.pixels.iter_mut().zip(estimates) {
-            *pixel = estimate.rgb;
-        }
-        if options.blends() {
-            let variances: Vec<f32> = estimates.iter().map(|e| e.variance).collect();
-            blend::combine_with_box(&mut image, &variances, &self.boxes);
-        }
-        ensure_finite(&mut image);
-        image
+        finish_image((w.width, w.height), estimates, &self.boxes, options)
+    }
+
+    /// Each pixel's box estimate over the window (row-major), which
+    /// [`Reconstructor::finish`] blends in.
+    pub fn box_moments(&self) -> &[BoxMoment] {
+        &self.boxes
     }
 
     /// The pixels reconstructed: the buffer's display window, or the whole buffer.
@@ -492,6 +545,27 @@ impl Reconstructor {
     }
 }
 
+/// The `width` x `height` image of each pixel's estimate and box moment (row-major), as
+/// every back end ends: the means, combined with box integration when `options` ask
+/// ([`ReconstructOptions::blends`]), made finite.
+pub fn finish_image(
+    (width, height): (u32, u32),
+    estimates: &[Estimate],
+    boxes: &[BoxMoment],
+    options: &ReconstructOptions,
+) -> Image {
+    let mut image = Image::new(width, height);
+    for (pixel, estimate) in image.pixels.iter_mut().zip(estimates) {
+        *pixel = estimate.rgb;
+    }
+    if options.blends() {
+        let variances: Vec<f32> = estimates.iter().map(|e| e.variance).collect();
+        blend::combine_with_box(&mut image, &variances, boxes);
+    }
+    ensure_finite(&mut image);
+    image
+}
+
 /// How many samples of a buffer reconstruction leaves out, by reason.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct DroppedCounts {
@@ -511,6 +585,11 @@ impl DroppedCounts {
             .par_iter()
             .map(|s| DroppedCounts::one(Prepared::classify(s, coc, limit).err()))
             .reduce(DroppedCounts::default, DroppedCounts::sum)
+    }
+
+    /// Counts one more sample left out for `reason`.
+    pub fn add(&mut self, reason: Dropped) {
+        *self = self.sum(DroppedCounts::one(Some(reason)));
     }
 
     /// The count of one sample left out for `reason`, if any.

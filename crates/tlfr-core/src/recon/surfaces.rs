@@ -89,7 +89,7 @@ pub const MAX_PAIR_TESTS: usize = 1 << 20;
 
 /// The apparent surfaces of gathered hits, front to back, found one at a time: each is a
 /// range of the hits, which [`Surfaces::new`] sorts front to back (depth at the query time,
-/// ties by sample index). A surface ends at the first hit that crosses one of its members;
+/// ties by where the samples land, see [`sort_key`]). A surface ends at the first hit that crosses one of its members;
 /// the rest of the hits are not examined until the next surface is asked for. At most
 /// [`MAX_PAIR_TESTS`] pairs are tested in all.
 pub struct Surfaces<'a> {
@@ -404,7 +404,8 @@ impl SlopeRange {
 
 /// Lists up to this long are sorted by counting ranks: most gathers, and the first regather
 /// at twice the radius; longer ones use the library sort. Both give the same order, by depth
-/// then sample index, a strict total order (a gather holds each sample once).
+/// then offset from the query ([`sort_key`]), then sample index: a strict total order (a
+/// gather holds each sample once).
 const SHORT_LIST_MAX: usize = 64;
 
 /// Sorts `hits` front to back (gathered depths exceed `MIN_DEPTH > 0`): by ranks for the
@@ -415,15 +416,28 @@ fn sort_front_to_back(hits: &mut [Hit]) {
         return;
     }
     if n > SHORT_LIST_MAX || !sort_by_ranks(hits) {
-        hits.sort_unstable_by_key(sort_key);
+        hits.sort_unstable_by_key(|h| (sort_key(h), h.dx.to_bits(), h.dy.to_bits(), h.index));
     }
 }
 
 /// The order of the front-to-back sort as one integer: the depth's bits (a positive float's
-/// bits order it) above the sample index. Below `i64::MAX` for every finite depth.
+/// bits order it) above the sample's horizontal offset from the query, as bits that order it.
+/// Below `i64::MAX` for every finite depth.
+///
+/// Samples at one depth are ordered by where they land, not by their index: the order then
+/// depends on the samples alone, not on the hierarchy they were gathered from, so that a part
+/// of a buffer with its own hierarchy separates the same surfaces as the whole
+/// ([`crate::out_of_core`]). Equal keys (equal depths and horizontal offsets) fall back to
+/// the library sort by depth, offsets and index.
 #[inline(always)]
 fn sort_key(h: &Hit) -> i64 {
-    ((h.w.to_bits() as i64) << 32) | h.index as i64
+    let bits = h.dx.to_bits();
+    let place = if bits >> 31 == 1 {
+        !bits
+    } else {
+        bits | 1 << 31
+    };
+    ((h.w.to_bits() as i64) << 32) | place as i64
 }
 
 /// Sorts a list of at most [`SHORT_LIST_MAX`] hits by moving each, once, to its rank: the
@@ -759,7 +773,8 @@ mod tests {
 
     #[test]
     fn short_and_long_lists_sort_front_to_back_the_same_way() {
-        // Depths repeat, so ties are broken by index; the order of arrival must not matter.
+        // Depths repeat, so ties are broken by where the samples land; the order of arrival
+        // must not matter.
         let make = |count: u32| -> Vec<Hit> {
             (0..count)
                 .map(|i| {
@@ -777,9 +792,9 @@ mod tests {
             let original = make(count);
             let mut hits = original.clone();
             sort_front_to_back(&mut hits);
-            assert!(hits
-                .windows(2)
-                .all(|p| p[0].w < p[1].w || (p[0].w == p[1].w && p[0].index < p[1].index)));
+            let full = |h: &Hit| (sort_key(h), h.dx.to_bits(), h.dy.to_bits(), h.index);
+            assert!(hits.windows(2).all(|p| full(&p[0]) < full(&p[1])));
+            assert!(hits.windows(2).all(|p| p[0].w <= p[1].w));
             // A permutation: every hit is one of the originals, whole, and none repeats.
             let mut indices: Vec<u32> = hits.iter().map(|h| h.index).collect();
             indices.sort_unstable();

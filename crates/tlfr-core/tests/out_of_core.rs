@@ -1,0 +1,147 @@
+//! Tile-by-tile reconstruction of a `.tlfr` file gives the in-memory image bit for bit.
+
+#[path = "common/synthetic.rs"]
+mod synthetic;
+
+use std::path::Path;
+use synthetic::{mixed_scene, Scene};
+use tlfr_core::format::native;
+use tlfr_core::image::Image;
+use tlfr_core::out_of_core::{self, TilePlan};
+use tlfr_core::recon::{reconstruct, ReconstructOptions};
+use tlfr_core::{PixelWindow, SampleBuffer};
+
+fn silent(_: u64, _: u64) {}
+
+/// The mixed scene (defocus, motion, a surface whose depth changes over the shutter) with
+/// motions of a few pixels, so that the guard band is a small part of the image and a tile
+/// reads a small part of the samples.
+fn scene(width: u32, height: u32) -> Scene {
+    let mut scene = mixed_scene(width, height);
+    scene.layers[2].motion = [6.0 * 4.0, 2.0 * 4.0, 0.0];
+    scene.layers[3].motion = [0.0, -3.0 * 3.0, -0.05];
+    scene
+}
+
+fn bits(image: &Image) -> Vec<u32> {
+    image.pixels.iter().flatten().map(|v| v.to_bits()).collect()
+}
+
+/// The image of the file at `path` reconstructed in memory and tile by tile in tiles of
+/// `tile_size` pixels, and how many tiles ran.
+fn both_ways(path: &Path, tile_size: u32, options: &ReconstructOptions) -> (Image, Image, usize) {
+    let whole = native::read(path).unwrap();
+    let (in_core, _) = reconstruct(&whole, options, &silent).unwrap();
+    let plan = TilePlan::new(path, tile_size).unwrap();
+    assert!(
+        plan.guard < whole.width / 3,
+        "guard band {} of a {}-pixel image",
+        plan.guard,
+        whole.width
+    );
+    let (tiled, stats) = out_of_core::reconstruct(path, &plan, options, &silent).unwrap();
+    assert_eq!(stats.nominal_spp, 4);
+    (in_core, tiled, plan.tiles().len())
+}
+
+fn written(dir: &Path, name: &str, buffer: &SampleBuffer) -> std::path::PathBuf {
+    let path = dir.join(name);
+    native::write_indexed(buffer, &path, 16).unwrap();
+    path
+}
+
+#[test]
+fn tiles_give_the_in_memory_image_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let buffer = scene(120, 88).buffer(4, 3);
+    let path = written(dir.path(), "mixed.tlfr", &buffer);
+    for options in [
+        ReconstructOptions {
+            rps: 16,
+            ..Default::default()
+        },
+        ReconstructOptions {
+            rps: 8,
+            seed: 5,
+            blend_with_box: false,
+            ..Default::default()
+        },
+        ReconstructOptions {
+            rps: 4,
+            at: Some([0.3, -0.2, 0.7]),
+            ..Default::default()
+        },
+    ] {
+        let (in_core, tiled, tiles) = both_ways(&path, 32, &options);
+        assert_eq!(tiles, 12, "4 x 3 tiles, the last column and row narrower");
+        assert_eq!((tiled.width, tiled.height), (120, 88));
+        assert!(
+            bits(&in_core) == bits(&tiled),
+            "{options:?}: the images differ"
+        );
+    }
+}
+
+#[test]
+fn a_display_window_is_cut_into_tiles_from_its_corner() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut buffer = scene(130, 100).buffer(4, 9);
+    buffer.camera.display_window = Some(PixelWindow {
+        x: 5,
+        y: 3,
+        width: 117,
+        height: 90,
+    });
+    let path = written(dir.path(), "window.tlfr", &buffer);
+    let options = ReconstructOptions {
+        rps: 8,
+        ..Default::default()
+    };
+    let (in_core, tiled, tiles) = both_ways(&path, 16, &options);
+    assert_eq!(tiles, 8 * 6);
+    assert_eq!((tiled.width, tiled.height), (117, 90));
+    assert!(bits(&in_core) == bits(&tiled), "the images differ");
+    // A file without the index gives the same image, read a chunk at a time per tile.
+    let plain = dir.path().join("plain.tlfr");
+    native::write(&native::read(&path).unwrap(), &plain).unwrap();
+    let plan = TilePlan::new(&plain, 32).unwrap();
+    let (again, _) = out_of_core::reconstruct(&plain, &plan, &options, &silent).unwrap();
+    assert!(bits(&again) == bits(&tiled), "the images differ");
+}
+
+#[test]
+fn the_guard_band_covers_the_blur_and_tiles_read_only_their_part() {
+    let dir = tempfile::tempdir().unwrap();
+    let buffer = scene(128, 96).buffer(4, 1);
+    let path = written(dir.path(), "guard.tlfr", &buffer);
+    let plan = TilePlan::new(&path, 16).unwrap();
+    // The scene's blur reaches several pixels: the band is wider than the gather.
+    assert!(plan.guard > 10 && plan.guard < 40, "guard {}", plan.guard);
+    let options = ReconstructOptions {
+        rps: 2,
+        ..Default::default()
+    };
+    let tile = plan.tiles()[0];
+    let part = out_of_core::reconstruct_tile(&path, &plan, tile, &options).unwrap();
+    assert!(part.samples_read < buffer.len() as u64 / 2);
+    assert_eq!(part.estimates.len(), 16 * 16);
+    // Parts must be the plan's tiles, each once.
+    let error = out_of_core::assemble(&plan, &[part.clone(), part], &options).unwrap_err();
+    assert!(error.to_string().contains("twice"), "{error}");
+    let odd = PixelWindow { x: 8, ..tile };
+    assert!(out_of_core::reconstruct_tile(&path, &plan, odd, &options).is_err());
+    assert!(TilePlan::new(&path, 20).is_err());
+}
+
+#[test]
+fn a_corrupt_file_is_refused_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let buffer = scene(32, 32).buffer(2, 1);
+    let path = written(dir.path(), "broken.tlfr", &buffer);
+    let mut bytes = std::fs::read(&path).unwrap();
+    let at = bytes.len() / 2;
+    bytes[at] ^= 0xff;
+    std::fs::write(&path, bytes).unwrap();
+    let error = TilePlan::new(&path, 16).unwrap_err().to_string();
+    assert!(error.contains("broken.tlfr"), "{error}");
+}
