@@ -10,6 +10,7 @@ pub mod info;
 pub mod reconstruct;
 pub mod refocus;
 pub mod render;
+pub mod tiled;
 
 use anyhow::{bail, Context};
 use std::io::Write;

@@ -2,17 +2,20 @@
 
 use super::device::{Backend, DeviceArgs};
 use super::refocus::{FocusArgs, Input};
+use super::tiled::{self, Plan};
 use super::{finite_f32, refuse_to_overwrite};
 use crate::progress::{should_draw, spinner, with_threads, Timer};
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
+use tlfr_core::format::{native, FormatKind};
 use tlfr_core::image::{self, Image, WriteOptions};
 use tlfr_core::recon::preprocess::MAX_RADIANCE;
 use tlfr_core::recon::{DroppedCounts, ReconstructOptions, ReconstructStats, MAX_RPS};
+use tlfr_core::shadow::SHADOW_SECTION;
 use tlfr_core::{box_filter, files, tent_filter, SampleBuffer};
-use tlfr_gpu::GpuStats;
+use tlfr_gpu::{DeviceChoice, GpuStats};
 
 /// Arguments of `tlfr reconstruct`.
 #[derive(clap::Args)]
@@ -68,6 +71,15 @@ pub struct Args {
     /// The device that reconstructs (method `tlfr`).
     #[command(flatten)]
     pub device: DeviceArgs,
+    /// Memory the reconstruction may take, e.g. `8G` or `512M` (default: the memory available
+    /// now). A .tlfr buffer that would need more is reconstructed tile by tile, reading each
+    /// tile's samples through the file's spatial index, with the same image.
+    #[arg(long, value_name = "SIZE", value_parser = super::tiled::parse_size)]
+    pub memory_limit: Option<u64>,
+    /// Reconstruct a .tlfr buffer tile by tile in tiles of this many pixels (a multiple of
+    /// 16), whatever the memory.
+    #[arg(long, value_name = "PIXELS")]
+    pub tile_size: Option<u32>,
 }
 
 /// How a sample buffer becomes an image.
@@ -155,6 +167,18 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let threads = args.threads.map(|n| n as usize);
     // Loading is parallel too, so it runs on the requested pool as well.
     let image = with_threads(threads, || -> anyhow::Result<Image> {
+        if let Plan::Tiled(plan) = memory_plan(args)? {
+            let options = ReconstructOptions {
+                rps: args.rps,
+                at: args.at.map(|at| [at.u, at.v, at.t]),
+                seed: args.seed,
+                blend_with_box: !args.no_box_blend,
+            };
+            let timer = Timer::start("tlfr reconstruction", args.quiet);
+            let image = tiled::reconstruct(&args.input, &plan, &options, args.quiet)?;
+            timer.report();
+            return Ok(image);
+        }
         let progress = spinner(&format!("reading {}", args.input.display()), args.quiet);
         let input = Input::load(&args.input, &args.focus, args.no_shadows)?;
         progress.finish_and_clear();
@@ -181,6 +205,39 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
     image::write(&image, &args.output, &options)?;
     Ok(())
+}
+
+/// Whether `args` reconstruct in memory or tile by tile: tiles when asked for, or when the
+/// buffer would need more than `--memory-limit` (default: the memory available).
+fn memory_plan(args: &Args) -> anyhow::Result<Plan> {
+    let has_shadow = !args.no_shadows
+        && FormatKind::from_path(&args.input)? == FormatKind::Native
+        && native::section_names(&args.input)?
+            .iter()
+            .any(|name| name == SHADOW_SECTION);
+    let why_not = if args.method != Method::Tlfr {
+        Some("with a box or tent filter")
+    } else if args.focus.is_set() {
+        Some("with refocusing")
+    } else if has_shadow {
+        Some("with soft shadows (pass --no-shadows to reconstruct the camera samples alone)")
+    } else if args.device.device != DeviceChoice::Cpu {
+        Some("on a GPU")
+    } else {
+        None
+    };
+    let explicit = args.memory_limit.is_some() || args.tile_size.is_some();
+    let limit = args.memory_limit.or_else(tiled::available_memory);
+    match tiled::choose(&args.input, limit, args.tile_size, why_not) {
+        // Only a limit the user gave is a reason to refuse: the memory available is a guess.
+        Err(e) if !explicit => {
+            if !args.quiet {
+                eprintln!("note: {e:#}; reconstructing in memory");
+            }
+            Ok(Plan::InCore)
+        }
+        other => other,
+    }
 }
 
 /// Fails early, before a long load, on options the chosen method cannot honour.
