@@ -85,7 +85,7 @@ impl TilePlan {
     /// The plan for the `.tlfr` file at `path` in tiles of `tile_size` pixels: one pass over
     /// its samples, a batch at a time.
     pub fn new(path: &Path, tile_size: u32) -> Result<TilePlan> {
-        if tile_size == 0 || !tile_size.is_multiple_of(BLOCK) {
+        if tile_size == 0 || tile_size % BLOCK != 0 {
             return Err(Error::Invalid(format!(
                 "tile size {tile_size} is not a positive multiple of {BLOCK} pixels"
             )));
