@@ -313,13 +313,34 @@ fn gather(src: Source, q: Location, radius: f32) {
 
 // ---- Apparent surfaces ------------------------------------------------------------------------
 
+// A float's bits as an unsigned integer in the float's order.
+fn ordered_bits(x: f32) -> u32 {
+    let bits = bitcast<u32>(x);
+    return select(bits | 0x80000000u, ~bits, (bits >> 31u) == 1u);
+}
+
+// `surfaces::sort_front_to_back`'s order: depth, then the horizontal offset from the query,
+// then the offsets' bits, then the slot.
 fn before(a: Hit, b: Hit) -> bool {
     let wa = bitcast<u32>(a.w);
     let wb = bitcast<u32>(b.w);
-    return wa < wb || (wa == wb && a.index < b.index);
+    if wa != wb {
+        return wa < wb;
+    }
+    let pa = ordered_bits(a.dx);
+    let pb = ordered_bits(b.dx);
+    if pa != pb {
+        return pa < pb;
+    }
+    let ya = bitcast<u32>(a.dy);
+    let yb = bitcast<u32>(b.dy);
+    if ya != yb {
+        return ya < yb;
+    }
+    return a.index < b.index;
 }
 
-// Front to back: by depth, ties by slot (the slots keep the samples' order).
+// Front to back ([`before`]).
 fn sort_hits() {
     for (var i = 1u; i < hit_count; i += 1u) {
         let h = hit(i);
