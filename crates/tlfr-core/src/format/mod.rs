@@ -66,7 +66,8 @@ pub fn load(path: &Path) -> Result<SampleBuffer> {
 
 /// What a file of format `kind` could not hold of `buffer`, with its shadow light field
 /// `shadow` and the sections `sections` of the file it came from (`camera` and `shadow` are
-/// accounted for): one phrase per lost item, empty when `kind` holds everything.
+/// accounted for, and the spatial index, which the samples alone determine): one phrase per
+/// lost item, empty when `kind` holds everything.
 ///
 /// The native format holds everything but sections it does not know; v1.3 holds the core
 /// fields, `z/w` and `a` (the channels `z_over_w` and `alpha`), the CoC coefficients and the
@@ -79,7 +80,14 @@ pub fn losses(
 ) -> Vec<String> {
     let mut lost: Vec<String> = sections
         .iter()
-        .filter(|name| *name != native::CAMERA_SECTION && *name != SHADOW_SECTION)
+        .filter(|name| {
+            ![
+                native::CAMERA_SECTION,
+                SHADOW_SECTION,
+                tile_index::INDEX_SECTION,
+            ]
+            .contains(&name.as_str())
+        })
         .map(|name| format!("section `{name}`"))
         .collect();
     if kind == FormatKind::Native {
