@@ -983,7 +983,17 @@ pub fn summary(path: &Path) -> Result<Summary> {
 /// in the file's order, handing each batch to `each`: one pass over a file of any size in
 /// bounded memory. The data checksum is compared once every batch has been seen.
 pub fn for_each_batch(path: &Path, mut each: impl FnMut(&[Sample]) -> Result<()>) -> Result<()> {
-    let opened = open(path)?;
+    decode_in_batches(path, &open(path)?, |decoded| each(&decoded.samples))
+}
+
+/// Decodes and validates every camera sample of `opened` in batches of [`REGION_CHUNK`], in
+/// the file's order, handing each batch to `each`; the data checksum is compared once every
+/// batch has been seen.
+fn decode_in_batches(
+    path: &Path,
+    opened: &Opened,
+    mut each: impl FnMut(records::Decoded) -> Result<()>,
+) -> Result<()> {
     let section = &opened.section;
     let count = section.sample_count.unwrap_or(0);
     let mut crc = crc32fast::Hasher::new();
@@ -996,7 +1006,7 @@ pub fn for_each_batch(path: &Path, mut each: impl FnMut(&[Sample]) -> Result<()>
             decoded.crc32,
             bytes,
         ));
-        each(&decoded.samples)?;
+        each(decoded)?;
     }
     check_data_crc(path, section, crc.finalize())
 }
@@ -1056,22 +1066,10 @@ pub fn read_region(path: &Path, tile: PixelWindow, guard: u32) -> Result<SampleB
                 keep_inside(&mut part, decoded, region);
             }
         }
-        None => {
-            let count = section.sample_count.unwrap_or(0);
-            let mut crc = crc32fast::Hasher::new();
-            for start in (0..count).step_by(REGION_CHUNK as usize) {
-                let range = start..(start + REGION_CHUNK).min(count);
-                let bytes = (range.end - range.start) * section.record_bytes;
-                let decoded = decode_range(path, &opened.map, section, range)?;
-                first_invalid(path, &decoded)?;
-                crc.combine(&crc32fast::Hasher::new_with_initial_len(
-                    decoded.crc32,
-                    bytes,
-                ));
-                keep_inside(&mut part, decoded, region);
-            }
-            check_data_crc(path, section, crc.finalize())?;
-        }
+        None => decode_in_batches(path, &opened, |decoded| {
+            keep_inside(&mut part, decoded, region);
+            Ok(())
+        })?,
     }
     Ok(part)
 }
