@@ -1,27 +1,9 @@
 //! `tlfr reconstruct` tile by tile: under a memory limit, or in tiles asked for, the image is
 //! the one the whole buffer gives in memory.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn tlfr(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tlfr"))
-        .args(args)
-        .output()
-        .expect("cannot run tlfr")
-}
-
-fn assert_success(output: &Output) {
-    assert!(
-        output.status.success(),
-        "tlfr failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-}
-
-fn path(dir: &Path, name: &str) -> String {
-    dir.join(name).to_string_lossy().into_owned()
-}
+use common::{assert_success, path, tlfr};
 
 #[test]
 fn tiles_and_a_small_memory_limit_give_the_in_memory_image() {

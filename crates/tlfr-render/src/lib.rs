@@ -33,6 +33,6 @@ pub mod texture;
 
 pub use error::RenderError;
 pub use integrator::Sampler;
-pub use presets::{load_scene, preset_names};
+pub use presets::{load_scene, load_scene_frame, preset_names};
 pub use render::{pilot_rate, render_image, render_samples, render_to_native, RenderOptions};
 pub use scene::{Scene, SceneDesc};

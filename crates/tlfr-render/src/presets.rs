@@ -76,9 +76,15 @@ pub fn preset_text(name: &str) -> Option<&'static str> {
 
 /// Loads a built-in scene by name, or else a JSON scene file by path.
 pub fn load_scene(name_or_path: &str) -> Result<Scene, RenderError> {
+    load_scene_frame(name_or_path, 0)
+}
+
+/// Loads frame `frame` of a built-in scene or scene file's animation (see
+/// [`Scene::build_frame`]).
+pub fn load_scene_frame(name_or_path: &str, frame: u32) -> Result<Scene, RenderError> {
     if let Some(text) = preset_text(name_or_path) {
         let desc = parse_scene(text, Path::new(name_or_path))?;
-        return Scene::build(&desc, Path::new("."));
+        return Scene::build_frame(&desc, Path::new("."), frame);
     }
     let path = Path::new(name_or_path);
     if !path.exists() {
@@ -93,7 +99,7 @@ pub fn load_scene(name_or_path: &str) -> Result<Scene, RenderError> {
         source,
     })?;
     let desc = parse_scene(&text, path)?;
-    Scene::build(&desc, path.parent().unwrap_or(Path::new(".")))
+    Scene::build_frame(&desc, path.parent().unwrap_or(Path::new(".")), frame)
 }
 
 #[cfg(test)]

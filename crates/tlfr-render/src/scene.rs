@@ -141,6 +141,49 @@ impl MotionDesc {
         };
         rotated + self.translate
     }
+
+    /// The motion applied `times` times over: the pose after that many shutters.
+    pub fn repeated(&self, times: u32) -> MotionDesc {
+        let rotate = self.rotate.as_ref().map(|r| RotationDesc {
+            degrees: r.degrees * times as f32,
+            ..r.clone()
+        });
+        let mut translate = Vec3::splat(0.0);
+        for j in 0..times {
+            translate = translate
+                + match &self.rotate {
+                    Some(r) => self
+                        .translate
+                        .rotate(r.axis.normalize(), (r.degrees * j as f32).to_radians()),
+                    None => self.translate,
+                };
+        }
+        MotionDesc { translate, rotate }
+    }
+}
+
+/// The centre of a sphere at the start and end of frame `frame`'s shutter, from its own
+/// motion (`centre` to `centre_end` over one shutter, at constant velocity) and its object's
+/// rigid `motion`, repeated once per frame.
+fn sphere_poses(
+    centre: Vec3,
+    centre_end: Vec3,
+    motion: Option<&MotionDesc>,
+    frame: u32,
+) -> (Vec3, Vec3) {
+    let (mut start, mut end) = (centre, centre_end);
+    if frame > 0 {
+        let velocity = centre_end - centre;
+        start = centre + velocity * frame as f32;
+        end = start + velocity;
+        if let Some(m) = motion {
+            start = m.repeated(frame).apply(start);
+        }
+    }
+    if let Some(m) = motion {
+        end = m.repeated(frame + 1).apply(end);
+    }
+    (start, end)
 }
 
 /// A piece of geometry produced from an object description, material still by name.
@@ -189,6 +232,17 @@ pub const MAX_LIGHT_SAMPLES: u32 = 256;
 impl Scene {
     /// Builds a scene from its description; relative file paths resolve against `base_dir`.
     pub fn build(desc: &SceneDesc, base_dir: &Path) -> Result<Scene, RenderError> {
+        Scene::build_frame(desc, base_dir, 0)
+    }
+
+    /// Builds frame `frame` of the scene's animation: its shutter is `[frame, frame + 1]` of
+    /// the scene's motion. Each object's rigid motion repeats once per frame, and a shape's
+    /// own motion (a generator's) goes on at the same velocity; frame 0 is the scene itself.
+    pub fn build_frame(
+        desc: &SceneDesc,
+        base_dir: &Path,
+        frame: u32,
+    ) -> Result<Scene, RenderError> {
         if let Some(light) = &desc.light {
             if !(1..=MAX_LIGHT_SAMPLES).contains(&light.samples) {
                 return Err(RenderError::Invalid(format!(
@@ -218,8 +272,14 @@ impl Scene {
             for part in parts {
                 match part {
                     Part::Mesh(mut mesh, name) => {
+                        mesh.advance(frame);
                         if let Some(m) = &object.motion {
-                            mesh.move_end(|p| m.apply(p));
+                            if frame > 0 {
+                                let start = m.repeated(frame);
+                                mesh.move_start(|p| start.apply(p));
+                            }
+                            let end = m.repeated(frame + 1);
+                            mesh.move_end(|p| end.apply(p));
                         }
                         mesh.validate()
                             .map_err(|e| RenderError::Invalid(format!("object {index}: {e}")))?;
@@ -231,10 +291,8 @@ impl Scene {
                         triangles.extend(mesh.triangles(material_index(&name)?));
                     }
                     Part::Sphere(centre, centre_end, radius, name) => {
-                        let centre_end = object
-                            .motion
-                            .as_ref()
-                            .map_or(centre_end, |m| m.apply(centre_end));
+                        let (centre, centre_end) =
+                            sphere_poses(centre, centre_end, object.motion.as_ref(), frame);
                         if !(radius > 0.0
                             && radius.is_finite()
                             && centre.is_finite()
@@ -559,5 +617,74 @@ mod tests {
         let desc = parse_scene(&with_samples(8), Path::new("s.json")).unwrap();
         assert_eq!(desc.light.unwrap().samples, 8);
         assert!(Scene::build(&desc, Path::new(".")).is_ok());
+    }
+
+    const ANIMATED: &str = r#"{
+        "camera": {"position": [0, 0, 5], "look_at": [0, 0, 0], "fov_y_deg": 40,
+                   "focus_distance": 5},
+        "materials": [{"name": "grey", "albedo": {"type": "constant", "color": [0.5, 0.5, 0.5]}}],
+        "objects": [
+            {"shape": {"type": "sphere", "centre": [0, 0, 0], "radius": 0.5},
+             "material": "grey",
+             "motion": {"translate": [0.3, 0, 0],
+                        "rotate": {"axis": [0, 0, 1], "degrees": 20, "pivot": [1, 0, 0]}}},
+            {"shape": {"type": "quad", "corner": [-1, -1, -2], "edge_u": [2, 0, 0],
+                       "edge_v": [0, 2, 0]}, "material": "grey",
+             "motion": {"translate": [0.1, 0, 0.05],
+                        "rotate": {"axis": [0, 1, 1], "degrees": 15, "pivot": [0, 1, -2]}}}
+        ]
+    }"#;
+
+    fn close(a: Vec3, b: Vec3) -> bool {
+        (a - b).dot(a - b) < 1e-8
+    }
+
+    #[test]
+    fn each_frame_starts_where_the_last_one_ended() {
+        let desc = parse_scene(ANIMATED, Path::new("animated.json")).unwrap();
+        let frames: Vec<Scene> = (0..4)
+            .map(|k| Scene::build_frame(&desc, Path::new("."), k).unwrap())
+            .collect();
+        for pair in frames.windows(2) {
+            let (last, next) = (&pair[0], &pair[1]);
+            for (a, b) in last.triangles.iter().zip(&next.triangles) {
+                let (end, start) = (a.at(1.0), b.at(0.0));
+                assert!(close(end.0, start.0) && close(end.1, start.1) && close(end.2, start.2));
+            }
+            let (a, b) = (last.spheres[0], next.spheres[0]);
+            assert!(close(a.centre_end, b.centre), "{a:?} then {b:?}");
+        }
+        let rigid = frames[2].triangles[0].at(0.0);
+        let edge = |t: (Vec3, Vec3, Vec3)| t.1.dot(t.1);
+        assert!((edge(rigid) - edge(frames[0].triangles[0].at(0.0))).abs() < 1e-4);
+    }
+
+    #[test]
+    fn frame_zero_is_the_scene_itself() {
+        let desc = parse_scene(ANIMATED, Path::new("animated.json")).unwrap();
+        let scene = Scene::build(&desc, Path::new(".")).unwrap();
+        let frame = Scene::build_frame(&desc, Path::new("."), 0).unwrap();
+        assert_eq!(format!("{scene:?}"), format!("{frame:?}"));
+        let sphere = scene.spheres[0];
+        assert_eq!(sphere.centre, Vec3::new(0.0, 0.0, 0.0));
+        let expected = desc.objects[0]
+            .motion
+            .as_ref()
+            .unwrap()
+            .apply(Vec3::new(0.0, 0.0, 0.0));
+        assert_eq!(sphere.centre_end, expected);
+    }
+
+    #[test]
+    fn a_sphere_keeps_its_own_velocity_from_frame_to_frame() {
+        let motion = MotionDesc {
+            translate: Vec3::new(0.0, 0.0, 1.0),
+            rotate: None,
+        };
+        let (centre, end) = (Vec3::new(1.0, 2.0, 3.0), Vec3::new(1.5, 2.0, 3.0));
+        let (start2, end2) = sphere_poses(centre, end, Some(&motion), 2);
+        assert!(close(start2, Vec3::new(2.0, 2.0, 5.0)), "{start2:?}");
+        assert!(close(end2, Vec3::new(2.5, 2.0, 6.0)), "{end2:?}");
+        assert_eq!(sphere_poses(centre, end, None, 0), (centre, end));
     }
 }

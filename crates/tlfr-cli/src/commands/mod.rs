@@ -7,6 +7,7 @@ pub mod convert;
 pub mod demo;
 pub mod device;
 pub mod features;
+pub mod frame_names;
 pub mod info;
 pub mod reconstruct;
 pub mod refocus;

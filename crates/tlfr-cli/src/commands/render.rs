@@ -2,6 +2,7 @@
 //! sample buffer (`-o`, format by extension) or a box-filtered image (`--image`).
 
 use super::check_buffer_output;
+use super::frame_names::FrameNames;
 use crate::progress::{should_draw, with_threads};
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -12,8 +13,8 @@ use tlfr_core::format::{self, native, FormatKind};
 use tlfr_core::image::{self, WriteOptions};
 use tlfr_render::shadow_field::{render_shadowed, ShadowOptions};
 use tlfr_render::{
-    load_scene, pilot_rate, render_image, render_samples, render_to_native, RenderOptions, Sampler,
-    Scene,
+    load_scene_frame, pilot_rate, render_image, render_samples, render_to_native, RenderOptions,
+    Sampler, Scene,
 };
 
 /// Arguments of `tlfr render`.
@@ -67,6 +68,15 @@ pub struct Args {
     /// needs about the largest change of circle-of-confusion radius, in pixels.
     #[arg(long, default_value_t = 0, value_name = "PIXELS")]
     pub overscan: u32,
+    /// Render an animation of this many frames, frame k's shutter being [k, k+1] of the
+    /// scene's motion. `-o` or `--image` then names each frame with `{frame}` or `{frame:04}`
+    /// (e.g. `out_{frame:04}.tlfr`). Every frame has the same sampling patterns (`--seed`),
+    /// so a static pixel gets the same samples in every frame.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub frames: Option<u32>,
+    /// The first frame rendered (alone, or the first of `--frames`).
+    #[arg(long, default_value_t = 0)]
+    pub first_frame: u32,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -86,52 +96,110 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         overscan: args.overscan,
         sampler: Sampler::from_name(&args.sampler).expect("clap checked the name"),
     };
+    let frames = frame_numbers(args)?;
     // Check output names before the (possibly long) render.
-    let target = match (&args.output, &args.image) {
-        (Some(out), None) => {
-            let kind = FormatKind::from_path(out)?;
-            check_buffer_output(out, kind)?;
-            Target::Samples(kind, out.clone())
-        }
-        (None, Some(img)) => {
-            let path = check_image_name(img)?;
-            files::check_output(&path)?;
-            Target::Image(path)
-        }
-        _ => bail!("give exactly one of -o/--output and --image"),
-    };
-    if args.overscan > 0 && !matches!(target, Target::Samples(FormatKind::Native, _)) {
+    let targets = frames
+        .clone()
+        .map(|frame| target(args, frame))
+        .collect::<anyhow::Result<Vec<Target>>>()?;
+    let first = &targets[0];
+    let native_output = matches!(first, Target::Samples(FormatKind::Native, _));
+    if args.overscan > 0 && !native_output {
         bail!(
             "--overscan needs a .tlfr sample buffer output (images have no guard band, v1.3 \
              cannot record the display window)"
         );
     }
-    if args.extra_channels && !matches!(target, Target::Samples(FormatKind::Native, _)) {
+    if args.extra_channels && !native_output {
         bail!("--extra-channels needs a .tlfr output (v1.3 and images have no channels)");
     }
     let shadow = shadow_options(args)?;
-    if shadow.is_some() && !matches!(target, Target::Samples(FormatKind::Native, _)) {
+    if shadow.is_some() && !native_output {
         bail!("--shadow-spp needs a .tlfr output, which stores the shadow light field");
     }
-    let scene =
-        load_scene(&args.scene).with_context(|| format!("cannot load scene `{}`", args.scene))?;
-    if let (Some(shadow), Target::Samples(_, path)) = (shadow, &target) {
-        return render_with_shadows(&scene, &options, &shadow, path, args);
+    let animated = args.frames.is_some();
+    for (frame, target) in frames.zip(&targets) {
+        let scene = load_scene_frame(&args.scene, frame)
+            .with_context(|| format!("cannot load scene `{}`", args.scene))?;
+        if animated && !args.quiet {
+            eprintln!("frame {frame} -> {}", target.path().display());
+        }
+        match (&shadow, target) {
+            (Some(shadow), Target::Samples(_, path)) => {
+                render_with_shadows(&scene, &options, shadow, path, args)?
+            }
+            _ => render_frame(&scene, &options, target, args)?,
+        }
     }
-    let total = film_samples(&options);
+    Ok(())
+}
+
+/// The frames to render: `--first-frame` and the `--frames` after it.
+fn frame_numbers(args: &Args) -> anyhow::Result<std::ops::Range<u32>> {
+    let count = args.frames.unwrap_or(1);
+    match args.first_frame.checked_add(count) {
+        Some(end) => Ok(args.first_frame..end),
+        None => bail!(
+            "--first-frame {} and --frames {count} go past frame {}",
+            args.first_frame,
+            u32::MAX
+        ),
+    }
+}
+
+/// Where frame `frame` goes, its name checked: `-o`'s or `--image`'s name with the frame's
+/// number in its placeholders.
+fn target(args: &Args, frame: u32) -> anyhow::Result<Target> {
+    let (given, samples) = match (&args.output, &args.image) {
+        (Some(out), None) => (out, true),
+        (None, Some(img)) => (img, false),
+        _ => bail!("give exactly one of -o/--output and --image"),
+    };
+    let path = if args.frames.is_some() {
+        let names = FrameNames::parse(given)?;
+        if args.frames > Some(1) && !names.has_placeholder() {
+            bail!(
+                "{}: --frames renders several frames; put `{{frame}}` or `{{frame:04}}` in the \
+                 name so that each frame has its own file",
+                given.display()
+            );
+        }
+        names.name(frame)
+    } else {
+        given.clone()
+    };
+    if samples {
+        let kind = FormatKind::from_path(&path)?;
+        check_buffer_output(&path, kind)?;
+        Ok(Target::Samples(kind, path))
+    } else {
+        let path = check_image_name(&path)?;
+        files::check_output(&path)?;
+        Ok(Target::Image(path))
+    }
+}
+
+/// Renders one frame of camera samples, or its image, with progress, and reports the rate.
+fn render_frame(
+    scene: &Scene,
+    options: &RenderOptions,
+    target: &Target,
+    args: &Args,
+) -> anyhow::Result<()> {
+    let total = film_samples(options);
     if !args.quiet {
         let threads = args
             .threads
             .unwrap_or_else(rayon::current_num_threads)
             .max(1);
-        if let Some(note) = long_render_note(&scene, &options, total, threads)? {
+        if let Some(note) = long_render_note(scene, options, total, threads)? {
             eprintln!("{note}");
         }
     }
     let bar = progress_bar(total, args.quiet);
     let start = Instant::now();
     let tick = |n: u64| bar.inc(n);
-    with_threads(args.threads, || render(&scene, &options, &target, &tick))??;
+    with_threads(args.threads, || render(scene, options, target, &tick))??;
     bar.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();
     if !args.quiet {
@@ -260,6 +328,14 @@ fn render_with_shadows(
 enum Target {
     Samples(FormatKind, PathBuf),
     Image(PathBuf),
+}
+
+impl Target {
+    fn path(&self) -> &Path {
+        match self {
+            Target::Samples(_, path) | Target::Image(path) => path,
+        }
+    }
 }
 
 fn check_image_name(path: &Path) -> anyhow::Result<PathBuf> {

@@ -40,7 +40,7 @@ impl Triangle {
 
     /// The vertex and edges at time `t`.
     #[inline]
-    fn at(&self, t: f32) -> (Vec3, Vec3, Vec3) {
+    pub(crate) fn at(&self, t: f32) -> (Vec3, Vec3, Vec3) {
         (
             self.v0 + self.dv0 * t,
             self.e1 + self.de1 * t,
@@ -182,6 +182,26 @@ impl MeshData {
     pub fn move_end(&mut self, f: impl Fn(Vec3) -> Vec3) {
         for p in &mut self.positions_end {
             *p = f(*p);
+        }
+    }
+
+    /// Maps every t = 0 position through `f`.
+    pub fn move_start(&mut self, f: impl Fn(Vec3) -> Vec3) {
+        for p in &mut self.positions {
+            *p = f(*p);
+        }
+    }
+
+    /// Moves every vertex on along its motion by `shutters` shutters, at the same velocity:
+    /// the t = 0 and t = 1 positions of the shutter `[shutters, shutters + 1]`.
+    pub fn advance(&mut self, shutters: u32) {
+        if shutters == 0 {
+            return;
+        }
+        for (start, end) in self.positions.iter_mut().zip(&mut self.positions_end) {
+            let velocity = *end - *start;
+            *start = *start + velocity * shutters as f32;
+            *end = *start + velocity;
         }
     }
 
