@@ -400,7 +400,7 @@ mod tests {
 
     #[test]
     fn short_renders_get_no_note() {
-        let scene = load_scene("shadows").unwrap();
+        let scene = tlfr_render::load_scene("shadows").unwrap();
         let options = RenderOptions {
             width: 32,
             height: 18,
