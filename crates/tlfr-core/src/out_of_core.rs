@@ -3,17 +3,20 @@
 //!
 //! A [`TilePlan`] comes from one pass over the file in bounded memory: what only the whole
 //! buffer tells (its samples per pixel, hence the gather radius; the grouping of every block of
-//! locations, from the blur of the samples that fall in it; the samples left out) and the
-//! *guard band*, the farthest any kept sample's trajectory strays from the pixel it was taken
-//! in ([`LinearTrajectory`]: defocus over the whole lens, motion over the whole shutter, the
-//! model's error) plus the largest gather radius. Each tile, a square of the display window
-//! aligned to the blocks of dense reconstruction, is then reconstructed from the samples of
-//! its pixels and its guard band alone ([`native::read_region`], through the file's spatial
-//! index): every sample that can be gathered for a location of the tile is among them, and the
-//! locations, their scrambling (seeded by absolute pixel coordinates), the gather radius and
-//! the groupings are those of the whole, so each pixel's estimate and box moment are. The
-//! per-pixel estimates of all tiles are then combined with box integration over the whole
-//! window at once ([`finish_image`]), as in memory: the blend's windows cross tile borders.
+//! locations, from the blur of the samples that fall in it; the samples left out) and, for
+//! each cell of 16 x 16 pixels, its *guard band*: the farthest any of its kept samples'
+//! trajectories strays from the pixel it was taken in ([`LinearTrajectory`]: defocus over the
+//! whole lens, motion over the whole shutter, the model's error) plus the largest gather
+//! radius. Each tile, a square of the display window aligned to the blocks of dense
+//! reconstruction, is then reconstructed from the samples of the pixels of its
+//! [`TilePlan::region`] alone (the tile and the pixels of every cell whose guard band reaches
+//! it, read through the file's spatial index with [`native::read_samples_in`]): every sample
+//! that can be gathered for a location of the tile is among them, and the locations, their
+//! scrambling (seeded by absolute pixel coordinates), the gather radius and the groupings are
+//! those of the whole, so each pixel's estimate and box moment are. A strong blur in one part
+//! of the image thus widens only the regions of the tiles near it. The per-pixel estimates of
+//! all tiles are then combined with box integration over the whole window at once
+//! ([`finish_image`]), as in memory: the blend's windows cross tile borders.
 
 use crate::box_filter::BoxMoment;
 use crate::camera::PixelWindow;
@@ -42,8 +45,17 @@ pub struct TilePlan {
     pub window: PixelWindow,
     /// Pixels per side of a tile: a multiple of [`BLOCK`].
     pub tile_size: u32,
-    /// Pixels read around each tile.
+    /// The widest guard band of any cell, in pixels.
     pub guard: u32,
+    /// Pixels per side of the cells of [`TilePlan::cell_guards`] (the last column and row
+    /// narrower).
+    pub cell_size: u32,
+    /// For each cell of the image, row-major: how far, in pixels along either axis, from the
+    /// pixels of the cell a location may gather one of the cell's samples (0 for a cell
+    /// with none). A tile reads a cell's samples when it has pixels that near.
+    pub cell_guards: Vec<u32>,
+    /// Samples in each cell, row-major.
+    pub cell_samples: Vec<u64>,
     /// The whole buffer's samples per pixel.
     pub nominal_spp: u32,
     /// The grouping of every block of the window, row-major.
@@ -109,17 +121,21 @@ impl TilePlan {
             .map_err(|e| in_file(e.to_string()))?;
         let limit = coc_limit(width, height);
         let mut blur = BlockBlur::new(window);
-        let mut pass = Pass::default();
+        let mut pass = Pass::new(CellGrid::new(width, height, CELL));
         native::for_each_batch(path, |samples| {
             let mut prepared = Vec::with_capacity(samples.len());
             for s in samples {
                 pass.clamped += s.radiance.iter().any(|c| c.abs() > MAX_RADIANCE) as u64;
-                match Prepared::classify(s, &coc, limit) {
-                    Ok(p) => {
-                        pass.reach = pass.reach.max(reach(&p, &coc));
+                match (
+                    Prepared::classify(s, &coc, limit),
+                    s.pixel_in(width, height),
+                ) {
+                    (Ok(p), Some(pixel)) => {
+                        pass.keep(pixel, reach(&p, &coc));
                         prepared.push(p);
                     }
-                    Err(reason) => pass.dropped.add(reason),
+                    (Ok(_), None) => {}
+                    (Err(reason), _) => pass.dropped.add(reason),
                 }
             }
             pass.kept += prepared.len() as u64;
@@ -138,18 +154,24 @@ impl TilePlan {
         let largest =
             dispersion::dispersion(nominal_spp) * (1u32 << location::MAX_DOUBLINGS) as f32;
         let whole_image = width.max(height);
-        let guard = (pass.reach * 1.001 + largest + GUARD_MARGIN).ceil();
-        let guard = if guard.is_finite() && guard < whole_image as f32 {
-            guard as u32
-        } else {
-            whole_image
+        let guard_of = |(reach, samples): (&f32, &u64)| {
+            let guard = (reach * 1.001 + largest + GUARD_MARGIN).ceil();
+            match (samples, guard.is_finite() && guard < whole_image as f32) {
+                (0, _) => 0,
+                (_, true) => guard as u32,
+                (_, false) => whole_image,
+            }
         };
+        let cell_guards: Vec<u32> = pass.reach.iter().zip(&pass.samples).map(guard_of).collect();
         Ok(TilePlan {
             width,
             height,
             window,
             tile_size,
-            guard,
+            guard: cell_guards.iter().copied().max().unwrap_or(0),
+            cell_size: CELL,
+            cell_guards,
+            cell_samples: pass.samples,
             nominal_spp,
             groupings: blur.groupings(),
             sample_count: summary.sample_count,
@@ -164,8 +186,12 @@ impl TilePlan {
     /// The tiles of the window, row-major: squares of `tile_size` pixels from the window's
     /// corner, the last column and row narrower.
     pub fn tiles(&self) -> Vec<PixelWindow> {
+        self.tiles_of_size(self.tile_size)
+    }
+
+    /// The tiles of the window in squares of `t` pixels, row-major.
+    fn tiles_of_size(&self, t: u32) -> Vec<PixelWindow> {
         let w = self.window;
-        let t = self.tile_size;
         let mut tiles = Vec::new();
         for y in (0..w.height).step_by(t as usize) {
             for x in (0..w.width).step_by(t as usize) {
@@ -208,28 +234,142 @@ impl TilePlan {
         }
     }
 
-    /// Bytes of memory the reconstruction of one tile of `tile_size` pixels takes, about:
-    /// its samples and guard band's at the file's mean density, their pre-processed copies and
-    /// hierarchy, the per-pixel tables of the whole image, and the whole window's estimates.
+    /// The pixels whose samples the reconstruction of `tile` reads: the tile and, from
+    /// each cell, the pixels within the cell's guard band of the tile.
+    pub fn region(&self, tile: PixelWindow) -> PixelWindow {
+        let cells = CellGrid::new(self.width, self.height, self.cell_size);
+        let (mut x0, mut y0) = (tile.x, tile.y);
+        let (mut x1, mut y1) = (tile.x + tile.width, tile.y + tile.height);
+        let near = |start: u32, end: u32, count: u32| {
+            let first = start.saturating_sub(self.guard) / self.cell_size;
+            let last = end.saturating_add(self.guard).div_ceil(self.cell_size);
+            first..last.min(count)
+        };
+        for row in near(tile.y, tile.y + tile.height, cells.rows) {
+            for column in near(tile.x, tile.x + tile.width, cells.columns) {
+                let i = row as usize * cells.columns as usize + column as usize;
+                let guard = self.cell_guards[i];
+                let size = self.cell_size;
+                let cell_x = (column * size, ((column + 1) * size).min(self.width));
+                let cell_y = (row * size, ((row + 1) * size).min(self.height));
+                let xs = within_guard(cell_x, (tile.x, tile.x + tile.width), guard);
+                let ys = within_guard(cell_y, (tile.y, tile.y + tile.height), guard);
+                if self.cell_samples[i] > 0 && xs.0 < xs.1 && ys.0 < ys.1 {
+                    (x0, x1) = (x0.min(xs.0), x1.max(xs.1));
+                    (y0, y1) = (y0.min(ys.0), y1.max(ys.1));
+                }
+            }
+        }
+        PixelWindow {
+            x: x0,
+            y: y0,
+            width: x1 - x0,
+            height: y1 - y0,
+        }
+    }
+
+    /// Samples in the cells that `region` touches: at least those of its pixels.
+    fn samples_in(&self, region: PixelWindow) -> u64 {
+        let size = self.cell_size;
+        let columns = self.width.div_ceil(size) as usize;
+        let rows = region.y / size..(region.y + region.height).div_ceil(size);
+        let cols = region.x / size..(region.x + region.width).div_ceil(size);
+        rows.flat_map(|r| cols.clone().map(move |c| r as usize * columns + c as usize))
+            .map(|i| self.cell_samples[i])
+            .sum()
+    }
+
+    /// About how many samples the tiles read in all (each tile's region's cells'): the
+    /// buffer's samples and, for each tile, those of its guard band.
+    pub fn samples_to_read(&self) -> u64 {
+        self.tiles()
+            .into_iter()
+            .map(|tile| self.samples_in(self.region(tile)))
+            .sum()
+    }
+
+    /// Bytes of memory the reconstruction of the largest tile of `tile_size` pixels takes,
+    /// about: the samples it reads, their pre-processed copies and hierarchy, the per-pixel
+    /// tables of the whole image, and the whole window's estimates.
     pub fn tile_bytes(&self, tile_size: u32) -> u64 {
-        let side = (tile_size as u64 + 2 * self.guard as u64)
-            .min(self.width as u64)
-            .max(1);
-        let rows = (tile_size as u64 + 2 * self.guard as u64).min(self.height as u64);
         let pixels = self.width as u64 * self.height as u64;
-        let density = self.sample_count as f64 / pixels.max(1) as f64;
-        let samples = (density * (side * rows) as f64).ceil() as u64;
+        let samples = self
+            .tiles_of_size(tile_size)
+            .into_iter()
+            .map(|tile| self.samples_in(self.region(tile)))
+            .max()
+            .unwrap_or(0);
         samples * (self.record_bytes + IN_CORE_BYTES_PER_SAMPLE) + pixels * PER_PIXEL_BYTES
     }
 }
 
+/// Pixels per side of the cells over which the plan records how far samples reach.
+const CELL: u32 = BLOCK;
+
 /// What one pass over a file found.
-#[derive(Default)]
 struct Pass {
     kept: u64,
     clamped: u64,
-    reach: f32,
     dropped: DroppedCounts,
+    cells: CellGrid,
+    /// The largest reach of a kept sample of each cell.
+    reach: Vec<f32>,
+    samples: Vec<u64>,
+}
+
+impl Pass {
+    fn new(cells: CellGrid) -> Pass {
+        Pass {
+            kept: 0,
+            clamped: 0,
+            dropped: DroppedCounts::default(),
+            reach: vec![0.0; cells.count()],
+            samples: vec![0; cells.count()],
+            cells,
+        }
+    }
+
+    /// Records a kept sample taken in pixel `(x, y)`, whose trajectory reaches `reach`.
+    fn keep(&mut self, (x, y): (u32, u32), reach: f32) {
+        let cell = self.cells.of(x, y);
+        self.reach[cell] = self.reach[cell].max(reach);
+        self.samples[cell] += 1;
+    }
+}
+
+/// The image cut into squares of `size` pixels, row-major.
+#[derive(Clone, Copy)]
+struct CellGrid {
+    size: u32,
+    columns: u32,
+    rows: u32,
+}
+
+impl CellGrid {
+    fn new(width: u32, height: u32, size: u32) -> CellGrid {
+        CellGrid {
+            size,
+            columns: width.div_ceil(size),
+            rows: height.div_ceil(size),
+        }
+    }
+
+    fn count(&self) -> usize {
+        self.columns as usize * self.rows as usize
+    }
+
+    /// The cell of pixel `(x, y)`.
+    fn of(&self, x: u32, y: u32) -> usize {
+        (y / self.size) as usize * self.columns as usize + (x / self.size) as usize
+    }
+}
+
+/// The pixels `[start, end)` along one axis of a cell `[cell_start, cell_end)` that lie
+/// within `guard` pixels of `[tile_start, tile_end)`: empty where none do.
+fn within_guard(cell: (u32, u32), tile: (u32, u32), guard: u32) -> (u32, u32) {
+    let start = cell.0.max(tile.0.saturating_sub(guard));
+    let end = cell.1.min(tile.1.saturating_add(guard));
+    (start, end.max(start))
 }
 
 /// How far, in pixels along either axis, the trajectory of `p` can lead from the position
@@ -272,7 +412,7 @@ pub fn reconstruct_tile(
     options: &ReconstructOptions,
 ) -> Result<TilePart> {
     plan.check_tile(tile)?;
-    let part = native::read_region(path, tile, plan.guard)?;
+    let part = native::read_samples_in(path, tile, plan.region(tile))?;
     let whole = WholeBuffer {
         nominal_spp: plan.nominal_spp,
         groupings: plan.groupings_of(tile),

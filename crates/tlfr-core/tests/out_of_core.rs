@@ -145,3 +145,41 @@ fn a_corrupt_file_is_refused_naming_it() {
     let error = TilePlan::new(&path, 16).unwrap_err().to_string();
     assert!(error.contains("broken.tlfr"), "{error}");
 }
+
+#[test]
+fn each_tile_reads_only_as_far_as_the_blur_near_it_reaches() {
+    // An in-focus wall, and a strongly defocused disc in the top-left corner.
+    let mut scene = mixed_scene(160, 96);
+    scene.layers.truncate(2);
+    scene.layers[1].depth = 1.0;
+    scene.layers[1].disc = Some(([20.0, 20.0], 12.0));
+    let buffer = scene.buffer(4, 2);
+    let dir = tempfile::tempdir().unwrap();
+    let path = written(dir.path(), "corner.tlfr", &buffer);
+    let plan = TilePlan::new(&path, 16).unwrap();
+    assert!(
+        plan.guard > 30,
+        "the disc's blur reaches far: guard {}",
+        plan.guard
+    );
+    let far = *plan.tiles().last().unwrap();
+    let region = plan.region(far);
+    let band = |side: u32| side.saturating_sub(16) / 2;
+    assert!(
+        band(region.width) < plan.guard / 3 && band(region.height) < plan.guard / 3,
+        "a tile far from the disc reads {region:?} (widest guard {})",
+        plan.guard
+    );
+    let near = plan.region(plan.tiles()[0]);
+    assert!(
+        near.width > region.width + 10,
+        "the corner's tile reads {near:?}"
+    );
+    let options = ReconstructOptions {
+        rps: 8,
+        ..Default::default()
+    };
+    let (in_core, _) = reconstruct(&buffer, &options, &silent).unwrap();
+    let (tiled, _) = out_of_core::reconstruct(&path, &plan, &options, &silent).unwrap();
+    assert!(bits(&in_core) == bits(&tiled), "the images differ");
+}

@@ -125,8 +125,11 @@ pub fn reconstruct(
     let tiles = plan.tiles().len();
     if !quiet {
         eprintln!(
-            "reconstructing tile by tile: {tiles} tiles of {} px, guard band {} px",
-            plan.tile_size, plan.guard
+            "reconstructing tile by tile: {tiles} tiles of {} px, guard band up to {} px, \
+             reading {:.2}x the buffer's samples",
+            plan.tile_size,
+            plan.guard,
+            plan.samples_to_read() as f64 / plan.sample_count.max(1) as f64
         );
     }
     let target = if should_draw(quiet) {

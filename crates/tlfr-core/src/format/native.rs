@@ -1023,18 +1023,34 @@ const REGION_CHUNK: u64 = 1 << 20;
 /// checked, a chunk at a time, keeping the region's samples.
 pub fn read_region(path: &Path, tile: PixelWindow, guard: u32) -> Result<SampleBuffer> {
     let opened = open(path)?;
+    let (width, height) = (opened.section.width, opened.section.height);
+    check_inside(path, tile, width, height)?;
+    read_opened_region(path, &opened, tile, grown(tile, guard, width, height))
+}
+
+/// Reads the samples of the pixels of `region` from the `.tlfr` file at `path`, as
+/// [`read_region`] does, with `tile` (inside `region`) as the display window.
+pub fn read_samples_in(
+    path: &Path,
+    tile: PixelWindow,
+    region: PixelWindow,
+) -> Result<SampleBuffer> {
+    let opened = open(path)?;
+    let (width, height) = (opened.section.width, opened.section.height);
+    check_inside(path, tile, width, height)?;
+    check_inside(path, region, width, height)?;
+    read_opened_region(path, &opened, tile, region)
+}
+
+/// The samples of `region` of the opened file, with `tile` as the display window.
+fn read_opened_region(
+    path: &Path,
+    opened: &Opened,
+    tile: PixelWindow,
+    region: PixelWindow,
+) -> Result<SampleBuffer> {
     let section = &opened.section;
     let (width, height) = (section.width, section.height);
-    if !tile.fits(width, height) {
-        return Err(Error::format(
-            path,
-            format!(
-                "region {}x{} at ({}, {}) is not inside the {width}x{height} image",
-                tile.width, tile.height, tile.x, tile.y
-            ),
-        ));
-    }
-    let region = grown(tile, guard, width, height);
     let mut part = SampleBuffer::new(width, height, section.camera.clone());
     part.camera.display_window = Some(tile);
     part.channels = section
@@ -1066,12 +1082,26 @@ pub fn read_region(path: &Path, tile: PixelWindow, guard: u32) -> Result<SampleB
                 keep_inside(&mut part, decoded, region);
             }
         }
-        None => decode_in_batches(path, &opened, |decoded| {
+        None => decode_in_batches(path, opened, |decoded| {
             keep_inside(&mut part, decoded, region);
             Ok(())
         })?,
     }
     Ok(part)
+}
+
+/// Refuses a `region` that is not inside the `width` x `height` image of the file at `path`.
+fn check_inside(path: &Path, region: PixelWindow, width: u32, height: u32) -> Result<()> {
+    if region.fits(width, height) {
+        return Ok(());
+    }
+    Err(Error::format(
+        path,
+        format!(
+            "region {}x{} at ({}, {}) is not inside the {width}x{height} image",
+            region.width, region.height, region.x, region.y
+        ),
+    ))
 }
 
 /// `tile` grown by `guard` pixels on every side, within a `width` x `height` image.
