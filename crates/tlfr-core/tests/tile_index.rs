@@ -237,16 +237,38 @@ fn the_streaming_writer_sorts_any_order_into_tiles() {
     let mut writer =
         native::NativeWriter::create_indexed(&path, 50, 9, &buffer.camera, &[("albedo", 3)], 16)
             .unwrap();
-    assert!(dir.path().join("stream.tlfr.unsorted").exists());
+    let spill = dir.path().join("stream.tlfr.unsorted");
+    assert!(!spill.exists());
     for (i, s) in buffer.samples.iter().enumerate() {
         writer.push(s, buffer.channels[0].get(i)).unwrap();
     }
+    // The scrambled order leaves tile order: the records wait beside the output.
+    assert!(spill.exists());
     writer.finish().unwrap();
-    assert!(!dir.path().join("stream.tlfr.unsorted").exists());
-    assert_eq!(
-        native::read(&path).unwrap(),
-        native::sorted_by_tile(&buffer, 16).unwrap()
+    assert!(!spill.exists());
+    let sorted = native::sorted_by_tile(&buffer, 16).unwrap();
+    assert_eq!(native::read(&path).unwrap(), sorted);
+    // Samples that come tile by tile go straight into place, with the same file.
+    let in_order = dir.path().join("in_order.tlfr");
+    let mut writer = native::NativeWriter::create_indexed(
+        &in_order,
+        50,
+        9,
+        &buffer.camera,
+        &[("albedo", 3)],
+        16,
+    )
+    .unwrap();
+    for (i, s) in sorted.samples.iter().enumerate() {
+        writer.push(s, sorted.channels[0].get(i)).unwrap();
+        assert!(!dir.path().join("in_order.tlfr.unsorted").exists());
+    }
+    writer.finish().unwrap();
+    let (direct, spilled) = (
+        std::fs::read(&in_order).unwrap(),
+        std::fs::read(&path).unwrap(),
     );
+    assert!(direct == spilled, "the files differ");
     // A writer dropped unfinished leaves no temporary file, and an incomplete output.
     let dropped = dir.path().join("dropped.tlfr");
     let mut writer =

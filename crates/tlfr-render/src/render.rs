@@ -118,6 +118,38 @@ pub(crate) fn prepare(
     Ok((camera, film_options))
 }
 
+/// The pixels of a `width` x `height` image tile by tile: rows of tiles from the top, their
+/// tiles from the left, each tile's pixels row by row.
+struct TileOrder {
+    width: u32,
+    height: u32,
+    tile: u32,
+}
+
+impl TileOrder {
+    fn new(width: u32, height: u32, tile: u32) -> TileOrder {
+        TileOrder {
+            width,
+            height,
+            tile,
+        }
+    }
+
+    /// The `k`-th pixel.
+    fn pixel(&self, k: u64) -> (u32, u32) {
+        let (width, tile) = (self.width as u64, self.tile as u64);
+        let row_of_tiles = k / (width * tile);
+        let in_row = k - row_of_tiles * width * tile;
+        let rows = tile.min(self.height as u64 - row_of_tiles * tile);
+        let column_of_tiles = in_row / (tile * rows);
+        let in_tile = in_row - column_of_tiles * tile * rows;
+        let columns = tile.min(width - column_of_tiles * tile);
+        let x = column_of_tiles * tile + in_tile % columns;
+        let y = row_of_tiles * tile + in_tile / columns;
+        (x as u32, y as u32)
+    }
+}
+
 /// The samples of pixels `first..end` (row-major pixel indices), in order, and, when asked,
 /// their extra-channel values.
 fn render_pixels(
@@ -127,7 +159,21 @@ fn render_pixels(
     first: u64,
     end: u64,
 ) -> (Vec<Sample>, Vec<f32>) {
-    let n = ((end - first) * options.spp as u64) as usize;
+    let width = options.width as u64;
+    let pixels = (first..end).map(|p| ((p % width) as u32, (p / width) as u32));
+    render_pixel_list(scene, camera, options, pixels, end - first)
+}
+
+/// The samples of the `count` pixels `pixels` yields, in order, and, when asked, their
+/// extra-channel values.
+fn render_pixel_list(
+    scene: &Scene,
+    camera: &RenderCamera,
+    options: &RenderOptions,
+    pixels: impl Iterator<Item = (u32, u32)>,
+    count: u64,
+) -> (Vec<Sample>, Vec<f32>) {
+    let n = (count * options.spp as u64) as usize;
     let extra_len = if options.extra_channels {
         n * EXTRA_VALUES
     } else {
@@ -136,9 +182,7 @@ fn render_pixels(
     let mut samples = Vec::with_capacity(n);
     let mut extra = vec![0.0; extra_len];
     let mut chunks = extra.chunks_exact_mut(EXTRA_VALUES);
-    for pixel in first..end {
-        let x = (pixel % options.width as u64) as u32;
-        let y = (pixel / options.width as u64) as u32;
+    for (x, y) in pixels {
         for i in 0..options.spp {
             let p = sample_point_from(options.sampler, x, y, i, options.seed);
             samples.push(shade(scene, camera, &p, chunks.next()));
@@ -288,12 +332,18 @@ pub fn render_to_native(
     let batch = (STREAM_BATCH_SAMPLES / options.spp as u64).max(1);
     // Several pixels per task keep the per-task overhead small.
     let per_task = (batch / (8 * rayon::current_num_threads() as u64)).max(1);
+    // In the index's tile order, the writer puts each record straight into place.
+    let order = TileOrder::new(options.width, options.height, DEFAULT_TILE_SIZE);
     for start in (0..pixels).step_by(batch as usize) {
         let end = (start + batch).min(pixels);
         let firsts: Vec<u64> = (start..end).step_by(per_task as usize).collect();
         let tasks: Vec<(Vec<Sample>, Vec<f32>)> = firsts
             .into_par_iter()
-            .map(|first| render_pixels(scene, camera, options, first, (first + per_task).min(end)))
+            .map(|first| {
+                let last = (first + per_task).min(end);
+                let pixels = (first..last).map(|k| order.pixel(k));
+                render_pixel_list(scene, camera, options, pixels, last - first)
+            })
             .collect();
         for (samples, extra) in tasks {
             let mut values = extra.chunks_exact(EXTRA_VALUES);
@@ -361,6 +411,28 @@ pub fn render_image(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tile_order_visits_every_pixel_once_a_tile_at_a_time() {
+        let (width, height, tile) = (21, 10, 8);
+        let order = TileOrder::new(width, height, tile);
+        let pixels: Vec<(u32, u32)> = (0..(width * height) as u64)
+            .map(|k| order.pixel(k))
+            .collect();
+        let mut seen = vec![false; (width * height) as usize];
+        for &(x, y) in &pixels {
+            assert!(x < width && y < height && !seen[(y * width + x) as usize]);
+            seen[(y * width + x) as usize] = true;
+        }
+        let tiles: Vec<u32> = pixels
+            .iter()
+            .map(|(x, y)| (y / tile) * 3 + x / tile)
+            .collect();
+        assert!(tiles.windows(2).all(|t| t[0] <= t[1]), "{tiles:?}");
+        assert_eq!(&pixels[..3], &[(0, 0), (1, 0), (2, 0)]);
+        assert_eq!(pixels[8], (0, 1));
+        assert_eq!(pixels[64], (8, 0));
+    }
 
     #[test]
     fn pilot_rate_is_positive_and_checks_options() {

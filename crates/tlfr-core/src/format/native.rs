@@ -252,9 +252,11 @@ fn written_sections(
 ///
 /// The header is written first with the sample count and data checksum unknown; records are
 /// appended; [`NativeWriter::finish`] patches the header in place. An indexed writer
-/// ([`NativeWriter::create_indexed`]) appends the records to a temporary file beside the
-/// output instead and, on `finish`, sorts them into their tiles in one pass, with memory
-/// bounded by [`SORT_BUFFER_BYTES`] whatever the number of samples.
+/// ([`NativeWriter::create_indexed`]) writes records pushed tile by tile straight into
+/// place. Once a record comes out of tile order it moves the records so far to a temporary
+/// file beside the output and appends the rest there; `finish` then sorts them into their
+/// tiles in one pass, with memory bounded by [`SORT_BUFFER_BYTES`] whatever the number of
+/// samples.
 pub struct NativeWriter {
     path: PathBuf,
     out: BufWriter<File>,
@@ -264,19 +266,34 @@ pub struct NativeWriter {
     count: u64,
     crc: crc32fast::Hasher,
     record: Vec<u8>,
-    index: Option<Spill>,
+    index: Option<Tiling>,
 }
 
 /// Memory, in bytes, that an indexed writer's sort buffers records in, over all tiles.
 pub const SORT_BUFFER_BYTES: usize = 64 << 20;
 
+/// Where an indexed writer's records go, and the index they make.
+struct Tiling {
+    grid: TileGrid,
+    counts: Vec<u64>,
+    section: IndexSection,
+    /// While the records come tile by tile, straight into the output: the tile of the last
+    /// one and each tile's checksum.
+    in_order: Option<InOrder>,
+    /// Once a record came out of tile order: every record so far, in the order they came.
+    spill: Option<Spill>,
+}
+
+/// The state of records written in tile order.
+struct InOrder {
+    tile: usize,
+    crcs: Vec<crc32fast::Hasher>,
+}
+
 /// The records of an indexed writer before they are sorted into tiles.
 struct Spill {
     path: PathBuf,
     out: Option<BufWriter<File>>,
-    grid: TileGrid,
-    counts: Vec<u64>,
-    section: IndexSection,
 }
 
 impl Drop for Spill {
@@ -346,7 +363,7 @@ impl NativeWriter {
             header_bytes(&written_sections(&largest, largest_index.as_ref())?, None)?.len();
         section.data_offset = (PREFIX_BYTES + header_len) as u64;
         let index = match (grid, index_section) {
-            (Some(grid), Some(index)) => Some(Spill::create(path, grid, index)?),
+            (Some(grid), Some(index)) => Some(Tiling::new(grid, index)),
             _ => None,
         };
         let file = File::create(path).map_err(|e| Error::io(path, e))?;
@@ -373,7 +390,7 @@ impl NativeWriter {
 
     /// The header as it stands, in its reserved room.
     fn header(&self) -> Result<Vec<u8>> {
-        let index = self.index.as_ref().map(|spill| &spill.section);
+        let index = self.index.as_ref().map(|tiling| &tiling.section);
         header_bytes(
             &written_sections(&self.section, index)?,
             Some(self.header_len),
@@ -412,7 +429,7 @@ impl NativeWriter {
         self.record.clear();
         encode_record(sample, extra, &mut self.record);
         match &mut self.index {
-            Some(spill) => spill.push(sample, &self.record)?,
+            Some(tiling) => tiling.push(sample, &self.record, &mut self.out, &self.path)?,
             None => {
                 self.crc.update(&self.record);
                 self.out
@@ -435,11 +452,11 @@ impl NativeWriter {
         let data_bytes = self.count * self.section.record_bytes;
         self.section.sample_count = Some(self.count);
         self.section.data_bytes = Some(data_bytes);
-        if let Some(spill) = &mut self.index {
+        if let Some(tiling) = &mut self.index {
             let data_end = self.section.data_offset + data_bytes;
-            let (crc, index) = spill.sort_into(&mut self.out, &self.section, &path)?;
+            let (crc, index) = tiling.place(&mut self.out, &self.section, &path)?;
             self.crc = crc;
-            spill.write_index(&mut self.out, &index, data_end, &path)?;
+            tiling.write_index(&mut self.out, &index, data_end, &path)?;
         }
         self.section.data_crc32 = Some(self.crc.clone().finalize());
         let header = self.header()?;
@@ -456,102 +473,78 @@ impl NativeWriter {
     }
 }
 
-impl Spill {
-    /// Creates the temporary file of the records bound for `path`.
-    fn create(path: &Path, grid: TileGrid, section: IndexSection) -> Result<Spill> {
-        let mut name = path.as_os_str().to_owned();
-        name.push(".unsorted");
-        let spill_path = PathBuf::from(name);
-        let file = File::options()
-            .read(true)
-            .write(true)
-            .create_new(true)
-            .open(&spill_path)
-            .map_err(|e| Error::io(&spill_path, e))?;
-        Ok(Spill {
-            out: Some(BufWriter::with_capacity(1 << 20, file)),
-            path: spill_path,
+impl Tiling {
+    fn new(grid: TileGrid, section: IndexSection) -> Tiling {
+        Tiling {
             counts: vec![0; grid.count()],
+            in_order: Some(InOrder {
+                tile: 0,
+                crcs: vec![crc32fast::Hasher::new(); grid.count()],
+            }),
+            spill: None,
             grid,
             section,
-        })
+        }
     }
 
-    /// Appends the record of `sample`, counting it in its tile.
-    fn push(&mut self, sample: &Sample, record: &[u8]) -> Result<()> {
+    /// Writes the record of `sample`: into `out` (the output, at the end of the records so
+    /// far) while the records come in tile order, else into the spill, moving the records
+    /// so far there the first time one comes out of order.
+    fn push(
+        &mut self,
+        sample: &Sample,
+        record: &[u8],
+        out: &mut BufWriter<File>,
+        path: &Path,
+    ) -> Result<()> {
         let tile = self.grid.tile_of(sample.x, sample.y).ok_or_else(|| {
             Error::Invalid(format!(
                 "{}: a validated sample lies outside the image",
-                self.path.display()
+                path.display()
             ))
         })?;
+        match &mut self.in_order {
+            Some(order) if tile >= order.tile => {
+                order.tile = tile;
+                order.crcs[tile].update(record);
+                out.write_all(record).map_err(|e| Error::io(path, e))?;
+            }
+            Some(_) => {
+                let written = self.counts.iter().sum::<u64>() * record.len() as u64;
+                self.spill = Some(Spill::create(path, out, written)?);
+                self.in_order = None;
+                self.spill_record(record)?;
+            }
+            None => self.spill_record(record)?,
+        }
         self.counts[tile] += 1;
-        let out = self.out.as_mut().expect("the spill is open until sorted");
-        out.write_all(record).map_err(|e| Error::io(&self.path, e))
+        Ok(())
     }
 
-    /// Copies the records into `out` (positioned at the data of `section`) tile by tile,
-    /// each tile's in the order they came; returns the CRC-32 state of the sorted data and
-    /// the index.
-    fn sort_into(
+    fn spill_record(&mut self, record: &[u8]) -> Result<()> {
+        let spill = self
+            .spill
+            .as_mut()
+            .expect("out-of-order records are spilled");
+        let out = spill.out.as_mut().expect("the spill is open until sorted");
+        out.write_all(record).map_err(|e| Error::io(&spill.path, e))
+    }
+
+    /// Puts the records in their tiles in `out`, at the data of `section` (they are there
+    /// already when they came in tile order); returns the CRC-32 state of the data and the
+    /// index.
+    fn place(
         &mut self,
         out: &mut BufWriter<File>,
         section: &SamplesSection,
         path: &Path,
     ) -> Result<(crc32fast::Hasher, TileIndex)> {
-        let stride = section.record_bytes as usize;
-        let tiles = self.grid.count();
-        let mut spill = self.out.take().expect("the spill is sorted once");
-        spill.flush().map_err(|e| Error::io(&self.path, e))?;
-        let mut spill = spill
-            .into_inner()
-            .map_err(|e| Error::io(&self.path, e.into_error()))?;
-        spill
-            .seek(SeekFrom::Start(0))
-            .map_err(|e| Error::io(&self.path, e))?;
         out.flush().map_err(|e| Error::io(path, e))?;
-        let file = out.get_mut();
-        let mut cursors = Vec::with_capacity(tiles);
-        let mut at = section.data_offset;
-        for count in &self.counts {
-            cursors.push(at);
-            at += count * stride as u64;
-        }
-        let capacity = (SORT_BUFFER_BYTES / tiles.max(1)).clamp(stride, 1 << 20) / stride * stride;
-        let mut buffers: Vec<Vec<u8>> = vec![Vec::new(); tiles];
-        let mut crcs = vec![crc32fast::Hasher::new(); tiles];
-        let mut flush = |tile: usize, buffer: &mut Vec<u8>, cursors: &mut [u64]| {
-            crcs[tile].update(buffer);
-            file.seek(SeekFrom::Start(cursors[tile]))
-                .and_then(|_| file.write_all(buffer))
-                .map_err(|e| Error::io(path, e))?;
-            cursors[tile] += buffer.len() as u64;
-            buffer.clear();
-            Ok::<(), Error>(())
+        let crcs = match (self.in_order.take(), self.spill.as_mut()) {
+            (Some(order), _) => order.crcs,
+            (None, Some(spill)) => spill.sort_into(out, section, &self.grid, &self.counts, path)?,
+            (None, None) => unreachable!("records are in order or spilled"),
         };
-        let mut chunk = vec![0u8; (8 << 20) / stride * stride];
-        let mut left = self.counts.iter().sum::<u64>() as usize * stride;
-        while left > 0 {
-            let n = left.min(chunk.len());
-            spill
-                .read_exact(&mut chunk[..n])
-                .map_err(|e| Error::io(&self.path, e))?;
-            left -= n;
-            for record in chunk[..n].chunks_exact(stride) {
-                let tile = tile_index::tile_of_record(&self.grid, record)
-                    .expect("the records were validated when pushed");
-                let buffer = &mut buffers[tile];
-                buffer.extend_from_slice(record);
-                if buffer.len() >= capacity {
-                    flush(tile, buffer, &mut cursors)?;
-                }
-            }
-        }
-        for (tile, buffer) in buffers.iter_mut().enumerate() {
-            if !buffer.is_empty() {
-                flush(tile, buffer, &mut cursors)?;
-            }
-        }
         let mut total = crc32fast::Hasher::new();
         for crc in &crcs {
             total.combine(crc);
@@ -569,7 +562,6 @@ impl Spill {
         };
         Ok((total, index))
     }
-
     /// Appends `index` at the first multiple of [`ALIGNMENT`] from `data_end` and records
     /// where it lies.
     fn write_index(
@@ -590,6 +582,107 @@ impl Spill {
         self.section.data_bytes = Some(data.len() as u64);
         self.section.data_crc32 = Some(crc32fast::hash(&data));
         Ok(())
+    }
+}
+
+impl Spill {
+    /// Creates the temporary file of the records bound for `path` beside it, and moves there
+    /// the `written` bytes of records written so far at the data of `out`.
+    fn create(path: &Path, out: &mut BufWriter<File>, written: u64) -> Result<Spill> {
+        let mut name = path.as_os_str().to_owned();
+        name.push(".unsorted");
+        let spill_path = PathBuf::from(name);
+        let file = File::options()
+            .read(true)
+            .write(true)
+            .create_new(true)
+            .open(&spill_path)
+            .map_err(|e| Error::io(&spill_path, e))?;
+        let mut spill = Spill {
+            out: Some(BufWriter::with_capacity(1 << 20, file)),
+            path: spill_path,
+        };
+        out.flush().map_err(|e| Error::io(path, e))?;
+        let file = out.get_mut();
+        let end = file.stream_position().map_err(|e| Error::io(path, e))?;
+        let mut records = File::open(path).map_err(|e| Error::io(path, e))?;
+        records
+            .seek(SeekFrom::Start(end - written))
+            .map_err(|e| Error::io(path, e))?;
+        let into = spill.out.as_mut().expect("just opened");
+        let copied = std::io::copy(&mut records.take(written), into)
+            .map_err(|e| Error::io(&spill.path, e))?;
+        if copied != written {
+            return Err(Error::format(path, "the records written so far are short"));
+        }
+        Ok(spill)
+    }
+
+    /// Copies the records of `grid`'s tiles (`counts` of each) into `out` at the data of
+    /// `section`, tile by tile, each tile's in the order they came; returns each tile's
+    /// CRC-32 state.
+    fn sort_into(
+        &mut self,
+        out: &mut BufWriter<File>,
+        section: &SamplesSection,
+        grid: &TileGrid,
+        counts: &[u64],
+        path: &Path,
+    ) -> Result<Vec<crc32fast::Hasher>> {
+        let stride = section.record_bytes as usize;
+        let tiles = grid.count();
+        let mut spill = self.out.take().expect("the spill is sorted once");
+        spill.flush().map_err(|e| Error::io(&self.path, e))?;
+        let mut spill = spill
+            .into_inner()
+            .map_err(|e| Error::io(&self.path, e.into_error()))?;
+        spill
+            .seek(SeekFrom::Start(0))
+            .map_err(|e| Error::io(&self.path, e))?;
+        out.flush().map_err(|e| Error::io(path, e))?;
+        let file = out.get_mut();
+        let mut cursors = Vec::with_capacity(tiles);
+        let mut at = section.data_offset;
+        for count in counts {
+            cursors.push(at);
+            at += count * stride as u64;
+        }
+        let capacity = (SORT_BUFFER_BYTES / tiles.max(1)).clamp(stride, 1 << 20) / stride * stride;
+        let mut buffers: Vec<Vec<u8>> = vec![Vec::new(); tiles];
+        let mut crcs = vec![crc32fast::Hasher::new(); tiles];
+        let mut flush = |tile: usize, buffer: &mut Vec<u8>, cursors: &mut [u64]| {
+            crcs[tile].update(buffer);
+            file.seek(SeekFrom::Start(cursors[tile]))
+                .and_then(|_| file.write_all(buffer))
+                .map_err(|e| Error::io(path, e))?;
+            cursors[tile] += buffer.len() as u64;
+            buffer.clear();
+            Ok::<(), Error>(())
+        };
+        let mut chunk = vec![0u8; (8 << 20) / stride * stride];
+        let mut left = counts.iter().sum::<u64>() as usize * stride;
+        while left > 0 {
+            let n = left.min(chunk.len());
+            spill
+                .read_exact(&mut chunk[..n])
+                .map_err(|e| Error::io(&self.path, e))?;
+            left -= n;
+            for record in chunk[..n].chunks_exact(stride) {
+                let tile = tile_index::tile_of_record(grid, record)
+                    .expect("the records were validated when pushed");
+                let buffer = &mut buffers[tile];
+                buffer.extend_from_slice(record);
+                if buffer.len() >= capacity {
+                    flush(tile, buffer, &mut cursors)?;
+                }
+            }
+        }
+        for (tile, buffer) in buffers.iter_mut().enumerate() {
+            if !buffer.is_empty() {
+                flush(tile, buffer, &mut cursors)?;
+            }
+        }
+        Ok(crcs)
     }
 }
 
@@ -1000,7 +1093,8 @@ fn decode_in_batches(
     for start in (0..count).step_by(REGION_CHUNK as usize) {
         let range = start..(start + REGION_CHUNK).min(count);
         let bytes = (range.end - range.start) * section.record_bytes;
-        let decoded = decode_range(path, &opened.map, section, range)?;
+        let decoded = decode_range(path, &opened.map, section, range.clone())?;
+        release_pages(&opened.map, section, range);
         first_invalid(path, &decoded)?;
         crc.combine(&crc32fast::Hasher::new_with_initial_len(
             decoded.crc32,
@@ -1009,6 +1103,26 @@ fn decode_in_batches(
         each(decoded)?;
     }
     check_data_crc(path, section, crc.finalize())
+}
+
+/// Hands the mapped pages of the records `range` (decoded, so no longer needed) back to the
+/// system: one pass over a file larger than memory keeps only a batch of it resident.
+fn release_pages(map: &Mmap, section: &SamplesSection, range: std::ops::Range<u64>) {
+    let offset = section.data_offset + range.start * section.record_bytes;
+    let len = (range.end - range.start) * section.record_bytes;
+    #[cfg(unix)]
+    // SAFETY: the map is a read-only mapping of a file, and nothing borrows the range: its
+    // records were decoded into owned memory. Dropping its pages only makes a later access
+    // read them from the file again. The advice is a hint; its failure changes nothing.
+    unsafe {
+        let _ = map.unchecked_advise_range(
+            memmap2::UncheckedAdvice::DontNeed,
+            offset as usize,
+            len as usize,
+        );
+    }
+    #[cfg(not(unix))]
+    let _ = (map, offset, len);
 }
 
 /// Records decoded at once when a region is read from a file without an index.
