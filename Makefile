@@ -5,7 +5,7 @@ CARGO ?= cargo
 PYTHON ?= python3
 # Virtual environment of the Python package and its tests (under the ignored target/).
 VENV ?= target/python-venv
-PYTHON_TEST_DEPS = "maturin==1.16.*" numpy mitsuba==3.9.1 pyoidn==2.5.1 flip-evaluator matplotlib pytest
+PYTHON_TEST_DEPS = "maturin==1.16.*" numpy mitsuba==3.9.1 pyoidn==2.5.1 flip-evaluator matplotlib pytest "dask[distributed]"
 
 .PHONY: build test system-packages fmt clippy unit python-env python-test
 

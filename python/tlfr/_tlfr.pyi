@@ -58,7 +58,9 @@ class SampleBuffer:
         normal: Optional[_Floats] = None,
         channels: Optional[Mapping[str, _Floats]] = None,
     ) -> SampleBuffer: ...
-    def save(self, path: _Path) -> None: ...
+    def save(self, path: _Path, index_tile: Optional[int] = None) -> None:
+        """Writes the buffer in the format its extension names; ``index_tile=N`` gives a
+        ``.tlfr`` file a spatial index of ``N``-pixel tiles, as ``tlfr convert`` writes."""
     @property
     def width(self) -> int: ...
     @property
@@ -171,3 +173,111 @@ def preset_names() -> List[str]: ...
 def psnr(test: npt.ArrayLike, reference: npt.ArrayLike) -> float: ...
 def relmse(test: npt.ArrayLike, reference: npt.ArrayLike) -> float: ...
 def ssim(test: npt.ArrayLike, reference: npt.ArrayLike) -> float: ...
+def write_image(path: _Path, image: npt.ArrayLike, exposure: float = 0.0) -> None:
+    """Writes a ``(height, width, 3)`` image as ``tlfr reconstruct -o`` does: ``.exr``,
+    ``.pfm`` (float32 RGB) or ``.png`` (8-bit sRGB, scaled by ``2**exposure`` first)."""
+
+def read_image(path: _Path) -> _Image:
+    """Reads an ``.exr`` (its first RGB layer) or ``.pfm`` image as ``(height, width, 3)``
+    float32."""
+
+_Window = Tuple[int, int, int, int]
+
+class TilePlan:
+    """What the tile-by-tile reconstruction of one ``.tlfr`` file needs from the whole file,
+    and its tiles; from :func:`plan_tiles`. Pickles (as JSON)."""
+
+    def to_json(self) -> str: ...
+    @staticmethod
+    def from_json(text: str) -> TilePlan: ...
+    @property
+    def width(self) -> int: ...
+    @property
+    def height(self) -> int: ...
+    @property
+    def window(self) -> _Window:
+        """The pixels reconstructed, ``(x, y, width, height)``."""
+    @property
+    def tile_size(self) -> int: ...
+    @property
+    def guard(self) -> int:
+        """Pixels read around each tile."""
+    @property
+    def nominal_spp(self) -> int: ...
+    @property
+    def sample_count(self) -> int: ...
+    @property
+    def plan_seconds(self) -> float: ...
+    @property
+    def tiles(self) -> List[_Window]:
+        """The tiles, row-major, each ``(x, y, width, height)``."""
+    @property
+    def tile_bytes(self) -> int:
+        """About how many bytes of memory reconstructing one tile takes."""
+    def __len__(self) -> int: ...
+
+class TilePart:
+    """One reconstructed tile (estimates and box moments of its pixels); from
+    :func:`reconstruct_tile`. Pickles (32 bytes a pixel)."""
+
+    def to_bytes(self) -> bytes: ...
+    @staticmethod
+    def from_bytes(data: bytes) -> TilePart: ...
+    @property
+    def tile(self) -> _Window: ...
+    @property
+    def samples_read(self) -> int:
+        """Samples read for the tile: its own and its guard band's."""
+    @property
+    def stats(self) -> Dict[str, Union[float, int]]: ...
+
+def plan_tiles(path: _Path, tile: int = 512) -> TilePlan:
+    """Plans the tile-by-tile reconstruction of a ``.tlfr`` file in tiles of ``tile`` pixels
+    (a multiple of 16): one pass over its samples in bounded memory."""
+
+def check_tile_options(
+    rps: int = 128,
+    method: Literal["tlfr", "box", "tent"] = "tlfr",
+    threads: Optional[int] = None,
+    focus_distance: Optional[float] = None,
+    aperture: Optional[float] = None,
+    seed: int = 0,
+    box_blend: bool = True,
+    tent_radius: float = 2.0,
+    device: Literal["cpu", "gpu", "auto"] = "cpu",
+) -> None:
+    """Raises ``ValueError`` when the options of :func:`reconstruct` cannot be honoured tile
+    by tile (a box or tent filter, refocusing, a GPU)."""
+
+def reconstruct_tile(
+    path: _Path,
+    plan: TilePlan,
+    tile: Union[int, _Window],
+    rps: int = 128,
+    method: Literal["tlfr", "box", "tent"] = "tlfr",
+    threads: Optional[int] = None,
+    focus_distance: Optional[float] = None,
+    aperture: Optional[float] = None,
+    seed: int = 0,
+    box_blend: bool = True,
+    tent_radius: float = 2.0,
+    device: Literal["cpu", "gpu", "auto"] = "cpu",
+) -> TilePart:
+    """Reconstructs one tile (an index into ``plan.tiles`` or one of its windows) of the
+    ``.tlfr`` file, reading only the samples of the tile and its guard band."""
+
+def assemble_tiles(
+    plan: TilePlan,
+    parts: List[TilePart],
+    rps: int = 128,
+    method: Literal["tlfr", "box", "tent"] = "tlfr",
+    threads: Optional[int] = None,
+    focus_distance: Optional[float] = None,
+    aperture: Optional[float] = None,
+    seed: int = 0,
+    box_blend: bool = True,
+    tent_radius: float = 2.0,
+    device: Literal["cpu", "gpu", "auto"] = "cpu",
+) -> _Image:
+    """The image of the plan's window from every tile's part, once each, in any order: bit for
+    bit :func:`reconstruct` of the whole file with the same options."""

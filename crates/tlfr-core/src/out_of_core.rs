@@ -28,6 +28,7 @@ use crate::recon::{
 };
 use crate::sample::check_image_size;
 use serde::{Deserialize, Serialize};
+use std::borrow::Borrow;
 use std::path::Path;
 use std::time::Instant;
 
@@ -75,6 +76,123 @@ pub struct TilePart {
     pub stats: ReconstructStats,
     /// Samples read for the tile (its own and its guard band's).
     pub samples_read: u64,
+}
+
+/// First bytes of [`TilePart::to_bytes`]'s encoding.
+const PART_MAGIC: &[u8; 8] = b"TLFRPART";
+
+/// Version of [`TilePart::to_bytes`]'s encoding.
+const PART_VERSION: u32 = 1;
+
+/// Little-endian `f32` values per pixel in [`TilePart::to_bytes`]: the estimate's mean and
+/// variance, then the box moment's.
+const PART_VALUES_PER_PIXEL: usize = 8;
+
+/// What [`TilePart::to_bytes`] stores before the pixels, as JSON.
+#[derive(Serialize, Deserialize)]
+struct PartHeader {
+    tile: PixelWindow,
+    samples_read: u64,
+    stats: ReconstructStats,
+}
+
+impl TilePart {
+    /// The part as bytes, to send to another process: `TLFRPART`, the version (u32), the
+    /// length of a JSON header (u32) holding the tile, the samples read and the stats, the
+    /// header, then each pixel's estimate (mean, variance) and box moment (mean, variance) as
+    /// eight little-endian `f32`s, row-major. [`TilePart::from_bytes`] gives the part back
+    /// exactly.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let header = serde_json::to_vec(&PartHeader {
+            tile: self.tile,
+            samples_read: self.samples_read,
+            stats: self.stats.clone(),
+        })
+        .expect("a part's header serialises");
+        let pixels = self.estimates.len();
+        let mut bytes = Vec::with_capacity(16 + header.len() + pixels * PART_VALUES_PER_PIXEL * 4);
+        bytes.extend_from_slice(PART_MAGIC);
+        bytes.extend_from_slice(&PART_VERSION.to_le_bytes());
+        bytes.extend_from_slice(&(header.len() as u32).to_le_bytes());
+        bytes.extend_from_slice(&header);
+        for (e, b) in self.estimates.iter().zip(&self.boxes) {
+            let values = [
+                e.rgb[0], e.rgb[1], e.rgb[2], e.variance, b.mean[0], b.mean[1], b.mean[2],
+                b.variance,
+            ];
+            for v in values {
+                bytes.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        bytes
+    }
+
+    /// The part [`TilePart::to_bytes`] encoded; an error says what is wrong with bytes that
+    /// are not such an encoding (a wrong start or version, a header that does not parse, a
+    /// pixel count that does not match the tile, a NaN or an infinite mean).
+    pub fn from_bytes(bytes: &[u8]) -> Result<TilePart> {
+        let bad = |m: &str| Error::Invalid(format!("not an encoded tile part: {m}"));
+        let word = |at: usize| -> Option<u32> {
+            let b = bytes.get(at..at + 4)?;
+            Some(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        };
+        if bytes.get(..8) != Some(&PART_MAGIC[..]) {
+            return Err(bad("it does not start with TLFRPART"));
+        }
+        match word(8) {
+            Some(PART_VERSION) => {}
+            Some(v) => return Err(bad(&format!("version {v}, expected {PART_VERSION}"))),
+            None => return Err(bad("truncated before its version")),
+        }
+        let header_len = word(12).ok_or_else(|| bad("truncated before its header"))? as usize;
+        let header_end = 16usize
+            .checked_add(header_len)
+            .filter(|&end| end <= bytes.len())
+            .ok_or_else(|| bad("truncated in its header"))?;
+        let header: PartHeader = serde_json::from_slice(&bytes[16..header_end])
+            .map_err(|e| bad(&format!("header: {e}")))?;
+        let t = header.tile;
+        let pixels = t.width as usize * t.height as usize;
+        let values = &bytes[header_end..];
+        if values.len() != pixels * PART_VALUES_PER_PIXEL * 4 {
+            return Err(bad(&format!(
+                "{} bytes of pixels for a {}x{} tile, expected {}",
+                values.len(),
+                t.width,
+                t.height,
+                pixels * PART_VALUES_PER_PIXEL * 4
+            )));
+        }
+        let mut estimates = Vec::with_capacity(pixels);
+        let mut boxes = Vec::with_capacity(pixels);
+        for pixel in values.chunks_exact(PART_VALUES_PER_PIXEL * 4) {
+            let v: Vec<f32> = pixel
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect();
+            if !v[..3].iter().chain(&v[4..7]).all(|x| x.is_finite())
+                || v[3].is_nan()
+                || v[7].is_nan()
+            {
+                return Err(bad("a pixel's mean is not finite or its variance is NaN"));
+            }
+            estimates.push(Estimate {
+                rgb: [v[0], v[1], v[2]],
+                variance: v[3],
+            });
+            boxes.push(BoxMoment {
+                mean: [v[4], v[5], v[6]],
+                variance: v[7],
+            });
+        }
+        Ok(TilePart {
+            tile: t,
+            estimates,
+            boxes,
+            stats: header.stats,
+            samples_read: header.samples_read,
+        })
+    }
 }
 
 /// Margin added to the guard band for rounding, in pixels (a location on a pixel's far edge,
@@ -295,9 +413,9 @@ pub fn reconstruct_tile(
 }
 
 /// The image of the window from every tile of `plan`, each given once, in any order.
-pub fn assemble(
+pub fn assemble<P: Borrow<TilePart>>(
     plan: &TilePlan,
-    parts: &[TilePart],
+    parts: &[P],
     options: &ReconstructOptions,
 ) -> Result<Image> {
     let w = plan.window;
@@ -307,6 +425,7 @@ pub fn assemble(
     let mut seen = vec![false; plan.tiles().len()];
     let tiles = plan.tiles();
     for part in parts {
+        let part = part.borrow();
         let slot = tiles.iter().position(|t| *t == part.tile);
         let area = (part.tile.width * part.tile.height) as usize;
         match slot {

@@ -145,3 +145,41 @@ fn a_corrupt_file_is_refused_naming_it() {
     let error = TilePlan::new(&path, 16).unwrap_err().to_string();
     assert!(error.contains("broken.tlfr"), "{error}");
 }
+
+#[test]
+fn parts_round_trip_through_bytes_exactly_and_bad_bytes_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let buffer = scene(48, 32).buffer(4, 2);
+    let path = written(dir.path(), "bytes.tlfr", &buffer);
+    let plan = TilePlan::new(&path, 16).unwrap();
+    let options = ReconstructOptions {
+        rps: 4,
+        ..Default::default()
+    };
+    let parts: Vec<_> = plan
+        .tiles()
+        .into_iter()
+        .map(|tile| out_of_core::reconstruct_tile(&path, &plan, tile, &options).unwrap())
+        .collect();
+    let decoded: Vec<_> = parts
+        .iter()
+        .map(|part| out_of_core::TilePart::from_bytes(&part.to_bytes()).unwrap())
+        .collect();
+    assert!(decoded == parts, "a part changed through its bytes");
+    let direct = out_of_core::assemble(&plan, &parts, &options).unwrap();
+    let through = out_of_core::assemble(&plan, &decoded, &options).unwrap();
+    assert!(bits(&direct) == bits(&through), "the images differ");
+
+    let bytes = parts[0].to_bytes();
+    let refused = |bytes: &[u8]| {
+        out_of_core::TilePart::from_bytes(bytes)
+            .unwrap_err()
+            .to_string()
+    };
+    assert!(refused(&bytes[..bytes.len() - 4]).contains("bytes of pixels"));
+    assert!(refused(&bytes[1..]).contains("TLFRPART"));
+    let mut nan = bytes.clone();
+    let last = nan.len() - 32;
+    nan[last..last + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    assert!(refused(&nan).contains("not finite"));
+}

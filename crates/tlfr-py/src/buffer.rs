@@ -7,6 +7,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
+use tlfr_core::format::{native, FormatKind};
 use tlfr_core::sample::check_image_size;
 use tlfr_core::{Camera, Channel, CocCoefficients, Sample, SampleBuffer, ThinLens};
 
@@ -261,10 +262,25 @@ impl PySampleBuffer {
     }
 
     /// Writes the buffer in the format its extension names (`.bin`, `.txt`, `.tlfr`).
-    fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+    /// `index_tile=N` gives a `.tlfr` file a spatial index of `N`-pixel tiles, as
+    /// `tlfr convert` writes (its samples stored tile by tile, so that a region is read
+    /// without scanning the file, e.g. by `reconstruct_tile`).
+    #[pyo3(signature = (path, index_tile=None))]
+    fn save(&self, py: Python<'_>, path: PathBuf, index_tile: Option<u32>) -> PyResult<()> {
         let buffer = &self.inner;
-        py.detach(|| tlfr_core::format::save(buffer, &path))
-            .map_err(core_error)
+        match index_tile {
+            None => py.detach(|| tlfr_core::format::save(buffer, &path)),
+            Some(tile) => {
+                if FormatKind::from_path(&path).map_err(core_error)? != FormatKind::Native {
+                    return Err(PyValueError::new_err(format!(
+                        "{}: only .tlfr files hold a spatial index (index_tile)",
+                        path.display()
+                    )));
+                }
+                py.detach(|| native::write_indexed(buffer, &path, tile))
+            }
+        }
+        .map_err(core_error)
     }
 
     /// Image width in pixels.

@@ -9,7 +9,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::borrow::Cow;
 use std::path::PathBuf;
-use tlfr_core::image::Image;
+use tlfr_core::image::{Image, WriteOptions};
 use tlfr_core::recon::{ReconstructOptions, ReconstructStats, Reconstructor};
 use tlfr_core::refocus::focus_buffer_at;
 use tlfr_core::SampleBuffer;
@@ -28,6 +28,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(psnr, m)?)?;
     m.add_function(wrap_pyfunction!(relmse, m)?)?;
     m.add_function(wrap_pyfunction!(ssim, m)?)?;
+    m.add_function(wrap_pyfunction!(write_image, m)?)?;
+    m.add_function(wrap_pyfunction!(read_image, m)?)?;
     Ok(())
 }
 
@@ -52,7 +54,7 @@ fn check<'py>(py: Python<'py>, buffer: &PySampleBuffer) -> PyResult<Bound<'py, P
 }
 
 /// Runs `work` on a rayon pool of `threads` threads, or on the global pool.
-fn on_pool<T: Send>(threads: Option<usize>, work: impl FnOnce() -> T + Send) -> PyResult<T> {
+pub fn on_pool<T: Send>(threads: Option<usize>, work: impl FnOnce() -> T + Send) -> PyResult<T> {
     match threads {
         None => Ok(work()),
         Some(0) => Err(PyValueError::new_err("threads must be at least 1")),
@@ -89,7 +91,8 @@ pub fn refocused(
     focus_buffer_at(buffer, distance, aperture).map_err(core_error)
 }
 
-fn stats_dict<'py>(py: Python<'py>, stats: &ReconstructStats) -> PyResult<Bound<'py, PyDict>> {
+/// A reconstruction's stats as a dict.
+pub fn stats_dict<'py>(py: Python<'py>, stats: &ReconstructStats) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("queries", stats.queries)?;
     d.set_item("dropped_behind_camera", stats.dropped_behind_camera)?;
@@ -103,6 +106,114 @@ fn stats_dict<'py>(py: Python<'py>, stats: &ReconstructStats) -> PyResult<Bound<
     d.set_item("uncovered", stats.uncovered)?;
     d.set_item("empty", stats.empty)?;
     Ok(d)
+}
+
+/// A reconstruction method, as `method=` names it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// Temporal light field reconstruction.
+    Tlfr,
+    /// Per-pixel mean of the samples.
+    Box,
+    /// Tent-weighted mean of the samples near each pixel centre.
+    Tent,
+}
+
+/// The options of `reconstruct`, which the tile functions take too, parsed and checked.
+pub struct Options {
+    /// Reconstructed locations per pixel.
+    pub rps: u32,
+    /// The method.
+    pub method: Method,
+    /// Threads of the rayon pool that reconstructs (`None`: the global pool).
+    pub threads: Option<usize>,
+    /// A new focus distance.
+    pub focus_distance: Option<f64>,
+    /// A new lens radius.
+    pub aperture: Option<f64>,
+    /// Seed of the per-pixel scrambling of the locations.
+    pub seed: u32,
+    /// Whether tlfr's estimate is blended with box integration.
+    pub box_blend: bool,
+    /// Radius of the tent, in pixels.
+    pub tent_radius: f32,
+    /// The device asked for.
+    pub device: DeviceChoice,
+}
+
+impl Options {
+    /// Parses the options as `reconstruct` takes them; a `ValueError` names a bad method or
+    /// device.
+    #[allow(clippy::too_many_arguments)]
+    pub fn parse(
+        rps: u32,
+        method: &str,
+        threads: Option<usize>,
+        focus_distance: Option<f64>,
+        aperture: Option<f64>,
+        seed: u32,
+        box_blend: bool,
+        tent_radius: f32,
+        device: &str,
+    ) -> PyResult<Options> {
+        let method = match method {
+            "tlfr" => Method::Tlfr,
+            "box" => Method::Box,
+            "tent" => Method::Tent,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "unknown method {other:?}: expected \"tlfr\", \"box\" or \"tent\""
+                )))
+            }
+        };
+        Ok(Options {
+            rps,
+            method,
+            threads,
+            focus_distance,
+            aperture,
+            seed,
+            box_blend,
+            tent_radius,
+            device: device.parse().map_err(PyValueError::new_err)?,
+        })
+    }
+
+    /// Whether the samples are refocused first.
+    fn refocuses(&self) -> bool {
+        self.focus_distance.is_some() || self.aperture.is_some()
+    }
+
+    /// The options of a `tlfr` reconstruction, blended with box when asked for and the
+    /// samples still carry their own lens's rays (`keeps_rays`).
+    pub fn tlfr(&self, keeps_rays: bool) -> ReconstructOptions {
+        ReconstructOptions {
+            rps: self.rps,
+            seed: self.seed,
+            blend_with_box: self.box_blend && keeps_rays,
+            ..Default::default()
+        }
+    }
+
+    /// The options of a tile-by-tile reconstruction; a `ValueError` says why these options
+    /// cannot be honoured tile by tile (another method, refocusing, a GPU).
+    pub fn tiled(&self) -> PyResult<ReconstructOptions> {
+        let why_not = if self.method != Method::Tlfr {
+            Some("with a box or tent filter (only method=\"tlfr\" is tiled)")
+        } else if self.refocuses() {
+            Some("with refocusing (focus_distance, aperture)")
+        } else if self.device != DeviceChoice::Cpu {
+            Some("on a GPU (tiles are reconstructed with device=\"cpu\")")
+        } else {
+            None
+        };
+        match why_not {
+            Some(reason) => Err(PyValueError::new_err(format!(
+                "cannot reconstruct tile by tile {reason}"
+            ))),
+            None => Ok(self.tlfr(true)),
+        }
+    }
 }
 
 /// Reconstructs an image from a sample buffer.
@@ -135,31 +246,37 @@ fn reconstruct<'py>(
     tent_radius: f32,
     device: &str,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let choice: DeviceChoice = device.parse().map_err(PyValueError::new_err)?;
+    let options = Options::parse(
+        rps,
+        method,
+        threads,
+        focus_distance,
+        aperture,
+        seed,
+        box_blend,
+        tent_radius,
+        device,
+    )?;
     let source = &buffer.inner;
-    let target: Cow<'_, SampleBuffer> = if focus_distance.is_some() || aperture.is_some() {
+    let target: Cow<'_, SampleBuffer> = if options.refocuses() {
         Cow::Owned(py.detach(|| refocused(source, focus_distance, aperture))?)
     } else {
         Cow::Borrowed(source)
     };
     let target = target.as_ref();
-    let (image, run_stats, used): (Image, ReconstructStats, String) = match method {
-        "tlfr" => {
-            let options = ReconstructOptions {
-                rps,
-                seed,
-                blend_with_box: box_blend
-                    && tlfr_core::refocus::keeps_rays(&source.camera, &target.camera),
-                ..Default::default()
-            };
-            py.detach(|| on_pool(threads, || reconstruct_on(choice, target, &options)))??
+    let (image, run_stats, used): (Image, ReconstructStats, String) = match options.method {
+        Method::Tlfr => {
+            let keeps_rays = tlfr_core::refocus::keeps_rays(&source.camera, &target.camera);
+            let tlfr = options.tlfr(keeps_rays);
+            let choice = options.device;
+            py.detach(|| on_pool(threads, || reconstruct_on(choice, target, &tlfr)))??
         }
-        "box" => {
+        Method::Box => {
             let image =
                 py.detach(|| on_pool(threads, || tlfr_core::box_filter::box_integrate(target)))?;
             (image, ReconstructStats::default(), "cpu".to_string())
         }
-        "tent" => {
+        Method::Tent => {
             let image = py
                 .detach(|| {
                     on_pool(threads, || {
@@ -168,11 +285,6 @@ fn reconstruct<'py>(
                 })?
                 .map_err(core_error)?;
             (image, ReconstructStats::default(), "cpu".to_string())
-        }
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "unknown method {other:?}: expected \"tlfr\", \"box\" or \"tent\""
-            )))
         }
     };
     let array = image_to_numpy(py, image)?.into_any();
@@ -360,6 +472,33 @@ fn compare(
     let test = numpy_to_image(py, "test", test)?;
     let reference = numpy_to_image(py, "reference", reference)?;
     py.detach(|| metric(&test, &reference)).map_err(core_error)
+}
+
+/// Writes a `(height, width, 3)` image in the format its extension names, as
+/// `tlfr reconstruct -o` does: `.exr` (float32 RGB), `.pfm` (float32 RGB) or `.png` (an
+/// 8-bit sRGB preview, scaled by `2^exposure` first).
+#[pyfunction]
+#[pyo3(signature = (path, image, exposure=0.0))]
+fn write_image(
+    py: Python<'_>,
+    path: PathBuf,
+    image: &Bound<'_, PyAny>,
+    exposure: f32,
+) -> PyResult<()> {
+    let image = numpy_to_image(py, "image", image)?;
+    let options = WriteOptions { exposure };
+    py.detach(|| tlfr_core::image::write(&image, &path, &options))
+        .map_err(core_error)
+}
+
+/// Reads an `.exr` (its first RGB layer) or `.pfm` image as a `(height, width, 3)` float32
+/// array.
+#[pyfunction]
+fn read_image<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyArray3<f32>>> {
+    let image = py
+        .detach(|| tlfr_core::image::read(&path))
+        .map_err(core_error)?;
+    image_to_numpy(py, image)
 }
 
 /// Peak signal-to-noise ratio in dB of `test` against `reference` (peak 1).

@@ -10,6 +10,7 @@ mod arrays;
 mod buffer;
 mod errors;
 mod functions;
+mod tiles;
 
 use pyo3::prelude::*;
 
@@ -18,5 +19,6 @@ use pyo3::prelude::*;
 fn _tlfr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<buffer::PySampleBuffer>()?;
     functions::register(m)?;
+    tiles::register(m)?;
     Ok(())
 }

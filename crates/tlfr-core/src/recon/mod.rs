@@ -94,7 +94,7 @@ impl Default for ReconstructOptions {
 }
 
 /// What a reconstruction did and how long it took.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ReconstructStats {
     /// Locations reconstructed.
     pub queries: u64,
