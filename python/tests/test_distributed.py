@@ -33,8 +33,8 @@ def buffers(tmp_path_factory):
 @pytest.fixture(scope="module")
 def client():
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:
-        with Client(cluster) as c:
+                      dashboard_address=":0") as cluster:
+        with Client(cluster, set_as_default=False) as c:
             yield c
 
 
@@ -51,6 +51,12 @@ def test_without_a_client_a_local_cluster_reconstructs_the_frames(buffers, tmp_p
     assert [r["frame"] for r in records] == [0, 1]
 
 
+def test_without_a_client_the_default_client_is_used(client, buffers, tmp_path):
+    with Client(client.scheduler.address):
+        records = td.reconstruct_frames(buffers[:1], [tmp_path / "f.exr"], rps=4)
+    assert records[0]["worker"] in client.scheduler_info()["workers"]
+
+
 @pytest.mark.parametrize("options", OPTIONS)
 def test_frames_are_the_serial_images_bit_for_bit(client, buffers, tmp_path, options):
     outputs = [tmp_path / f"f{i}.{ext}" for i, ext in enumerate(["exr", "pfm", "exr"])]
@@ -59,7 +65,7 @@ def test_frames_are_the_serial_images_bit_for_bit(client, buffers, tmp_path, opt
     for i, (path, output, record) in enumerate(zip(buffers, outputs, records)):
         assert np.array_equal(tlfr.read_image(output), serial(path, **options))
         assert (record["task"], record["frame"], record["output"]) == ("frame", i, str(output))
-        assert record["worker"] in workers and record["seconds"] > 0
+        assert record["worker"] in workers and record["seconds"] > 0 <= record["cpu_seconds"]
         assert record["samples_read"] == WIDTH * HEIGHT * SPP
         assert record["stats"]["queries"] == WIDTH * HEIGHT * options["rps"]
 
@@ -156,6 +162,11 @@ def test_a_bad_input_is_reported_with_its_file(client, buffers, tmp_path):
     with pytest.raises(FileNotFoundError, match=r"missing\.tlfr"):
         td.reconstruct_tiled(missing, tmp_path / "m.exr", client, tile=TILE, retries=0)
     assert not (tmp_path / "c.exr").exists()
+    nowhere = tmp_path / "no such folder" / "out.exr"
+    with pytest.raises(FileNotFoundError, match="no such folder"):
+        td.reconstruct_tiled(buffers[0], nowhere, client, tile=TILE, retries=0)
+    with pytest.raises(FileNotFoundError, match=r"frame 0.*no such folder"):
+        td.reconstruct_frames(buffers[:1], [nowhere], client, retries=0)
 
 
 @pytest.mark.parametrize("options, message", [

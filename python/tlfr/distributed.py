@@ -78,7 +78,7 @@ def _client_for(client) -> Iterator[Any]:
         yield client
         return
     with distributed.LocalCluster(n_workers=_cores(), threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:
         with distributed.Client(cluster) as local:
             yield local
 
@@ -105,6 +105,16 @@ def _check_output(output: str) -> None:
                          f"{', '.join(IMAGE_EXTENSIONS)})")
 
 
+def _check_writable(output: str) -> None:
+    """On a worker, before any work: refuses an output whose folder does not exist or cannot
+    be written."""
+    folder = os.path.dirname(os.path.abspath(output))
+    if not os.path.isdir(folder):
+        raise FileNotFoundError(f"{output}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise PermissionError(f"{output}: the folder {folder} is not writable")
+
+
 def _worker_address() -> str:
     """The address of the Dask worker running the current task ("local" outside one)."""
     try:
@@ -129,15 +139,26 @@ def _with_context(error: BaseException, label: str, path: str) -> BaseException:
 def _results(futures: Sequence[Any], places: Sequence[Tuple[str, str]]) -> List[Any]:
     """The futures' results once all are done; else the first failure, raised with its place
     (a label and a file) and the count of the other failures."""
-    _distributed().wait(futures)
-    failed = [(f, place) for f, place in zip(futures, places) if f.status == "error"]
+    errors = [future.exception() for future in futures]  # each once it is done
+    failed = [(error, place) for error, place in zip(errors, places) if error is not None]
     if failed:
-        future, (label, path) = failed[0]
+        error, (label, path) = failed[0]
         if len(failed) > 1:
             others = len(failed) - 1
             label += f" ({others} other task{'s' if others > 1 else ''} failed too)"
-        raise _with_context(future.exception(), label, path) from future.exception()
+        raise _with_context(error, label, path) from error
     return [future.result() for future in futures]
+
+
+def _pixels_read(plan: Any, window: Tuple[int, int, int, int]) -> int:
+    """The pixels whose samples a tile reads: the tile and its guard band, within the image.
+    As a task's priority it starts the costliest tiles first, so that the last to end are
+    short and the workers end together."""
+    x, y, width, height = window
+    g = plan.guard
+    columns = min(x + width + g, plan.width) - max(x - g, 0)
+    rows = min(y + height + g, plan.height) - max(y - g, 0)
+    return columns * rows
 
 
 def _key(kind: str, index: int, run: str) -> str:
@@ -149,10 +170,24 @@ def _key(kind: str, index: int, run: str) -> str:
 # from its own installed tlfr.
 
 
+class _Clock:
+    """The wall and CPU time of a task from its start."""
+
+    def __init__(self):
+        self.wall = time.perf_counter()
+        self.cpu = time.process_time()
+
+    def record(self) -> Record:
+        """The worker, the seconds since the start and the worker process's CPU seconds."""
+        return {"worker": _worker_address(), "seconds": time.perf_counter() - self.wall,
+                "cpu_seconds": time.process_time() - self.cpu}
+
+
 def _reconstruct_frame(input: str, output: str, options: Dict[str, Any],
                        exposure: float) -> Tuple[int, Dict[str, Any]]:
     """Reconstructs the buffer at ``input`` into the image at ``output``; the samples read and
     the stats."""
+    _check_writable(output)
     buffer = _tlfr.load(input)
     image, stats = _reconstruct(buffer, stats=True, **options)
     _tlfr.write_image(output, image, exposure=exposure)
@@ -162,22 +197,23 @@ def _reconstruct_frame(input: str, output: str, options: Dict[str, Any],
 def _frame_task(index: int, input: str, output: str, options: Dict[str, Any], exposure: float,
                 stats: bool) -> Record:
     """One frame's task: the frame reconstructed and written, its record."""
-    start = time.perf_counter()
+    clock = _Clock()
     samples, run_stats = _reconstruct_frame(input, output, options, exposure)
     record = {"task": "frame", "frame": index, "input": input, "output": output,
-              "worker": _worker_address(), "seconds": time.perf_counter() - start,
-              "samples_read": samples}
+              **clock.record(), "samples_read": samples}
     if stats:
         record["stats"] = run_stats
     return record
 
 
-def _plan_task(input: str, tile: int) -> Tuple[Any, Record]:
-    """The tile plan of ``input`` (one pass over its samples), and its record."""
-    start = time.perf_counter()
+def _plan_task(input: str, tile: int, output: str) -> Tuple[Any, Record]:
+    """The tile plan of ``input`` (one pass over its samples), and its record; first refuses
+    an ``output`` that cannot be written."""
+    clock = _Clock()
+    _check_writable(output)
     plan = _tlfr.plan_tiles(input, tile)
-    return plan, {"task": "plan", "input": input, "worker": _worker_address(),
-                  "seconds": time.perf_counter() - start, "samples_read": plan.sample_count}
+    return plan, {"task": "plan", "input": input, **clock.record(),
+                  "samples_read": plan.sample_count}
 
 
 def _tile_part(input: str, plan: Any, index: int, options: Dict[str, Any]) -> Any:
@@ -188,12 +224,11 @@ def _tile_part(input: str, plan: Any, index: int, options: Dict[str, Any]) -> An
 def _tile_task(input: str, planned: Tuple[Any, Record], index: int, options: Dict[str, Any],
                stats: bool) -> Tuple[Any, Record]:
     """One tile's task: its part and its record."""
-    start = time.perf_counter()
+    clock = _Clock()
     plan = planned[0]
     part = _tile_part(input, plan, index, options)
     record = {"task": "tile", "tile": index, "window": part.tile, "input": input,
-              "worker": _worker_address(), "seconds": time.perf_counter() - start,
-              "samples_read": part.samples_read}
+              **clock.record(), "samples_read": part.samples_read}
     if stats:
         record["stats"] = part.stats
     return part, record
@@ -203,12 +238,11 @@ def _assemble_task(planned: Tuple[Any, Record], tiles: List[Tuple[Any, Record]],
                    options: Dict[str, Any], exposure: float) -> List[Record]:
     """The final task: the parts assembled into the image written to ``output``; the records
     of the plan, every tile and itself."""
-    start = time.perf_counter()
+    clock = _Clock()
     plan, plan_record = planned
     image = _tlfr.assemble_tiles(plan, [part for part, _ in tiles], **options)
     _tlfr.write_image(output, image, exposure=exposure)
-    record = {"task": "assemble", "output": output, "worker": _worker_address(),
-              "seconds": time.perf_counter() - start, "samples_read": 0}
+    record = {"task": "assemble", "output": output, **clock.record(), "samples_read": 0}
     return [plan_record] + [r for _, r in tiles] + [record]
 
 
@@ -229,8 +263,8 @@ def reconstruct_frames(inputs: Sequence[_Path], outputs: Sequence[_Path], client
     (up to ``distributed.scheduler.allowed-failures`` times, 3 by default).
 
     Returns one record per frame, in order: ``task`` ("frame"), ``frame`` (its index),
-    ``input``, ``output``, ``worker`` (the worker's address), ``seconds`` (inside the task),
-    ``samples_read``. A frame that fails raises once every frame is done, its error naming
+    ``input``, ``output``, ``worker`` (the worker's address), ``seconds`` (wall time inside
+    the task), ``cpu_seconds`` (the worker process's CPU time meanwhile), ``samples_read``. A frame that fails raises once every frame is done, its error naming
     the frame and its file.
     """
     inputs = [os.fspath(p) for p in inputs]
@@ -273,7 +307,7 @@ def reconstruct_tiled(input: _Path, output: _Path, client=None, tile: int = 512,
 
     Returns the records of the plan (``task`` "plan"), each tile (``task`` "tile", ``tile``
     its index, ``window`` its ``(x, y, width, height)``) and the assembly (``task``
-    "assemble"), each with ``worker``, ``seconds`` and ``samples_read``.
+    "assemble"), each with ``worker``, ``seconds``, ``cpu_seconds`` and ``samples_read``.
     """
     input, output = os.fspath(input), os.fspath(output)
     _check_output(output)
@@ -287,13 +321,14 @@ def reconstruct_tiled(input: _Path, output: _Path, client=None, tile: int = 512,
         raise ValueError(f"{input}: {error}") from None
     run = uuid.uuid4().hex[:12]
     with _client_for(client) as dask_client:
-        planned = dask_client.submit(_plan_task, input, tile, key=_key("plan", 0, run),
+        planned = dask_client.submit(_plan_task, input, tile, output, key=_key("plan", 0, run),
                                      retries=retries, pure=False)
         plan, _ = _results([planned], [("tile plan", input)])[0]
         tiles = [
             dask_client.submit(_tile_task, input, planned, i, chosen, stats,
-                               key=_key("tile", i, run), retries=retries, pure=False)
-            for i in range(len(plan))
+                               key=_key("tile", i, run), retries=retries, pure=False,
+                               priority=_pixels_read(plan, window))
+            for i, window in enumerate(plan.tiles)
         ]
         assembled = dask_client.submit(_assemble_task, planned, tiles, output, chosen, exposure,
                                        key=_key("assemble", 0, run), retries=retries,

@@ -166,14 +166,12 @@ impl TilePart {
         let mut estimates = Vec::with_capacity(pixels);
         let mut boxes = Vec::with_capacity(pixels);
         for pixel in values.chunks_exact(PART_VALUES_PER_PIXEL * 4) {
-            let v: Vec<f32> = pixel
-                .chunks_exact(4)
-                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                .collect();
-            if !v[..3].iter().chain(&v[4..7]).all(|x| x.is_finite())
-                || v[3].is_nan()
-                || v[7].is_nan()
-            {
+            let mut v = [0f32; PART_VALUES_PER_PIXEL];
+            for (value, b) in v.iter_mut().zip(pixel.chunks_exact(4)) {
+                *value = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+            }
+            let means_finite = v[..3].iter().chain(&v[4..7]).all(|x| x.is_finite());
+            if !means_finite || v[3].is_nan() || v[7].is_nan() {
                 return Err(bad("a pixel's mean is not finite or its variance is NaN"));
             }
             estimates.push(Estimate {
