@@ -269,18 +269,21 @@ fn reconstruct<'py>(
             let keeps_rays = tlfr_core::refocus::keeps_rays(&source.camera, &target.camera);
             let tlfr = options.tlfr(keeps_rays);
             let choice = options.device;
-            py.detach(|| on_pool(threads, || reconstruct_on(choice, target, &tlfr)))??
+            py.detach(|| on_pool(options.threads, || reconstruct_on(choice, target, &tlfr)))??
         }
         Method::Box => {
-            let image =
-                py.detach(|| on_pool(threads, || tlfr_core::box_filter::box_integrate(target)))?;
+            let image = py.detach(|| {
+                on_pool(options.threads, || {
+                    tlfr_core::box_filter::box_integrate(target)
+                })
+            })?;
             (image, ReconstructStats::default(), "cpu".to_string())
         }
         Method::Tent => {
             let image = py
                 .detach(|| {
-                    on_pool(threads, || {
-                        tlfr_core::tent_filter::tent_filter(target, tent_radius)
+                    on_pool(options.threads, || {
+                        tlfr_core::tent_filter::tent_filter(target, options.tent_radius)
                     })
                 })?
                 .map_err(core_error)?;
