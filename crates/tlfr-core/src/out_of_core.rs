@@ -281,7 +281,8 @@ pub fn reconstruct_tile(
         Error::Invalid(m) => Error::format(path, m),
         other => other,
     };
-    let reconstructor = Reconstructor::for_part(&part, &whole).map_err(in_file)?;
+    let samples_read = part.len() as u64;
+    let reconstructor = Reconstructor::for_part(part, &whole).map_err(in_file)?;
     let (estimates, stats) = reconstructor
         .estimates(options, &|_, _| {})
         .map_err(in_file)?;
@@ -290,7 +291,7 @@ pub fn reconstruct_tile(
         estimates,
         boxes: reconstructor.box_moments().to_vec(),
         stats,
-        samples_read: part.len() as u64,
+        samples_read,
     })
 }
 

@@ -51,8 +51,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let start = Instant::now();
     let boxed = box_integrate(&buffer);
     let box_seconds = start.elapsed().as_secs_f64();
+    let samples = buffer.len();
     let (reconstruction, stats) = tlfr_with_progress(
-        &buffer,
+        buffer,
         &ReconstructOptions::default(),
         args.quiet,
         &super::device::Backend::Cpu,
@@ -124,7 +125,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         w = args.width,
         h = args.height,
         spp = args.spp,
-        samples = buffer.len(),
         dir = args.out.display(),
     );
     print_stdout(&table)

@@ -44,14 +44,15 @@ impl Backend {
         }
     }
 
-    /// Reconstructs `buffer`; `progress(done, total)` is called by the CPU back end.
+    /// Reconstructs `buffer`, whose samples are freed once pre-processed; `progress(done,
+    /// total)` is called by the CPU back end.
     pub fn reconstruct(
         &self,
-        buffer: &SampleBuffer,
+        buffer: SampleBuffer,
         options: &ReconstructOptions,
         progress: &(dyn Fn(u64, u64) + Sync),
     ) -> anyhow::Result<(Image, ReconstructStats, Option<GpuStats>)> {
-        let reconstructor = Reconstructor::new(buffer)?;
+        let reconstructor = Reconstructor::from_buffer(buffer)?;
         self.reconstruct_prepared(&reconstructor, options, progress)
     }
 

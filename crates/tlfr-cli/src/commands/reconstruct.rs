@@ -10,6 +10,7 @@ use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
+use tlfr_core::camera::CocCoefficients;
 use tlfr_core::format::{native, FormatKind};
 use tlfr_core::image::{self, Image, WriteOptions};
 use tlfr_core::recon::preprocess::MAX_RADIANCE;
@@ -210,9 +211,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             ),
             false => None,
         };
-        let image = match &input.shadow {
+        let image = match input.shadow {
             Some(_) => reconstruct_shadowed(input, args, &backend)?,
-            None => reconstruct(&input.camera, input.keeps_rays, args, &backend)?,
+            None => reconstruct(input.camera, input.keeps_rays, args, &backend)?,
         };
         timer.report();
         Ok((image, features))
@@ -339,14 +340,14 @@ fn reconstruct_shadowed(input: Input, args: &Args, backend: &Backend) -> anyhow:
 /// `buffer` reconstructed as `args` ask; its box estimate is combined in unless asked not to
 /// or the samples no longer carry their own lens's rays (`keeps_rays`).
 fn reconstruct(
-    buffer: &SampleBuffer,
+    buffer: SampleBuffer,
     keeps_rays: bool,
     args: &Args,
     backend: &Backend,
 ) -> anyhow::Result<Image> {
     match args.method {
-        Method::Box => Ok(box_filter::box_integrate(buffer)),
-        Method::Tent => Ok(tent_filter::tent_filter(buffer, args.tent_radius)?),
+        Method::Box => Ok(box_filter::box_integrate(&buffer)),
+        Method::Tent => Ok(tent_filter::tent_filter(&buffer, args.tent_radius)?),
         Method::Tlfr => {
             let options = tlfr_options(args, keeps_rays && !args.no_box_blend);
             let (image, _) = tlfr_with_progress(buffer, &options, args.quiet, backend)
@@ -358,9 +359,10 @@ fn reconstruct(
 
 /// Temporal light field reconstruction on `backend` with a progress bar (unless quiet or not
 /// on a terminal), then a summary on stderr unless quiet: the device, time per stage,
-/// queries per second and the samples dropped behind the camera.
+/// queries per second and the samples dropped behind the camera. The buffer's samples are
+/// freed once pre-processed.
 pub fn tlfr_with_progress(
-    buffer: &SampleBuffer,
+    buffer: SampleBuffer,
     options: &ReconstructOptions,
     quiet: bool,
     backend: &Backend,
@@ -382,11 +384,12 @@ pub fn tlfr_with_progress(
         bar.set_length(total);
         bar.set_position(done);
     };
+    let facts = BufferFacts::of(&buffer);
     let result = backend.reconstruct(buffer, options, &progress);
     bar.finish_and_clear();
     let (image, stats, gpu_stats) = result?;
     // Not silenced by --quiet: they say the image lacks or changed something.
-    for warning in warnings(&stats, buffer) {
+    for warning in warnings(&stats, &facts) {
         eprintln!("{warning}");
     }
     if !quiet {
@@ -418,9 +421,33 @@ fn locations_hint(nominal_spp: u32, rps: u32) -> Option<String> {
     })
 }
 
+/// What the warnings of a reconstruction say of its buffer, kept once its samples are freed.
+pub struct BufferFacts {
+    /// Number of samples.
+    pub samples: usize,
+    /// Circle-of-confusion coefficients.
+    pub coc: CocCoefficients,
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+}
+
+impl BufferFacts {
+    /// The facts of `buffer`.
+    pub fn of(buffer: &SampleBuffer) -> BufferFacts {
+        BufferFacts {
+            samples: buffer.len(),
+            coc: buffer.camera.coc,
+            width: buffer.width,
+            height: buffer.height,
+        }
+    }
+}
+
 /// A line for each thing a reconstruction of `buffer` left out or changed: samples behind
 /// the camera or out of range, radiance clamped.
-pub fn warnings(stats: &ReconstructStats, buffer: &SampleBuffer) -> Vec<String> {
+pub fn warnings(stats: &ReconstructStats, buffer: &BufferFacts) -> Vec<String> {
     let dropped = DroppedCounts {
         behind_camera: stats.dropped_behind_camera,
         out_of_range: stats.dropped_out_of_range,
@@ -430,8 +457,8 @@ pub fn warnings(stats: &ReconstructStats, buffer: &SampleBuffer) -> Vec<String> 
         lines.push(format!(
             "warning: {} of {} samples left out: {}",
             dropped.total(),
-            buffer.len(),
-            dropped.reasons(&buffer.camera.coc, buffer.width, buffer.height)
+            buffer.samples,
+            dropped.reasons(&buffer.coc, buffer.width, buffer.height)
         ));
     }
     if stats.clamped_radiance > 0 {

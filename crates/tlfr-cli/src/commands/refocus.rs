@@ -123,7 +123,7 @@ impl Input {
     ) -> anyhow::Result<(Image, ReconstructStats)> {
         Ok(match &self.shadow {
             None => {
-                let (image, stats, _) = backend.reconstruct(&camera, options, progress)?;
+                let (image, stats, _) = backend.reconstruct(camera, options, progress)?;
                 (image, stats)
             }
             Some(shadow) => {

@@ -154,8 +154,7 @@ impl ModelLanes {
             my: lane(|l| l.my),
             err: std::array::from_fn(|j| {
                 items.get(j).map_or(f32::NAN, |item| {
-                    let constant_depth = item.sample.motion[2] == 0.0;
-                    if constant_depth {
+                    if item.straight {
                         item.lin.err
                     } else {
                         -item.lin.err
@@ -360,10 +359,37 @@ fn binary_children(nodes: &[Node], index: usize) -> [usize; 2] {
     [index + 1, nodes[index + 1].skip as usize]
 }
 
+/// A bounded sample as the build sorts it: its model, where it is in the samples, and
+/// whether it keeps its depth over the shutter.
 #[derive(Clone, Copy)]
 struct Item {
-    sample: Prepared,
     lin: LinearTrajectory,
+    index: u32,
+    straight: bool,
+}
+
+/// Puts `samples` in the order `order` (a permutation of their indices): `samples[k]`
+/// becomes the old `samples[order[k]]`, in place, one cycle of the permutation at a time.
+fn permute(samples: &mut [Prepared], order: &[u32]) {
+    debug_assert_eq!(samples.len(), order.len());
+    let mut placed = vec![false; samples.len()];
+    for start in 0..samples.len() {
+        if placed[start] {
+            continue;
+        }
+        let first = samples[start];
+        let mut to = start;
+        loop {
+            placed[to] = true;
+            let from = order[to] as usize;
+            if from == start {
+                samples[to] = first;
+                break;
+            }
+            samples[to] = samples[from];
+            to = from;
+        }
+    }
 }
 
 /// The scale of each model coefficient `[x0, y0, k, mx, my, err]` in its split key: how far
@@ -402,12 +428,28 @@ pub struct Hierarchy {
 impl Hierarchy {
     /// Builds the hierarchy over pre-processed samples (in parallel on the current rayon pool).
     pub fn build(samples: Vec<Prepared>, coc: &CocCoefficients) -> Hierarchy {
+        Hierarchy::build_with_order(samples, coc).0
+    }
+
+    /// Builds the hierarchy as [`Hierarchy::build`] does, and the index in `samples` of each
+    /// of its samples, so that other per-sample quantities can be put in its order.
+    ///
+    /// The tree is built over the samples' models and indices alone; the samples are put in
+    /// its order in place at the end, so that no second copy of them is ever made.
+    pub fn build_with_order(
+        mut samples: Vec<Prepared>,
+        coc: &CocCoefficients,
+    ) -> (Hierarchy, Vec<u32>) {
         let mut items = Vec::with_capacity(samples.len());
         let mut unbounded = Vec::new();
-        for sample in samples {
-            match LinearTrajectory::new(&sample, coc) {
-                Some(lin) => items.push(Item { sample, lin }),
-                None => unbounded.push(sample),
+        for (index, sample) in samples.iter().enumerate() {
+            match LinearTrajectory::new(sample, coc) {
+                Some(lin) => items.push(Item {
+                    lin,
+                    index: index as u32,
+                    straight: sample.motion[2] == 0.0,
+                }),
+                None => unbounded.push(index as u32),
             }
         }
         let leaves = items.len().div_ceil(LEAF_SIZE);
@@ -424,37 +466,16 @@ impl Hierarchy {
         drop(nodes);
         let leaves = items.chunks(LEAF_SIZE).map(ModelLanes::of).collect();
         let bounded = items.len();
-        let mut ordered: Vec<Prepared> = items.into_iter().map(|i| i.sample).collect();
-        ordered.extend(unbounded);
-        Hierarchy {
+        let mut order: Vec<u32> = items.iter().map(|item| item.index).collect();
+        drop(items);
+        order.extend(unbounded);
+        permute(&mut samples, &order);
+        let hierarchy = Hierarchy {
             nodes: wide,
-            samples: ordered,
+            samples,
             leaves,
             bounded,
-        }
-    }
-
-    /// Builds the hierarchy as [`Hierarchy::build`] does, and the index in `samples` of each
-    /// of its samples, so that other per-sample quantities can be put in its order.
-    pub fn build_with_order(
-        mut samples: Vec<Prepared>,
-        coc: &CocCoefficients,
-    ) -> (Hierarchy, Vec<u32>) {
-        // The build reads only the geometry: each sample's index rides through it in the
-        // bits of its red channel and the colours are put back afterwards.
-        let red: Vec<f32> = samples.iter().map(|s| s.rgb[0]).collect();
-        for (i, s) in samples.iter_mut().enumerate() {
-            s.rgb[0] = f32::from_bits(i as u32);
-        }
-        let mut hierarchy = Hierarchy::build(samples, coc);
-        let order: Vec<u32> = hierarchy
-            .samples
-            .iter()
-            .map(|s| s.rgb[0].to_bits())
-            .collect();
-        for (s, &i) in hierarchy.samples.iter_mut().zip(&order) {
-            s.rgb[0] = red[i as usize];
-        }
+        };
         (hierarchy, order)
     }
 

@@ -179,13 +179,22 @@ impl Reconstructor {
     /// Pre-processes `buffer`'s samples and builds their hierarchy (in parallel on the current
     /// rayon pool).
     pub fn new(buffer: &SampleBuffer) -> Result<Reconstructor> {
-        Ok(Reconstructor::build(buffer, false)?.0)
+        Ok(Preparation::of(buffer, false, None)?.build().0)
+    }
+
+    /// As [`Reconstructor::new`], taking the buffer: its samples are freed once pre-processed,
+    /// before the hierarchy is built, so that the decoded samples and the hierarchy never
+    /// take memory at the same time.
+    pub fn from_buffer(buffer: SampleBuffer) -> Result<Reconstructor> {
+        let preparation = Preparation::of(&buffer, false, None)?;
+        drop(buffer);
+        Ok(preparation.build().0)
     }
 
     /// As [`Reconstructor::new`], and the index in `buffer.samples` of each of the
     /// hierarchy's samples, for [`Reconstructor::payload`].
     pub fn new_with_order(buffer: &SampleBuffer) -> Result<(Reconstructor, Vec<u32>)> {
-        let (reconstructor, order) = Reconstructor::build(buffer, true)?;
+        let (reconstructor, order) = Preparation::of(buffer, true, None)?.build();
         Ok((reconstructor, order.unwrap_or_default()))
     }
 
@@ -194,97 +203,12 @@ impl Reconstructor {
     /// the whole image's size; `whole` what only the whole buffer tells. Reconstructing the
     /// part then gives, for its window, the estimates and box moments the whole gives.
     /// Checks that concern the whole buffer (its size against its samples, whether any sample
-    /// is left to reconstruct) are the caller's.
-    pub fn for_part(part: &SampleBuffer, whole: &WholeBuffer) -> Result<Reconstructor> {
-        Ok(Reconstructor::build_with(part, false, Some(whole))?.0)
-    }
-
-    fn build(buffer: &SampleBuffer, with_order: bool) -> Result<(Reconstructor, Option<Vec<u32>>)> {
-        Reconstructor::build_with(buffer, with_order, None)
-    }
-
-    fn build_with(
-        buffer: &SampleBuffer,
-        with_order: bool,
-        whole: Option<&WholeBuffer>,
-    ) -> Result<(Reconstructor, Option<Vec<u32>>)> {
-        let coc = buffer.camera.coc;
-        if !(coc.c0.is_finite() && coc.c1.is_finite()) {
-            return Err(Error::Invalid(format!(
-                "circle-of-confusion coefficients ({}, {}) are not finite",
-                coc.c0, coc.c1
-            )));
-        }
-        if buffer.width == 0 || buffer.height == 0 {
-            return Err(Error::Invalid(format!(
-                "cannot reconstruct a {}x{} image",
-                buffer.width, buffer.height
-            )));
-        }
-        if whole.is_none() {
-            buffer
-                .check_size()
-                .map_err(|m| Error::Invalid(format!("cannot reconstruct {m}")))?;
-        }
-        if let Some(invalid) = buffer.find_invalid_sample() {
-            return Err(invalid_sample(invalid));
-        }
-        let window = buffer.camera.output_window(buffer.width, buffer.height)?;
-        let start = Instant::now();
-        let (prepared, kept, dropped) = prepare(buffer, with_order);
-        if prepared.is_empty() && !buffer.is_empty() && whole.is_none() {
-            return Err(Error::Invalid(format!(
-                "nothing to reconstruct: all {} samples are left out ({})",
-                buffer.len(),
-                dropped.reasons(&coc, buffer.width, buffer.height)
-            )));
-        }
-        let groupings = match whole {
-            Some(whole) => {
-                let blocks = window.width.div_ceil(BLOCK) * window.height.div_ceil(BLOCK);
-                if whole.groupings.len() != blocks as usize {
-                    return Err(Error::Invalid(format!(
-                        "{} block groupings for a window of {blocks} blocks",
-                        whole.groupings.len()
-                    )));
-                }
-                whole.groupings.clone()
-            }
-            None => dense::block_groupings(&prepared, &coc, window),
-        };
-        let sharp = SharpIndex::new(&buffer.samples, &coc, buffer.width, buffer.height);
-        let (hierarchy, order) = match kept {
-            Some(kept) => {
-                let (hierarchy, order) = Hierarchy::build_with_order(prepared, &coc);
-                let order = order.iter().map(|&i| kept[i as usize]).collect();
-                (hierarchy, Some(order))
-            }
-            None => (Hierarchy::build(prepared, &coc), None),
-        };
-        let nominal_spp = whole.map_or_else(|| dispersion::nominal_spp(buffer), |w| w.nominal_spp);
-        let radius = dispersion::dispersion(nominal_spp);
-        let reconstructor = Reconstructor {
-            hierarchy,
-            sharp,
-            params: Params {
-                radius,
-                coc: (coc.c0 as f32, coc.c1 as f32),
-                neighbourhood: Neighbourhood::for_radius(radius),
-                size: (buffer.width as f32, buffer.height as f32),
-            },
-            window,
-            groupings,
-            dropped,
-            clamped: buffer
-                .samples
-                .par_iter()
-                .filter(|s| s.radiance.iter().any(|c| c.abs() > MAX_RADIANCE))
-                .count() as u64,
-            nominal_spp,
-            build_seconds: start.elapsed().as_secs_f64(),
-            boxes: box_moments(buffer),
-        };
-        Ok((reconstructor, order))
+    /// is left to reconstruct) are the caller's. The part's samples are freed once
+    /// pre-processed, as [`Reconstructor::from_buffer`] does.
+    pub fn for_part(part: SampleBuffer, whole: &WholeBuffer) -> Result<Reconstructor> {
+        let preparation = Preparation::of(&part, false, Some(whole))?;
+        drop(part);
+        Ok(preparation.build().0)
     }
 
     /// The base gather radius in pixels.
@@ -552,6 +476,131 @@ impl Reconstructor {
     }
 }
 
+/// What reconstruction takes from a buffer's samples before it builds their hierarchy: once
+/// made, the samples themselves may be freed.
+struct Preparation {
+    start: Instant,
+    /// The pre-processed samples, and the index in the buffer of each when asked for.
+    prepared: Vec<Prepared>,
+    kept: Option<Vec<u32>>,
+    coc: CocCoefficients,
+    sharp: SharpIndex,
+    params: Params,
+    window: PixelWindow,
+    groupings: Vec<Grouping>,
+    dropped: DroppedCounts,
+    clamped: u64,
+    nominal_spp: u32,
+    boxes: Vec<BoxMoment>,
+}
+
+impl Preparation {
+    /// Checks `buffer` and reads everything reconstruction needs from its samples: the
+    /// per-pixel tables first, then the pre-processed samples, so that the buffer and the
+    /// largest transient tables do not add up. `with_order` keeps the index of each kept
+    /// sample; `whole` is given for a part of a buffer ([`Reconstructor::for_part`]).
+    fn of(
+        buffer: &SampleBuffer,
+        with_order: bool,
+        whole: Option<&WholeBuffer>,
+    ) -> Result<Preparation> {
+        let coc = buffer.camera.coc;
+        if !(coc.c0.is_finite() && coc.c1.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "circle-of-confusion coefficients ({}, {}) are not finite",
+                coc.c0, coc.c1
+            )));
+        }
+        if buffer.width == 0 || buffer.height == 0 {
+            return Err(Error::Invalid(format!(
+                "cannot reconstruct a {}x{} image",
+                buffer.width, buffer.height
+            )));
+        }
+        if whole.is_none() {
+            buffer
+                .check_size()
+                .map_err(|m| Error::Invalid(format!("cannot reconstruct {m}")))?;
+        }
+        if let Some(invalid) = buffer.find_invalid_sample() {
+            return Err(invalid_sample(invalid));
+        }
+        let window = buffer.camera.output_window(buffer.width, buffer.height)?;
+        let start = Instant::now();
+        let sharp = SharpIndex::new(&buffer.samples, &coc, buffer.width, buffer.height);
+        let boxes = box_moments(buffer);
+        let clamped = buffer
+            .samples
+            .par_iter()
+            .filter(|s| s.radiance.iter().any(|c| c.abs() > MAX_RADIANCE))
+            .count() as u64;
+        let (prepared, kept, dropped) = prepare(buffer, with_order);
+        if prepared.is_empty() && !buffer.is_empty() && whole.is_none() {
+            return Err(Error::Invalid(format!(
+                "nothing to reconstruct: all {} samples are left out ({})",
+                buffer.len(),
+                dropped.reasons(&coc, buffer.width, buffer.height)
+            )));
+        }
+        let groupings = match whole {
+            Some(whole) => {
+                let blocks = window.width.div_ceil(BLOCK) * window.height.div_ceil(BLOCK);
+                if whole.groupings.len() != blocks as usize {
+                    return Err(Error::Invalid(format!(
+                        "{} block groupings for a window of {blocks} blocks",
+                        whole.groupings.len()
+                    )));
+                }
+                whole.groupings.clone()
+            }
+            None => dense::block_groupings(&prepared, &coc, window),
+        };
+        let nominal_spp = whole.map_or_else(|| dispersion::nominal_spp(buffer), |w| w.nominal_spp);
+        let radius = dispersion::dispersion(nominal_spp);
+        Ok(Preparation {
+            start,
+            prepared,
+            kept,
+            coc,
+            sharp,
+            params: Params {
+                radius,
+                coc: (coc.c0 as f32, coc.c1 as f32),
+                neighbourhood: Neighbourhood::for_radius(radius),
+                size: (buffer.width as f32, buffer.height as f32),
+            },
+            window,
+            groupings,
+            dropped,
+            clamped,
+            nominal_spp,
+            boxes,
+        })
+    }
+
+    /// Builds the hierarchy over the pre-processed samples; with the index in the buffer of
+    /// each of its samples when they were kept.
+    fn build(self) -> (Reconstructor, Option<Vec<u32>>) {
+        let (hierarchy, order) = Hierarchy::build_with_order(self.prepared, &self.coc);
+        let order = self
+            .kept
+            .map(|kept| order.iter().map(|&i| kept[i as usize]).collect());
+        let reconstructor = Reconstructor {
+            hierarchy,
+            sharp: self.sharp,
+            params: self.params,
+            window: self.window,
+            groupings: self.groupings,
+            dropped: self.dropped,
+            clamped: self.clamped,
+            nominal_spp: self.nominal_spp,
+            build_seconds: self.start.elapsed().as_secs_f64(),
+            boxes: self.boxes,
+        };
+        (reconstructor, order)
+    }
+}
+
 /// The `width` x `height` image of each pixel's estimate and box moment (row-major), as
 /// every back end ends: the means, combined with box integration when `options` ask
 /// ([`ReconstructOptions::blends`]), made finite.
@@ -643,6 +692,10 @@ impl DroppedCounts {
     }
 }
 
+/// Samples classified per parallel batch of [`prepare`]: large enough to spread over the
+/// threads, small enough that the batch's results take little memory beside the buffer.
+const PREPARE_BATCH: usize = 1 << 16;
+
 /// `buffer`'s samples pre-processed for reconstruction, the index of each in `buffer` when
 /// `with_order`, and the counts of those left out.
 fn prepare(
@@ -651,25 +704,28 @@ fn prepare(
 ) -> (Vec<Prepared>, Option<Vec<u32>>, DroppedCounts) {
     let coc = buffer.camera.coc;
     let limit = coc_limit(buffer.width, buffer.height);
-    let classified: Vec<std::result::Result<Prepared, Dropped>> = buffer
-        .samples
-        .par_iter()
-        .map(|s| Prepared::classify(s, &coc, limit))
-        .collect();
     let mut dropped = DroppedCounts::default();
-    let mut prepared = Vec::with_capacity(classified.len());
+    let mut prepared = Vec::with_capacity(buffer.len());
     let mut kept = with_order.then(Vec::new);
-    for (i, sample) in classified.into_iter().enumerate() {
-        match sample {
-            Ok(p) => {
-                prepared.push(p);
-                if let Some(kept) = &mut kept {
-                    kept.push(i as u32);
+    let mut classified = Vec::with_capacity(PREPARE_BATCH);
+    for (b, batch) in buffer.samples.chunks(PREPARE_BATCH).enumerate() {
+        batch
+            .par_iter()
+            .map(|s| Prepared::classify(s, &coc, limit))
+            .collect_into_vec(&mut classified);
+        for (j, sample) in classified.drain(..).enumerate() {
+            match sample {
+                Ok(p) => {
+                    prepared.push(p);
+                    if let Some(kept) = &mut kept {
+                        kept.push((b * PREPARE_BATCH + j) as u32);
+                    }
                 }
+                Err(reason) => dropped.add(reason),
             }
-            Err(reason) => dropped = dropped.sum(DroppedCounts::one(Some(reason))),
         }
     }
+    prepared.shrink_to_fit();
     (prepared, kept, dropped)
 }
 
