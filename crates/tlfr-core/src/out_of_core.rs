@@ -246,10 +246,11 @@ fn reach(p: &Prepared, coc: &crate::camera::CocCoefficients) -> f32 {
     }
 }
 
-/// Memory of reconstruction per sample beyond its record: its decoded, pre-processed and
-/// hierarchy copies (measured: 1280x720 at 16 spp, 14.7 M samples of 64 bytes, peaks at
-/// 2.34 GB in memory, about 160 bytes per sample).
-pub const IN_CORE_BYTES_PER_SAMPLE: u64 = 110;
+/// Memory of reconstruction per sample beyond its decoded record: its pre-processed copy and
+/// its share of the sharp-sample table, held beside the decoded samples until they are freed,
+/// after which the hierarchy takes less (measured: 1280x720 at 16 spp, 14.7 M samples of 56
+/// bytes, peaks at 1.44 GB in memory, about 98 bytes per sample with the per-pixel tables).
+pub const IN_CORE_BYTES_PER_SAMPLE: u64 = 40;
 
 /// Memory per pixel of the whole image beyond the samples: box sums, the sharp-sample table,
 /// the estimates and box moments of the window, the image.

@@ -368,6 +368,31 @@ struct Item {
     straight: bool,
 }
 
+/// Items freed at a time while [`leaves_and_order`] reads them (4 MiB).
+const RELEASE_ITEMS: usize = 1 << 17;
+
+/// The linear models of the sorted `items`, leaf by leaf, and the index of each item's
+/// sample. The items are read from the back and their memory released as they go, so that
+/// they and the leaves never take their whole size together.
+fn leaves_and_order(mut items: Vec<Item>) -> (Vec<ModelLanes>, Vec<u32>) {
+    let count = items.len().div_ceil(LEAF_SIZE);
+    let mut leaves = Vec::with_capacity(count);
+    let mut order = vec![0; items.len()];
+    for leaf in (0..count).rev() {
+        let start = leaf * LEAF_SIZE;
+        leaves.push(ModelLanes::of(&items[start..]));
+        for (to, item) in order[start..].iter_mut().zip(&items[start..]) {
+            *to = item.index;
+        }
+        items.truncate(start);
+        if items.capacity() - items.len() >= RELEASE_ITEMS {
+            items.shrink_to_fit();
+        }
+    }
+    leaves.reverse();
+    (leaves, order)
+}
+
 /// Puts `samples` in the order `order` (a permutation of their indices): `samples[k]`
 /// becomes the old `samples[order[k]]`, in place, one cycle of the permutation at a time.
 fn permute(samples: &mut [Prepared], order: &[u32]) {
@@ -464,10 +489,8 @@ impl Hierarchy {
             widen(&nodes, 0, &mut wide);
         }
         drop(nodes);
-        let leaves = items.chunks(LEAF_SIZE).map(ModelLanes::of).collect();
         let bounded = items.len();
-        let mut order: Vec<u32> = items.iter().map(|item| item.index).collect();
-        drop(items);
+        let (leaves, mut order) = leaves_and_order(items);
         order.extend(unbounded);
         permute(&mut samples, &order);
         let hierarchy = Hierarchy {
