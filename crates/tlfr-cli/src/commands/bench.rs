@@ -48,8 +48,10 @@ fn measure(args: &Args) -> anyhow::Result<String> {
     let after_render = peak_memory_bytes();
 
     let backend = Backend::open(&args.device)?;
+    let samples = buffer.len();
     let step = spinner("building the hierarchy", args.quiet);
-    let reconstructor = Reconstructor::new(&buffer)?;
+    // As `tlfr reconstruct` does: the decoded samples are freed once pre-processed.
+    let reconstructor = Reconstructor::from_buffer(buffer)?;
     step.finish_and_clear();
     let step = spinner(&format!("reconstructing at {} rps", args.rps), args.quiet);
     let recon_options = ReconstructOptions {
@@ -77,7 +79,7 @@ fn measure(args: &Args) -> anyhow::Result<String> {
         ]
         .concat()
     });
-    let buffer_bytes = (buffer.len() * std::mem::size_of::<Sample>()) as f64;
+    let buffer_bytes = (samples * std::mem::size_of::<Sample>()) as f64;
     let rate = stats.queries as f64 / stats.reconstruct_seconds.max(1e-9);
     let mib = |bytes: f64| bytes / (1024.0 * 1024.0);
     let memory = |label: &str, bytes: Option<u64>| match bytes {
@@ -134,7 +136,7 @@ fn measure(args: &Args) -> anyhow::Result<String> {
         stats.unbounded_samples,
         "sample buffer",
         mib(buffer_bytes),
-        buffer.len(),
+        samples,
         "hierarchy + pre-processed samples",
         mib(stats.hierarchy_bytes as f64),
         memory("peak memory after rendering", after_render),
