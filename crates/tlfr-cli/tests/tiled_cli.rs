@@ -49,8 +49,8 @@ fn tiles_and_a_small_memory_limit_give_the_in_memory_image() {
     assert!(log.contains("tile by tile: 24 tiles of 48 px"), "{log}");
     assert!(in_core == tiled, "the tiled image differs");
     let limited = path(dir.path(), "limited.pfm");
-    // The whole buffer needs about 19 MB, a tile of 16 pixels with its guard band about 12.
-    let (small, log) = reconstruct(&limited, &["--memory-limit", "14M"]);
+    // The whole buffer needs about 12 MB, a tile of 16 pixels with its guard band about 9.
+    let (small, log) = reconstruct(&limited, &["--memory-limit", "10M"]);
     assert!(log.contains("tile by tile"), "{log}");
     assert!(in_core == small, "the image under a memory limit differs");
 }
