@@ -144,6 +144,15 @@ def test_tent_reconstruction_borrows_from_the_neighbours(columns):
         tlfr.reconstruct(buf, method="tent", tent_radius=0.0)
 
 
+def test_frames_of_an_animation_move_on_and_frame_zero_is_the_scene():
+    first = tlfr.render("dof_motion_toys", 2, 48, 27)
+    assert np.array_equal(tlfr.render("dof_motion_toys", 2, 48, 27, frame=0).radiance,
+                          first.radiance)
+    later = tlfr.render("dof_motion_toys", 2, 48, 27, frame=3)
+    assert later.radiance.shape == first.radiance.shape
+    assert not np.array_equal(later.radiance, first.radiance)
+
+
 def test_reconstruct_shape_dtype_and_stats():
     buf = tlfr.render("chairs", 2, 48, 27, seed=3)
     image, stats = tlfr.reconstruct(buf, rps=16, stats=True)

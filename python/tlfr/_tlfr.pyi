@@ -160,6 +160,7 @@ def render(
     threads: Optional[int] = None,
     overscan: int = 0,
     sampler: str = "sobol",
+    frame: int = 0,
 ) -> SampleBuffer: ...
 def render_reference(
     scene: str,

@@ -398,9 +398,11 @@ fn render_options(
 /// Renders a sample buffer of a built-in preset or a JSON scene file with the built-in ray
 /// tracer; `extra_channels` adds albedo, normal, direct and indirect channels; `overscan`
 /// renders a guard band of that many pixels around the image (its display window);
-/// `sampler` is `"sobol"` (stratified, the default) or `"independent"` (uniform random).
+/// `sampler` is `"sobol"` (stratified, the default) or `"independent"` (uniform random);
+/// `frame` renders that frame of the scene's animation (its shutter is `[frame, frame + 1]`
+/// of the scene's motion), with the same sampling patterns in every frame.
 #[pyfunction]
-#[pyo3(signature = (scene, spp, width=320, height=180, seed=0, extra_channels=false, threads=None, overscan=0, sampler="sobol"))]
+#[pyo3(signature = (scene, spp, width=320, height=180, seed=0, extra_channels=false, threads=None, overscan=0, sampler="sobol", frame=0))]
 #[allow(clippy::too_many_arguments)]
 fn render(
     py: Python<'_>,
@@ -413,6 +415,7 @@ fn render(
     threads: Option<usize>,
     overscan: u32,
     sampler: &str,
+    frame: u32,
 ) -> PyResult<PySampleBuffer> {
     let sampler = Sampler::from_name(sampler).ok_or_else(|| {
         PyValueError::new_err(format!(
@@ -427,7 +430,7 @@ fn render(
     let inner = py
         .detach(|| {
             on_pool(threads, || {
-                let scene = tlfr_render::load_scene(scene)?;
+                let scene = tlfr_render::load_scene_frame(scene, frame)?;
                 tlfr_render::render_samples(&scene, &options, &|_| {})
             })
         })?
