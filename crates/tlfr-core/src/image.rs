@@ -336,6 +336,10 @@ const EXR_MAX_PIXELS_PER_BYTE: u64 = 2048;
 /// Hard limit on the pixel count of an EXR image (12 GiB as RGB float32).
 const EXR_MAX_PIXELS: u64 = 1 << 30;
 
+/// Bytes of a pixel of four 32-bit float channels: a block may hold as many bytes as the
+/// largest layer the file may claim has pixels of those.
+const EXR_RGBA_F32_BYTES: u64 = 16;
+
 fn write_exr(image: &Image, path: &Path) -> Result<()> {
     write_exr_with_layers(image, &[], path)
 }
@@ -478,6 +482,21 @@ fn check_exr_size(path: &Path, bytes: &[u8]) -> Result<()> {
                     "EXR layer claims {}x{} pixels, more than a {}-byte file can hold",
                     size.0,
                     size.1,
+                    bytes.len()
+                ),
+            ));
+        }
+        // The decoder reserves a whole block's bytes before it reads one.
+        let block = header.max_block_pixel_size();
+        if header.max_block_byte_size() as u64 > limit.saturating_mul(EXR_RGBA_F32_BYTES) {
+            return Err(Error::format(
+                path,
+                format!(
+                    "EXR blocks of {}x{} pixels ({} bytes each) are more than a {}-byte file \
+                     can hold",
+                    block.0,
+                    block.1,
+                    header.max_block_byte_size(),
                     bytes.len()
                 ),
             ));

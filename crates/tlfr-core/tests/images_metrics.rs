@@ -241,6 +241,12 @@ fn malformed_exr_files_are_rejected_with_the_file_name() {
         ),
         ("absurd.exr", absurd, "100000000x100000000"),
         ("garbage.exr", garbage, "EXR"),
+        // Found by the fuzzer: a 775-byte file whose tiles would take 1.3 GB each.
+        (
+            "huge_blocks.exr",
+            include_bytes!("data/huge_blocks.exr").to_vec(),
+            "EXR blocks of",
+        ),
         ("empty.exr", Vec::new(), "EXR"),
     ];
     for (name, bytes, mentions) in cases {
