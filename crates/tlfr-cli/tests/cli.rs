@@ -392,6 +392,20 @@ fn compare_json_has_the_three_scores() {
     let psnr = scores["psnr"].as_f64().unwrap();
     assert!(psnr > 20.0 && psnr < 40.0, "psnr {psnr}");
     assert!(scores["ssim"].as_f64().unwrap() < 1.0);
+
+    // Smaller than SSIM's window: the other scores, and no SSIM.
+    let (tiny, tiny_reference) = (dir.path().join("tiny.pfm"), dir.path().join("tiny_ref.pfm"));
+    write_pfm(&tiny, 4, 3, |x, y| gradient(x, y));
+    write_pfm(&tiny_reference, 4, 3, |x, y| gradient(y, x));
+    let small = tlfr(&[
+        "compare",
+        "--json",
+        path_str(&tiny),
+        path_str(&tiny_reference),
+    ]);
+    assert_success(&small);
+    let scores: serde_json::Value = serde_json::from_str(&stdout(&small)).unwrap();
+    assert!(scores["ssim"].is_null() && scores["psnr"].as_f64().is_some());
 }
 
 #[test]

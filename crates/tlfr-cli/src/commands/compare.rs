@@ -13,7 +13,8 @@ pub struct Args {
     /// Reference image of the same size (.exr or .pfm).
     pub reference: PathBuf,
     /// Print one JSON object `{"psnr": .., "relmse": .., "ssim": ..}`; identical images have
-    /// an infinite PSNR, printed as `null`.
+    /// an infinite PSNR, printed as `null`, and images smaller than SSIM's 11x11 window
+    /// have no SSIM, printed as `null`.
     #[arg(long)]
     pub json: bool,
 }
@@ -22,7 +23,8 @@ pub struct Args {
 struct Scores {
     psnr: f64,
     relmse: f64,
-    ssim: f64,
+    /// `None` for images smaller than SSIM's window.
+    ssim: Option<f64>,
 }
 
 /// Reads both images and prints PSNR (dB), relMSE and SSIM.
@@ -32,7 +34,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let scores = Scores {
         psnr: metrics::psnr(&test, &reference)?,
         relmse: metrics::relmse(&test, &reference)?,
-        ssim: metrics::ssim(&test, &reference)?,
+        ssim: match test.width.min(test.height) >= metrics::SSIM_WINDOW {
+            true => Some(metrics::ssim(&test, &reference)?),
+            false => None,
+        },
     };
     let text = if args.json {
         format!("{}\n", to_json(&scores))
@@ -53,9 +58,16 @@ fn to_text(scores: &Scores) -> String {
     } else {
         "inf (identical images)".to_string()
     };
+    let ssim = match scores.ssim {
+        Some(ssim) => format!("{ssim:.6}"),
+        None => format!(
+            "n/a (needs images of at least {0}x{0} pixels)",
+            metrics::SSIM_WINDOW
+        ),
+    };
     format!(
-        "PSNR    {psnr}\nrelMSE  {:.6e}\nSSIM    {:.6}\n",
-        scores.relmse, scores.ssim
+        "PSNR    {psnr}\nrelMSE  {:.6e}\nSSIM    {ssim}\n",
+        scores.relmse
     )
 }
 
@@ -68,12 +80,25 @@ mod tests {
         let scores = Scores {
             psnr: f64::INFINITY,
             relmse: 0.0,
-            ssim: 1.0,
+            ssim: Some(1.0),
         };
         let text = to_json(&scores).to_string();
         let parsed: serde_json::Value = serde_json::from_str(&text).unwrap();
         assert!(parsed["psnr"].is_null());
         assert_eq!(parsed["ssim"], 1.0);
         assert!(to_text(&scores).contains("inf"));
+    }
+
+    #[test]
+    fn small_images_have_no_ssim_but_their_other_scores() {
+        let scores = Scores {
+            psnr: 31.5,
+            relmse: 0.01,
+            ssim: None,
+        };
+        let parsed = to_json(&scores);
+        assert!(parsed["ssim"].is_null());
+        assert_eq!(parsed["psnr"], 31.5);
+        assert!(to_text(&scores).contains("SSIM    n/a (needs images of at least 11x11"));
     }
 }
