@@ -395,7 +395,7 @@ fn compare_json_has_the_three_scores() {
 
     // Smaller than SSIM's window: the other scores, and no SSIM.
     let (tiny, tiny_reference) = (dir.path().join("tiny.pfm"), dir.path().join("tiny_ref.pfm"));
-    write_pfm(&tiny, 4, 3, |x, y| gradient(x, y));
+    write_pfm(&tiny, 4, 3, gradient);
     write_pfm(&tiny_reference, 4, 3, |x, y| gradient(y, x));
     let small = tlfr(&[
         "compare",
