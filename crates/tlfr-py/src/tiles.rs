@@ -32,6 +32,15 @@ fn window_tuple(w: PixelWindow) -> Window {
     (w.x, w.y, w.width, w.height)
 }
 
+fn pixel_window((x, y, width, height): Window) -> PixelWindow {
+    PixelWindow {
+        x,
+        y,
+        width,
+        height,
+    }
+}
+
 /// What the tile-by-tile reconstruction of one `.tlfr` file needs from the whole file (its
 /// samples per pixel, the grouping of every block, the guard band read around each tile),
 /// and its tiles. Pickles as JSON.
@@ -93,13 +102,7 @@ impl PyTilePlan {
     /// The pixels whose samples the tile `(x, y, width, height)` (one of `tiles`) reads, as
     /// `(x, y, width, height)`: the tile and as far around it as the blur near it reaches.
     fn region(&self, tile: Window) -> Window {
-        let (x, y, width, height) = tile;
-        window_tuple(self.inner.region(tlfr_core::PixelWindow {
-            x,
-            y,
-            width,
-            height,
-        }))
+        window_tuple(self.inner.region(pixel_window(tile)))
     }
 
     /// The whole file's samples per pixel, as reconstruction assumes it.
@@ -258,17 +261,12 @@ fn chosen_tile(plan: &TilePlan, tile: &Bound<'_, PyAny>) -> PyResult<PixelWindow
             ))
         });
     }
-    let (x, y, width, height): Window = tile.extract().map_err(|_| {
+    let window: Window = tile.extract().map_err(|_| {
         PyValueError::new_err(format!(
             "tile must be an index into plan.tiles or a window (x, y, width, height), got {tile}"
         ))
     })?;
-    Ok(PixelWindow {
-        x,
-        y,
-        width,
-        height,
-    })
+    Ok(pixel_window(window))
 }
 
 /// Reconstructs one tile of the `.tlfr` file at `path` with `plan` (from `plan_tiles` on the

@@ -162,28 +162,41 @@ impl MotionDesc {
     }
 }
 
-/// The centre of a sphere at the start and end of frame `frame`'s shutter, from its own
-/// motion (`centre` to `centre_end` over one shutter, at constant velocity) and its object's
-/// rigid `motion`, repeated once per frame.
-fn sphere_poses(
-    centre: Vec3,
-    centre_end: Vec3,
-    motion: Option<&MotionDesc>,
+/// Where frame `frame` of an animation puts a point that moves from `start` to `end` over
+/// one shutter by its own motion (at constant velocity, frame after frame), with its
+/// object's rigid motion repeated once per frame on top.
+struct FramePoses {
     frame: u32,
-) -> (Vec3, Vec3) {
-    let (mut start, mut end) = (centre, centre_end);
-    if frame > 0 {
-        let velocity = centre_end - centre;
-        start = centre + velocity * frame as f32;
-        end = start + velocity;
-        if let Some(m) = motion {
-            start = m.repeated(frame).apply(start);
+    /// The object's motion repeated `frame` times (none in frame 0) and `frame + 1` times.
+    start: Option<MotionDesc>,
+    end: Option<MotionDesc>,
+}
+
+impl FramePoses {
+    fn new(motion: Option<&MotionDesc>, frame: u32) -> FramePoses {
+        FramePoses {
+            frame,
+            start: motion.filter(|_| frame > 0).map(|m| m.repeated(frame)),
+            end: motion.map(|m| m.repeated(frame + 1)),
         }
     }
-    if let Some(m) = motion {
-        end = m.repeated(frame + 1).apply(end);
+
+    /// The point's positions at the start and end of the frame's shutter.
+    fn of(&self, start: Vec3, end: Vec3) -> (Vec3, Vec3) {
+        let (mut first, mut last) = (start, end);
+        if self.frame > 0 {
+            let velocity = end - start;
+            first = start + velocity * self.frame as f32;
+            last = first + velocity;
+        }
+        if let Some(m) = &self.start {
+            first = m.apply(first);
+        }
+        if let Some(m) = &self.end {
+            last = m.apply(last);
+        }
+        (first, last)
     }
-    (start, end)
 }
 
 /// A piece of geometry produced from an object description, material still by name.
@@ -272,15 +285,8 @@ impl Scene {
             for part in parts {
                 match part {
                     Part::Mesh(mut mesh, name) => {
-                        mesh.advance(frame);
-                        if let Some(m) = &object.motion {
-                            if frame > 0 {
-                                let start = m.repeated(frame);
-                                mesh.move_start(|p| start.apply(p));
-                            }
-                            let end = m.repeated(frame + 1);
-                            mesh.move_end(|p| end.apply(p));
-                        }
+                        let poses = FramePoses::new(object.motion.as_ref(), frame);
+                        mesh.move_poses(|start, end| poses.of(start, end));
                         mesh.validate()
                             .map_err(|e| RenderError::Invalid(format!("object {index}: {e}")))?;
                         if triangles.len() + mesh.indices.len() > MAX_TRIANGLES {
@@ -292,7 +298,7 @@ impl Scene {
                     }
                     Part::Sphere(centre, centre_end, radius, name) => {
                         let (centre, centre_end) =
-                            sphere_poses(centre, centre_end, object.motion.as_ref(), frame);
+                            FramePoses::new(object.motion.as_ref(), frame).of(centre, centre_end);
                         if !(radius > 0.0
                             && radius.is_finite()
                             && centre.is_finite()
@@ -682,9 +688,9 @@ mod tests {
             rotate: None,
         };
         let (centre, end) = (Vec3::new(1.0, 2.0, 3.0), Vec3::new(1.5, 2.0, 3.0));
-        let (start2, end2) = sphere_poses(centre, end, Some(&motion), 2);
+        let (start2, end2) = FramePoses::new(Some(&motion), 2).of(centre, end);
         assert!(close(start2, Vec3::new(2.0, 2.0, 5.0)), "{start2:?}");
         assert!(close(end2, Vec3::new(2.5, 2.0, 6.0)), "{end2:?}");
-        assert_eq!(sphere_poses(centre, end, None, 0), (centre, end));
+        assert_eq!(FramePoses::new(None, 0).of(centre, end), (centre, end));
     }
 }

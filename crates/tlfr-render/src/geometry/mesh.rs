@@ -178,30 +178,10 @@ impl MeshData {
         }
     }
 
-    /// Replaces the t = 1 positions by `f` of the t = 1 positions (adds motion).
-    pub fn move_end(&mut self, f: impl Fn(Vec3) -> Vec3) {
-        for p in &mut self.positions_end {
-            *p = f(*p);
-        }
-    }
-
-    /// Maps every t = 0 position through `f`.
-    pub fn move_start(&mut self, f: impl Fn(Vec3) -> Vec3) {
-        for p in &mut self.positions {
-            *p = f(*p);
-        }
-    }
-
-    /// Moves every vertex on along its motion by `shutters` shutters, at the same velocity:
-    /// the t = 0 and t = 1 positions of the shutter `[shutters, shutters + 1]`.
-    pub fn advance(&mut self, shutters: u32) {
-        if shutters == 0 {
-            return;
-        }
+    /// Replaces each vertex's t = 0 and t = 1 positions by `f` of them.
+    pub fn move_poses(&mut self, f: impl Fn(Vec3, Vec3) -> (Vec3, Vec3)) {
         for (start, end) in self.positions.iter_mut().zip(&mut self.positions_end) {
-            let velocity = *end - *start;
-            *start = *start + velocity * shutters as f32;
-            *end = *start + velocity;
+            (*start, *end) = f(*start, *end);
         }
     }
 
