@@ -6,7 +6,7 @@
 use crate::mutate::{self, Material, Rng};
 use crate::seeds;
 use crate::target::{Outcome, Target};
-use crate::{budget, init_process, watchdog, Workdir};
+use crate::{budget, init_process, watchdog, Workdir, HEAP_LIMIT_ENV};
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
@@ -21,40 +21,58 @@ use std::time::{Duration, Instant};
 /// The message of the last panic in this process.
 static LAST_PANIC: Mutex<String> = Mutex::new(String::new());
 
+/// Length word that asks a worker to send the replies it holds.
+const FLUSH: u32 = u32::MAX;
+
 /// Serves `target` to a supervisor: reads inputs framed as a little-endian u32 length and
 /// the bytes from stdin until it closes, and answers each with one line:
-/// `accepted|refused|panic PEAK_BYTES MICROSECONDS [MESSAGE]`.
+/// `accepted|refused|panic PEAK_BYTES MICROSECONDS [MESSAGE]`. Replies are held until a
+/// [`FLUSH`] word, so that a batch of inputs costs one round trip.
 pub fn serve(target: Target) -> std::io::Result<()> {
     init_process();
     std::panic::set_hook(Box::new(|info| {
         let mut last = LAST_PANIC.lock().unwrap_or_else(|e| e.into_inner());
         *last = info.to_string();
     }));
+    // Serving from the pool's one thread keeps the reconstructions' parallel loops on it,
+    // with no hand-off between threads for each of them.
+    rayon::scope(|_| serve_inputs(target))
+}
+
+fn serve_inputs(target: Target) -> std::io::Result<()> {
     let workdir = Workdir::for_process();
     let mut stdin = std::io::stdin().lock();
-    let mut stdout = std::io::stdout().lock();
+    let mut stdout = std::io::BufWriter::new(std::io::stdout().lock());
     loop {
         let mut len = [0u8; 4];
         if stdin.read_exact(&mut len).is_err() {
             return Ok(());
         }
-        let mut input = vec![0u8; u32::from_le_bytes(len) as usize];
+        let len = u32::from_le_bytes(len);
+        if len == FLUSH {
+            stdout.flush()?;
+            continue;
+        }
+        let mut input = vec![0u8; len as usize];
         stdin.read_exact(&mut input)?;
-        budget::reset_peak();
-        let start = Instant::now();
-        let result = std::panic::catch_unwind(|| workdir.run(target, &input));
-        let micros = start.elapsed().as_micros();
-        let peak = budget::peak();
-        let line = match result {
-            Ok(Outcome::Accepted) => format!("accepted {peak} {micros}"),
-            Ok(Outcome::Refused(_)) => format!("refused {peak} {micros}"),
-            Err(_) => {
-                let message = LAST_PANIC.lock().unwrap_or_else(|e| e.into_inner()).clone();
-                format!("panic {peak} {micros} {}", message.replace('\n', " | "))
-            }
-        };
-        writeln!(stdout, "{line}")?;
-        stdout.flush()?;
+        writeln!(stdout, "{}", serve_one(&workdir, target, &input))?;
+    }
+}
+
+/// Runs one input and gives its reply line.
+fn serve_one(workdir: &Workdir, target: Target, input: &[u8]) -> String {
+    budget::reset_peak();
+    let start = Instant::now();
+    let result = std::panic::catch_unwind(|| workdir.run(target, input));
+    let micros = start.elapsed().as_micros();
+    let peak = budget::peak();
+    match result {
+        Ok(Outcome::Accepted) => format!("accepted {peak} {micros}"),
+        Ok(Outcome::Refused(_)) => format!("refused {peak} {micros}"),
+        Err(_) => {
+            let message = LAST_PANIC.lock().unwrap_or_else(|e| e.into_inner()).clone();
+            format!("panic {peak} {micros} {}", message.replace('\n', " | "))
+        }
     }
 }
 
@@ -89,10 +107,14 @@ struct Worker {
 }
 
 impl Worker {
-    fn spawn(exe: &Path, target: Target, stage_limit: Duration) -> std::io::Result<Worker> {
+    fn spawn(exe: &Path, target: Target, options: &SmokeOptions) -> std::io::Result<Worker> {
         let mut child = Command::new(exe)
             .args(["worker", target.name()])
-            .env(watchdog::LIMIT_ENV, stage_limit.as_secs_f64().to_string())
+            .env(
+                watchdog::LIMIT_ENV,
+                options.stage_limit.as_secs_f64().to_string(),
+            )
+            .env(HEAP_LIMIT_ENV, options.heap_limit.to_string())
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -135,39 +157,56 @@ impl Worker {
         })
     }
 
-    fn run(&mut self, input: &[u8], limit: Duration) -> Reply {
-        let len = (input.len() as u32).to_le_bytes();
-        let sent = self
-            .stdin
-            .write_all(&len)
-            .and_then(|()| self.stdin.write_all(input))
+    /// Runs a batch of inputs, waiting at most `limit` for each. The replies come back in
+    /// order; when the worker dies or hangs, the batch's replies stop there with that
+    /// death as the last (the replies it held are lost with it).
+    fn run(&mut self, inputs: &[Vec<u8>], limit: Duration) -> Vec<Reply> {
+        let mut sent = Ok(());
+        for input in inputs {
+            sent = sent
+                .and_then(|()| self.stdin.write_all(&(input.len() as u32).to_le_bytes()))
+                .and_then(|()| self.stdin.write_all(input));
+        }
+        let sent = sent
+            .and_then(|()| self.stdin.write_all(&FLUSH.to_le_bytes()))
             .and_then(|()| self.stdin.flush());
-        let reply = match sent {
-            Ok(()) => self.replies.recv_timeout(limit),
-            Err(_) => Err(RecvTimeoutError::Disconnected),
-        };
-        match reply {
-            Ok(line) => parse_reply(&line),
-            Err(RecvTimeoutError::Timeout) => {
-                let _ = self.child.kill();
-                let _ = self.child.wait();
-                Reply::Hung
-            }
-            Err(RecvTimeoutError::Disconnected) => {
-                let status = self
-                    .child
-                    .wait()
-                    .map_or_else(|e| e.to_string(), |s| s.to_string());
-                // Let the stderr reader drain what the dying worker printed.
-                std::thread::sleep(Duration::from_millis(50));
-                let stderr = self
-                    .stderr
-                    .lock()
-                    .unwrap_or_else(|e| e.into_inner())
-                    .clone();
-                Reply::Died(format!("{status}: {}", stderr.trim()))
+        let mut replies = Vec::with_capacity(inputs.len());
+        for waiting in (1..=inputs.len() as u32).rev() {
+            let reply = match sent {
+                Ok(()) => self.replies.recv_timeout(limit * waiting),
+                Err(_) => Err(RecvTimeoutError::Disconnected),
+            };
+            match reply {
+                Ok(line) => replies.push(parse_reply(&line)),
+                Err(RecvTimeoutError::Timeout) => {
+                    let _ = self.child.kill();
+                    let _ = self.child.wait();
+                    replies.push(Reply::Hung);
+                    break;
+                }
+                Err(RecvTimeoutError::Disconnected) => {
+                    replies.push(Reply::Died(self.death()));
+                    break;
+                }
             }
         }
+        replies
+    }
+
+    /// The exit status and the end of the stderr of a worker that died.
+    fn death(&mut self) -> String {
+        let status = self
+            .child
+            .wait()
+            .map_or_else(|e| e.to_string(), |s| s.to_string());
+        // Let the stderr reader drain what the dying worker printed.
+        std::thread::sleep(Duration::from_millis(50));
+        let stderr = self
+            .stderr
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone();
+        format!("{status}: {}", stderr.trim())
     }
 }
 
@@ -211,6 +250,8 @@ pub struct SmokeOptions {
     pub findings_dir: Option<PathBuf>,
     /// Time limit of each stage of an input ([`watchdog::limit`]).
     pub stage_limit: Duration,
+    /// Heap limit of each input in bytes ([`crate::heap_limit`]).
+    pub heap_limit: usize,
     /// Longest wait for one input before its worker is killed as hung (the stages' own
     /// limits abort sooner).
     pub hang_limit: Duration,
@@ -348,30 +389,78 @@ fn run_target(
         by_problem: BTreeMap::new(),
     };
     let start = Instant::now();
-    let mut worker = Worker::spawn(exe, target, options.stage_limit)?;
+    let mut worker = Worker::spawn(exe, target, options)?;
     let findings_dir = options.findings_dir.as_deref();
-    let mut run = |input: &[u8], seed: bool, worker: &mut Worker| -> std::io::Result<()> {
-        let reply = worker.run(input, options.hang_limit);
-        let died = matches!(reply, Reply::Died(_) | Reply::Hung);
-        tally.record(input, reply, seed, findings_dir);
-        if died {
-            *worker = Worker::spawn(exe, target, options.stage_limit)?;
+    let mut run = |inputs: &[Vec<u8>], seed: bool, worker: &mut Worker| -> std::io::Result<()> {
+        for (input, reply) in run_batch(exe, target, options, worker, inputs)? {
+            tally.record(input, reply, seed, findings_dir);
         }
         Ok(())
     };
     for seed in &seeds {
-        run(&seed.input, true, &mut worker)?;
+        run(std::slice::from_ref(&seed.input), true, &mut worker)?;
     }
     let stream = target_stream(options.seed, target);
+    let mut batch = Vec::with_capacity(BATCH);
     for i in 0..options.execs {
         let mut rng = Rng::new(stream ^ (i as u64).wrapping_mul(0x2545_f491_4f6c_dd1d));
         let base = &seeds[i % seeds.len()].input;
-        let input = mutate::mutate(base, &material, &mut rng);
-        run(&input, false, &mut worker)?;
+        batch.push(mutate::mutate(base, &material, &mut rng));
+        if batch.len() == BATCH || i + 1 == options.execs {
+            run(&batch, false, &mut worker)?;
+            batch.clear();
+        }
     }
     drop(worker);
     tally.report.seconds = start.elapsed().as_secs_f64();
     Ok(tally.report)
+}
+
+/// Inputs sent to a worker at a time.
+const BATCH: usize = 64;
+
+/// Runs `inputs` on `worker`, pairing each with its reply. When the worker dies or hangs in
+/// a batch, its held replies are lost, so the inputs without a reply are run again one at a
+/// time in fresh workers: the input that kills a worker is found, and a death that does not
+/// come again is reported on the first of them.
+fn run_batch<'a>(
+    exe: &Path,
+    target: Target,
+    options: &SmokeOptions,
+    worker: &mut Worker,
+    inputs: &'a [Vec<u8>],
+) -> std::io::Result<Vec<(&'a [u8], Reply)>> {
+    let mut replies = worker.run(inputs, options.hang_limit);
+    let death = match replies.last() {
+        Some(Reply::Died(_) | Reply::Hung) => replies.pop(),
+        _ => None,
+    };
+    let mut paired: Vec<(&[u8], Reply)> = inputs.iter().map(Vec::as_slice).zip(replies).collect();
+    let Some(death) = death else {
+        return Ok(paired);
+    };
+    *worker = Worker::spawn(exe, target, options)?;
+    let unanswered = &inputs[paired.len()..];
+    if let [input] = unanswered {
+        paired.push((input.as_slice(), death));
+        return Ok(paired);
+    }
+    let mut reproduced = false;
+    let mut again = Vec::with_capacity(unanswered.len());
+    for input in unanswered {
+        let reply = worker.run(std::slice::from_ref(input), options.hang_limit);
+        let reply = reply.into_iter().next().unwrap_or(Reply::Hung);
+        if matches!(reply, Reply::Died(_) | Reply::Hung) {
+            reproduced = true;
+            *worker = Worker::spawn(exe, target, options)?;
+        }
+        again.push((input.as_slice(), reply));
+    }
+    if !reproduced {
+        again[0].1 = death;
+    }
+    paired.extend(again);
+    Ok(paired)
 }
 
 /// What makes two problems the same: their message with every number (infinities and NaN

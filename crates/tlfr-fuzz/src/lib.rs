@@ -23,8 +23,19 @@ pub use target::{Outcome, Target};
 
 use std::path::{Path, PathBuf};
 
-/// The heap limit of one input: more is a finding.
+/// The heap limit of one input unless [`HEAP_LIMIT_ENV`] says otherwise: more is a finding.
 pub const HEAP_LIMIT: usize = 1 << 30;
+
+/// Environment variable overriding the heap limit of one input, in bytes.
+pub const HEAP_LIMIT_ENV: &str = "TLFR_FUZZ_HEAP_LIMIT";
+
+/// The heap limit of one input: [`HEAP_LIMIT_ENV`] bytes, else [`HEAP_LIMIT`].
+pub fn heap_limit() -> usize {
+    std::env::var(HEAP_LIMIT_ENV)
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(HEAP_LIMIT)
+}
 
 /// A private directory for the files of one input at a time, removed after each input.
 pub struct Workdir {
@@ -61,11 +72,11 @@ impl Workdir {
 }
 
 /// Limits the process to one worker thread (fuzzing runs one input at a time on one core,
-/// and the results do not depend on the thread count) and the heap to [`HEAP_LIMIT`].
+/// and the results do not depend on the thread count) and the heap to [`heap_limit`].
 /// Call in the process that runs inputs (under a fork server, in the forked child).
 pub fn init_process() {
     let _ = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build_global();
-    budget::set_limit(HEAP_LIMIT);
+    budget::set_limit(heap_limit());
 }

@@ -43,6 +43,9 @@ enum Command {
         /// Time limit of each stage of an input, in seconds.
         #[arg(long, default_value_t = watchdog::DEFAULT_LIMIT.as_secs_f64())]
         stage_limit: f64,
+        /// Heap limit of each input, in MiB.
+        #[arg(long, default_value_t = tlfr_fuzz::HEAP_LIMIT >> 20)]
+        heap_limit: usize,
     },
     /// Runs inputs (AFL++ queue or crash files, saved findings) in this process and prints
     /// each outcome, time and peak heap; a finding panics or aborts as it did when found.
@@ -102,6 +105,7 @@ fn main() -> anyhow::Result<()> {
             seed,
             findings,
             stage_limit,
+            heap_limit,
         } => {
             let options = SmokeOptions {
                 execs,
@@ -114,6 +118,7 @@ fn main() -> anyhow::Result<()> {
                 findings_dir: Some(findings),
                 stage_limit: Duration::try_from_secs_f64(stage_limit)
                     .context("--stage-limit must be a positive number of seconds")?,
+                heap_limit: heap_limit.saturating_mul(1 << 20),
                 hang_limit: Duration::from_secs(30).max(Duration::from_secs_f64(stage_limit * 4.0)),
             };
             smoke(&options)?

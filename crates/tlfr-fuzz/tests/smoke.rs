@@ -24,6 +24,7 @@ fn smoke_campaign_finds_nothing() {
         // Longer than a campaign's 2 s: CI machines are shared, and this guards against hangs
         // and blow-ups rather than timing small inputs.
         stage_limit: Duration::from_secs(10),
+        heap_limit: tlfr_fuzz::HEAP_LIMIT,
         hang_limit: Duration::from_secs(60),
     };
     let readers: Vec<Target> = Target::ALL
@@ -49,4 +50,59 @@ fn smoke_campaign_finds_nothing() {
     }
     let findings: Vec<_> = reports.iter().flat_map(|r| &r.findings).collect();
     assert!(findings.is_empty(), "{summary}");
+}
+
+/// Heap limit of the test below: some EXR inputs need more.
+const SMALL_HEAP: usize = 256 << 10;
+
+/// A worker that dies in a batch of inputs (here: past a heap limit small enough that some
+/// inputs need more) takes its held replies with it; every input is still counted once, and
+/// each death is reported on an input that dies again when run alone.
+#[test]
+fn a_worker_death_is_reported_on_the_input_that_caused_it() {
+    let findings = Path::new(env!("CARGO_TARGET_TMPDIR")).join("fuzz-deaths");
+    let _ = std::fs::remove_dir_all(&findings);
+    let execs = 300;
+    let options = SmokeOptions {
+        execs,
+        targets: vec![Target::Exr],
+        seed: 1,
+        findings_dir: Some(findings.clone()),
+        stage_limit: Duration::from_secs(10),
+        heap_limit: SMALL_HEAP,
+        hang_limit: Duration::from_secs(60),
+    };
+    let exe = Path::new(env!("CARGO_BIN_EXE_tlfr-fuzz"));
+    let reports = campaign::smoke(exe, &options).expect("cannot run the smoke campaign");
+    let summary = campaign::summary(&reports);
+    println!("{summary}");
+    let scratch = std::env::temp_dir().join(format!("tlfr-fuzz-seeds-{}", std::process::id()));
+    std::fs::create_dir_all(&scratch).unwrap();
+    let seeds = tlfr_fuzz::seeds::seeds(Target::Exr, &scratch).len();
+    let _ = std::fs::remove_dir_all(&scratch);
+    assert_eq!(reports[0].execs, seeds + execs, "{summary}");
+    let deaths: Vec<_> = reports[0]
+        .findings
+        .iter()
+        .filter(|f| f.problem.starts_with("died"))
+        .collect();
+    assert!(
+        !deaths.is_empty(),
+        "no input passed a 256 KiB heap\n{summary}"
+    );
+    for death in deaths {
+        let input = death.saved.as_ref().expect("findings are saved");
+        let status = std::process::Command::new(exe)
+            .args(["run", "exr"])
+            .arg(input)
+            .env(tlfr_fuzz::HEAP_LIMIT_ENV, SMALL_HEAP.to_string())
+            .output()
+            .expect("cannot run tlfr-fuzz")
+            .status;
+        assert!(
+            !status.success(),
+            "{} did not die when run alone\n{summary}",
+            input.display()
+        );
+    }
 }

@@ -659,8 +659,8 @@ impl Spill {
             buffer.clear();
             Ok::<(), Error>(())
         };
-        let mut chunk = vec![0u8; (8 << 20) / stride * stride];
         let mut left = counts.iter().sum::<u64>() as usize * stride;
+        let mut chunk = vec![0u8; left.min((8 << 20) / stride * stride)];
         while left > 0 {
             let n = left.min(chunk.len());
             spill
