@@ -162,11 +162,18 @@ fn window_mean(sum: f64, count: u32) -> f32 {
 
 /// Summed-area tables of the finite values of an image and of their count, so that the cost
 /// of a window's sum does not depend on its size.
+///
+/// A window's sum is a difference of sums over much of the image, which rounding leaves a
+/// little off: where the values are all 0 (a flat region, every sample of its pixels alike)
+/// it can come out just below 0. Windows of a table of non-negative values (variances) are
+/// therefore never given a negative sum, which would make a weight `V / (V + B)` leave
+/// [0, 1] or divide 0 by 0.
 struct SummedArea {
     width: usize,
     height: usize,
     sums: Vec<f64>,
     counts: Vec<u32>,
+    nonnegative: bool,
 }
 
 impl SummedArea {
@@ -193,6 +200,7 @@ impl SummedArea {
             height,
             sums,
             counts,
+            nonnegative: values.iter().filter(|v| v.is_finite()).all(|v| *v >= 0.0),
         }
     }
 
@@ -212,6 +220,7 @@ impl SummedArea {
                     y1 * stride + x1,
                 );
                 let sum = self.sums[d] - self.sums[b] - self.sums[c] + self.sums[a];
+                let sum = if self.nonnegative { sum.max(0.0) } else { sum };
                 let count = self.counts[d] + self.counts[a] - self.counts[b] - self.counts[c];
                 out.push(f(sum, count));
             }
@@ -361,5 +370,42 @@ mod tests {
         assert_eq!(kept_fraction(4.0, 1.0), 0.75);
         assert_eq!(kept_fraction(1.0, 4.0), 0.0);
         assert_eq!(kept_fraction(inf, 1.0), 0.0);
+    }
+
+    /// Variances over a large image, spread over decades where the image is busy and 0 in a
+    /// flat region below and right of it (every sample of its pixels alike), as in a
+    /// 1920x1080, 64-spp render of a checkered wall. The window sums over the flat region
+    /// difference sums over most of the image; unclamped, rounding made some just below 0,
+    /// and the blend's weight `V / (V + B)` then left [0, 1] or was 0 / 0, a black pixel.
+    #[test]
+    fn window_sums_of_variances_are_never_negative() {
+        let (width, height) = (1920usize, 1080usize);
+        let mut state = 1u64;
+        let mut random = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let flat = |x: usize, y: usize| x >= width / 2 && y >= height / 2;
+        let variances: Vec<f32> = (0..width * height)
+            .map(|i| {
+                let v = 10f32.powf(-6.0 + 5.0 * random());
+                if flat(i % width, i / width) {
+                    0.0
+                } else {
+                    v
+                }
+            })
+            .collect();
+        let table = SummedArea::new(&variances, width, height);
+        let means = table.map_windows(WINDOW_RADIUS, window_mean);
+        let negative = means.iter().filter(|m| **m < 0.0).count();
+        assert_eq!(negative, 0, "{negative} window means below 0");
+        let weights_outside = means
+            .iter()
+            .filter(|&&b| !(0.0..=1.0).contains(&box_weight(1e-17, b)))
+            .count();
+        assert_eq!(weights_outside, 0);
     }
 }
