@@ -393,26 +393,47 @@ fn leaves_and_order(mut items: Vec<Item>) -> (Vec<ModelLanes>, Vec<u32>) {
     (leaves, order)
 }
 
+/// Destinations per bucket of [`permute`] (a bucket's samples fit in a core's cache).
+const PERMUTE_BUCKET_SHIFT: u32 = 12;
+
 /// Puts `samples` in the order `order` (a permutation of their indices): `samples[k]`
-/// becomes the old `samples[order[k]]`, in place, one cycle of the permutation at a time.
+/// becomes the old `samples[order[k]]`, in place. Following the permutation's cycles
+/// through the whole array waits on memory at every step, so each sample first goes to its
+/// bucket of 4096 consecutive destinations (an in-place radix pass whose writes go to one
+/// place per bucket), then to its place within its bucket, in the cache.
 fn permute(samples: &mut [Prepared], order: &[u32]) {
     debug_assert_eq!(samples.len(), order.len());
-    let mut placed = vec![false; samples.len()];
-    for start in 0..samples.len() {
-        if placed[start] {
-            continue;
-        }
-        let first = samples[start];
-        let mut to = start;
-        loop {
-            placed[to] = true;
-            let from = order[to] as usize;
-            if from == start {
-                samples[to] = first;
-                break;
+    let mut destination = vec![0u32; samples.len()];
+    for (to, &from) in order.iter().enumerate() {
+        destination[from as usize] = to as u32;
+    }
+    let count = samples.len();
+    let bucket = |d: u32| (d >> PERMUTE_BUCKET_SHIFT) as usize;
+    let bounds = |b: usize| {
+        let size = 1usize << PERMUTE_BUCKET_SHIFT;
+        b * size..((b + 1) * size).min(count)
+    };
+    let buckets = bucket(count.saturating_sub(1) as u32) + 1;
+    // Before `heads[b]`, bucket b holds only its own samples.
+    let mut heads: Vec<usize> = (0..buckets).map(|b| bounds(b).start).collect();
+    for b in 0..buckets {
+        let end = bounds(b).end;
+        while heads[b] < end {
+            let i = heads[b];
+            let home = bucket(destination[i]);
+            if home != b {
+                let j = heads[home];
+                samples.swap(i, j);
+                destination.swap(i, j);
             }
-            samples[to] = samples[from];
-            to = from;
+            heads[home] += 1;
+        }
+    }
+    for i in 0..count {
+        while destination[i] as usize != i {
+            let j = destination[i] as usize;
+            samples.swap(i, j);
+            destination.swap(i, j);
         }
     }
 }
@@ -872,6 +893,28 @@ pub(super) mod tests {
                 Prepared::new(&s, coc)
             })
             .collect()
+    }
+
+    #[test]
+    fn permute_puts_every_sample_where_the_order_says() {
+        // Several buckets and a partial last one; a shuffle that moves samples across them.
+        let n = 3 * (1 << PERMUTE_BUCKET_SHIFT) + 17;
+        let mut order: Vec<u32> = (0..n as u32).collect();
+        for i in (1..n).rev() {
+            let j = hash_words(&[i as u32, 7]) as usize % (i + 1);
+            order.swap(i, j);
+        }
+        let original: Vec<Prepared> = (0..n)
+            .map(|i| Prepared {
+                rgb: [i as f32, 0.0, 0.0],
+                ..Default::default()
+            })
+            .collect();
+        let mut samples = original.clone();
+        permute(&mut samples, &order);
+        for (k, &from) in order.iter().enumerate() {
+            assert_eq!(samples[k].rgb, original[from as usize].rgb, "position {k}");
+        }
     }
 
     #[test]
