@@ -1,39 +1,13 @@
 //! `tlfr reconstruct --aux`: the features as EXR layers or PFM files beside the image, and
 //! the errors for buffers without the channels and outputs that cannot hold them.
 
+mod common;
+
+use common::{assert_clean_error, assert_success, path_str, stderr, tlfr};
+
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 use tlfr_core::image::{self, Image};
-
-fn tlfr(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tlfr"))
-        .args(args)
-        .output()
-        .expect("the tlfr binary runs")
-}
-
-fn stderr(output: &Output) -> String {
-    String::from_utf8_lossy(&output.stderr).into_owned()
-}
-
-fn assert_success(output: &Output) {
-    assert!(output.status.success(), "tlfr failed: {}", stderr(output));
-}
-
-/// Checks a clean failure: exit status 1, an `error:` line naming `fragment`, no panic.
-fn assert_clean_error(output: &Output, fragment: &str) {
-    let err = stderr(output);
-    assert_eq!(output.status.code(), Some(1), "stderr: {err}");
-    assert!(
-        err.starts_with("error: ") && !err.contains("panicked"),
-        "{err}"
-    );
-    assert!(err.contains(fragment), "`{fragment}` not in stderr: {err}");
-}
-
-fn path_str(path: &Path) -> &str {
-    path.to_str().expect("temporary paths are UTF-8")
-}
 
 /// Renders a small defocused, textured preset to `path`, with the extra channels if asked.
 fn render(path: &Path, extra_channels: bool) {

@@ -1,22 +1,12 @@
 //! `tlfr check`: exit status, text and JSON output on a rendered buffer and on a copy with
 //! negated motion vectors.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn tlfr(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tlfr"))
-        .args(args)
-        .output()
-        .expect("the tlfr binary runs")
-}
+use common::{path_str, tlfr};
 
 fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
-}
-
-fn path_str(path: &Path) -> &str {
-    path.to_str().expect("temporary paths are UTF-8")
 }
 
 #[test]

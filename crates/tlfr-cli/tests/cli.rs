@@ -1,49 +1,15 @@
 //! End-to-end tests of the `tlfr` binary: each test writes its own inputs, runs the real
 //! executable and checks its output files, stdout, stderr and exit status.
 
+mod common;
+
+use common::{assert_clean_error, assert_success, path_str, stderr, stdout, tlfr};
+
 #[path = "../../tlfr-core/tests/common/malformed_corpus.rs"]
 mod corpus;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-/// Runs `tlfr` with `args`.
-fn tlfr(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tlfr"))
-        .args(args)
-        .output()
-        .expect("the tlfr binary runs")
-}
-
-fn stderr(output: &Output) -> String {
-    String::from_utf8_lossy(&output.stderr).into_owned()
-}
-
-fn stdout(output: &Output) -> String {
-    String::from_utf8_lossy(&output.stdout).into_owned()
-}
-
-fn assert_success(output: &Output) {
-    assert!(
-        output.status.success(),
-        "tlfr failed: {:?}\n{}",
-        output.status,
-        stderr(output)
-    );
-}
-
-/// Checks a clean failure: exit status 1, an `error:` line, no panic message.
-fn assert_clean_error(output: &Output, fragment: &str) {
-    let err = stderr(output);
-    assert_eq!(output.status.code(), Some(1), "stderr: {err}");
-    assert!(err.starts_with("error: "), "stderr: {err}");
-    assert!(!err.contains("panicked"), "stderr: {err}");
-    assert!(err.contains(fragment), "`{fragment}` not in stderr: {err}");
-}
-
-fn path_str(path: &Path) -> &str {
-    path.to_str().expect("temporary paths are UTF-8")
-}
 
 /// A small xorshift generator, so the tests make the same samples on every run.
 struct Rng(u64);

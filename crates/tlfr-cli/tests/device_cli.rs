@@ -2,6 +2,10 @@
 //! serves) agree with the CPU, and without an adapter `gpu` fails cleanly while `auto` takes
 //! the CPU.
 
+mod common;
+
+use common::{path_str, stderr};
+
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -14,17 +18,9 @@ fn tlfr(args: &[&str], backend: Option<&str>) -> Output {
     command.output().expect("the tlfr binary runs")
 }
 
-fn stderr(output: &Output) -> String {
-    String::from_utf8_lossy(&output.stderr).into_owned()
-}
-
 fn ok(output: Output) -> Output {
     assert!(output.status.success(), "tlfr failed: {}", stderr(&output));
     output
-}
-
-fn path(p: &Path) -> &str {
-    p.to_str().expect("temporary paths are UTF-8")
 }
 
 fn render(dir: &Path) -> std::path::PathBuf {
@@ -41,7 +37,7 @@ fn render(dir: &Path) -> std::path::PathBuf {
             "24",
             "-q",
             "-o",
-            path(&input),
+            path_str(&input),
         ],
         None,
     ));
@@ -57,9 +53,9 @@ fn gpu_reconstruction_agrees_with_the_cpu_and_names_its_device() {
         ok(tlfr(
             &[
                 "reconstruct",
-                path(&input),
+                path_str(&input),
                 "-o",
-                path(out),
+                path_str(out),
                 "--rps",
                 "8",
                 "--device",
@@ -74,7 +70,10 @@ fn gpu_reconstruction_agrees_with_the_cpu_and_names_its_device() {
         "{on_gpu}"
     );
     assert!(stderr(&run("cpu", &cpu)).contains("on CPU"));
-    let compared = ok(tlfr(&["compare", path(&gpu), path(&cpu), "--json"], None));
+    let compared = ok(tlfr(
+        &["compare", path_str(&gpu), path_str(&cpu), "--json"],
+        None,
+    ));
     let json: serde_json::Value = serde_json::from_slice(&compared.stdout).unwrap();
     let psnr = json["psnr"].as_f64().unwrap_or(f64::INFINITY);
     assert!(psnr >= 60.0, "GPU against CPU: {psnr} dB");
@@ -105,9 +104,9 @@ fn without_an_adapter_gpu_fails_cleanly_and_auto_takes_the_cpu() {
     let args = |device| {
         [
             "reconstruct",
-            path(&input),
+            path_str(&input),
             "-o",
-            path(&out),
+            path_str(&out),
             "--rps",
             "2",
             "--device",

@@ -2,22 +2,15 @@
 //! v1.3 buffer checked by `tlfr check` and reconstructed against a brute-force render of the
 //! same analytic scene.
 
+mod common;
+
+use common::{path_str, tlfr};
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn docs() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs")
-}
-
-fn tlfr(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tlfr"))
-        .args(args)
-        .output()
-        .expect("the tlfr binary runs")
-}
-
-fn path_str(path: &Path) -> &str {
-    path.to_str().expect("temporary paths are UTF-8")
 }
 
 fn succeed(what: &str, output: Output) -> String {

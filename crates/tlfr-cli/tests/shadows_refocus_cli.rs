@@ -1,28 +1,11 @@
 //! End-to-end tests of `tlfr refocus`, `tlfr render --shadow-spp` and the shadow section in
 //! `tlfr info`.
 
+mod common;
+
+use common::{assert_success, path_str, tlfr};
+
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn tlfr(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tlfr"))
-        .args(args)
-        .output()
-        .expect("the tlfr binary runs")
-}
-
-fn assert_success(output: &Output) {
-    assert!(
-        output.status.success(),
-        "tlfr failed: {:?}\n{}",
-        output.status,
-        String::from_utf8_lossy(&output.stderr)
-    );
-}
-
-fn path(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 #[test]
 fn refocus_writes_one_exr_and_png_per_frame() {
@@ -31,11 +14,13 @@ fn refocus_writes_one_exr_and_png_per_frame() {
     let render = [
         "render", "foliage", "--spp", "2", "--width", "24", "--height", "16",
     ];
-    assert_success(&tlfr(&[&render[..], &["-q", "-o", path(&buffer)]].concat()));
+    assert_success(&tlfr(
+        &[&render[..], &["-q", "-o", path_str(&buffer)]].concat(),
+    ));
     let frames = dir.path().join("frames");
     let args = [
         "refocus",
-        path(&buffer),
+        path_str(&buffer),
         "--from",
         "2.5",
         "--to",
@@ -43,7 +28,7 @@ fn refocus_writes_one_exr_and_png_per_frame() {
         "--frames",
         "3",
     ];
-    let rest = ["--rps", "2", "-q", "-o", path(&frames)];
+    let rest = ["--rps", "2", "-q", "-o", path_str(&frames)];
     assert_success(&tlfr(&[&args[..], &rest[..]].concat()));
     for i in 0..3 {
         for ext in ["exr", "png"] {
@@ -52,13 +37,13 @@ fn refocus_writes_one_exr_and_png_per_frame() {
     }
     let bad = tlfr(&[
         "refocus",
-        path(&buffer),
+        path_str(&buffer),
         "--from",
         "0",
         "--to",
         "8",
         "-o",
-        path(&frames),
+        path_str(&frames),
     ]);
     assert_eq!(bad.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("focus distance"));
@@ -78,16 +63,16 @@ fn shadowed_render_stores_a_shadow_section_that_info_shows() {
         "20x10",
         "-q",
         "-o",
-        path(&buffer),
+        path_str(&buffer),
     ];
     assert_success(&tlfr(&[&render[..], &shadow[..]].concat()));
-    let info = tlfr(&["info", path(&buffer)]);
+    let info = tlfr(&["info", path_str(&buffer)]);
     assert_success(&info);
     let text = String::from_utf8_lossy(&info.stdout);
     assert!(text.contains("camera, shadow"), "{text}");
     assert!(text.contains("20 x 10 grid"), "{text}");
     let bin = dir.path().join("s.bin");
-    let refused = tlfr(&[&render[..], &["--shadow-spp", "2", "-o", path(&bin)]].concat());
+    let refused = tlfr(&[&render[..], &["--shadow-spp", "2", "-o", path_str(&bin)]].concat());
     assert!(!refused.status.success());
 }
 
@@ -98,17 +83,17 @@ fn reconstruct_uses_the_shadow_field_and_takes_focus_options() {
     let render = [
         "render", "shadows", "--spp", "2", "--width", "24", "--height", "16",
     ];
-    let shadow = ["--shadow-spp", "2", "-q", "-o", path(&buffer)];
+    let shadow = ["--shadow-spp", "2", "-q", "-o", path_str(&buffer)];
     assert_success(&tlfr(&[&render[..], &shadow[..]].concat()));
     let out = dir.path().join("o.png");
     let base = [
         "reconstruct",
-        path(&buffer),
+        path_str(&buffer),
         "--rps",
         "2",
         "-q",
         "-o",
-        path(&out),
+        path_str(&out),
     ];
     assert_success(&tlfr(&base));
     // Box integration of samples without shadow rays is refused unless asked for.
@@ -144,9 +129,13 @@ fn overscan_renders_a_guard_band_and_outputs_only_the_image() {
     let render = [
         "render", "foliage", "--spp", "2", "--width", "24", "--height", "16",
     ];
-    let wide = [&render[..], &["--overscan", "3", "-q", "-o", path(&buffer)]].concat();
+    let wide = [
+        &render[..],
+        &["--overscan", "3", "-q", "-o", path_str(&buffer)],
+    ]
+    .concat();
     assert_success(&tlfr(&wide));
-    let info = tlfr(&["info", path(&buffer)]);
+    let info = tlfr(&["info", path_str(&buffer)]);
     assert_success(&info);
     let text = String::from_utf8_lossy(&info.stdout).into_owned();
     assert!(text.contains("30 x 22 pixels"), "{text}");
@@ -159,22 +148,28 @@ fn overscan_renders_a_guard_band_and_outputs_only_the_image() {
         let image = dir.path().join(format!("{method}.pfm"));
         let args = [
             "reconstruct",
-            path(&buffer),
+            path_str(&buffer),
             "--method",
             method,
             "--rps",
             "2",
         ];
-        let out = ["-q", "-o", path(&image)];
+        let out = ["-q", "-o", path_str(&image)];
         assert_success(&tlfr(&[&args[..], focus, &out[..]].concat()));
         assert_eq!(pfm_size(&image), (24, 16), "{method}");
     }
     let v13 = dir.path().join("wide.bin");
-    let refused = tlfr(&["convert", path(&buffer), path(&v13)]);
+    let refused = tlfr(&["convert", path_str(&buffer), path_str(&v13)]);
     assert_eq!(refused.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&refused.stderr).contains("display window"));
     let image = dir.path().join("image.exr");
-    let refused = tlfr(&[&render[..], &["--overscan", "3", "--image", path(&image)]].concat());
+    let refused = tlfr(
+        &[
+            &render[..],
+            &["--overscan", "3", "--image", path_str(&image)],
+        ]
+        .concat(),
+    );
     assert!(!refused.status.success() && !image.exists());
 }
 
@@ -186,18 +181,18 @@ fn refocusing_past_the_guard_band_prints_the_band_it_needs() {
     ];
     let note_for = |overscan: &str| {
         let buffer = dir.path().join(format!("f{overscan}.tlfr"));
-        let args = ["--overscan", overscan, "-o", path(&buffer)];
+        let args = ["--overscan", overscan, "-o", path_str(&buffer)];
         assert_success(&tlfr(&[&render[..], &args[..]].concat()));
         let image = dir.path().join(format!("f{overscan}.pfm"));
         let run = tlfr(&[
             "reconstruct",
-            path(&buffer),
+            path_str(&buffer),
             "--focus-distance",
             "2.5",
             "--rps",
             "1",
             "-o",
-            path(&image),
+            path_str(&image),
         ]);
         assert_success(&run);
         let stderr = String::from_utf8_lossy(&run.stderr).into_owned();
