@@ -393,31 +393,62 @@ fn leaves_and_order(mut items: Vec<Item>) -> (Vec<ModelLanes>, Vec<u32>) {
     (leaves, order)
 }
 
-/// Destinations per bucket of [`permute`] (a bucket's samples fit in a core's cache).
+/// Destinations per bucket of [`permute`]'s last radix pass, as a power of 2 (a bucket's
+/// samples fit in a core's cache).
 const PERMUTE_BUCKET_SHIFT: u32 = 12;
+
+/// Most buckets a range is split into by one radix pass of [`permute`], as a power of 2, so
+/// that the places written at once stay few (in the cache and the TLB).
+const PERMUTE_FAN_SHIFT: u32 = 8;
 
 /// Puts `samples` in the order `order` (a permutation of their indices): `samples[k]`
 /// becomes the old `samples[order[k]]`, in place. Following the permutation's cycles
-/// through the whole array waits on memory at every step, so each sample first goes to its
-/// bucket of 4096 consecutive destinations (an in-place radix pass whose writes go to one
-/// place per bucket), then to its place within its bucket, in the cache.
+/// through the whole array waits on memory at every step, so the samples are first sorted
+/// by destination, in place, a few bits at a time (radix passes over ever smaller ranges,
+/// each writing to at most 256 places at once), into buckets of 4096 consecutive
+/// destinations; the cycles are then followed within each bucket, in the cache.
 fn permute(samples: &mut [Prepared], order: &[u32]) {
     debug_assert_eq!(samples.len(), order.len());
-    let mut destination = vec![0u32; samples.len()];
+    let count = samples.len();
+    let mut destination = vec![0u32; count];
     for (to, &from) in order.iter().enumerate() {
         destination[from as usize] = to as u32;
     }
-    let count = samples.len();
-    let bucket = |d: u32| (d >> PERMUTE_BUCKET_SHIFT) as usize;
-    let bounds = |b: usize| {
-        let size = 1usize << PERMUTE_BUCKET_SHIFT;
-        b * size..((b + 1) * size).min(count)
-    };
-    let buckets = bucket(count.saturating_sub(1) as u32) + 1;
+    let mut shift = PERMUTE_BUCKET_SHIFT;
+    while (count.saturating_sub(1) >> shift) >= 1 << PERMUTE_FAN_SHIFT {
+        shift += PERMUTE_FAN_SHIFT;
+    }
+    let mut range = count.max(1);
+    while shift >= PERMUTE_BUCKET_SHIFT {
+        for start in (0..count).step_by(range) {
+            let end = (start + range).min(count);
+            let (part, to) = (&mut samples[start..end], &mut destination[start..end]);
+            sort_into_buckets(part, to, start, shift);
+        }
+        range = 1 << shift;
+        shift -= PERMUTE_FAN_SHIFT;
+    }
+    for i in 0..count {
+        while destination[i] as usize != i {
+            let j = destination[i] as usize;
+            samples.swap(i, j);
+            destination.swap(i, j);
+        }
+    }
+}
+
+/// One in-place radix pass of [`permute`] over the range of positions from `start` (a
+/// multiple of `1 << shift`), whose samples are all destined for it: afterwards each bucket
+/// of `1 << shift` consecutive positions holds the samples destined for it.
+fn sort_into_buckets(samples: &mut [Prepared], destination: &mut [u32], start: usize, shift: u32) {
+    let base = start >> shift;
+    let bucket = |d: u32| (d >> shift) as usize - base;
+    let size = 1usize << shift;
+    let buckets = samples.len().div_ceil(size);
     // Before `heads[b]`, bucket b holds only its own samples.
-    let mut heads: Vec<usize> = (0..buckets).map(|b| bounds(b).start).collect();
+    let mut heads: Vec<usize> = (0..buckets).map(|b| b * size).collect();
     for b in 0..buckets {
-        let end = bounds(b).end;
+        let end = ((b + 1) * size).min(samples.len());
         while heads[b] < end {
             let i = heads[b];
             let home = bucket(destination[i]);
@@ -427,13 +458,6 @@ fn permute(samples: &mut [Prepared], order: &[u32]) {
                 destination.swap(i, j);
             }
             heads[home] += 1;
-        }
-    }
-    for i in 0..count {
-        while destination[i] as usize != i {
-            let j = destination[i] as usize;
-            samples.swap(i, j);
-            destination.swap(i, j);
         }
     }
 }
@@ -897,8 +921,9 @@ pub(super) mod tests {
 
     #[test]
     fn permute_puts_every_sample_where_the_order_says() {
-        // Several buckets and a partial last one; a shuffle that moves samples across them.
-        let n = 3 * (1 << PERMUTE_BUCKET_SHIFT) + 17;
+        // Two radix passes, a partial last range and bucket; a shuffle across all of them.
+        let n =
+            (1 << (PERMUTE_BUCKET_SHIFT + PERMUTE_FAN_SHIFT)) + (1 << PERMUTE_BUCKET_SHIFT) + 17;
         let mut order: Vec<u32> = (0..n as u32).collect();
         for i in (1..n).rev() {
             let j = hash_words(&[i as u32, 7]) as usize % (i + 1);
