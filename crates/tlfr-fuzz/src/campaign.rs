@@ -300,7 +300,7 @@ impl TargetReport {
 
 /// Runs the smoke campaign with worker processes started from `exe` (`tlfr-fuzz`).
 pub fn smoke(exe: &Path, options: &SmokeOptions) -> std::io::Result<Vec<TargetReport>> {
-    let scratch = Workdir::for_process();
+    let scratch = Workdir::unique();
     std::fs::create_dir_all(scratch.path())?;
     let reports = options
         .targets

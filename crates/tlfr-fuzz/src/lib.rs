@@ -65,6 +65,19 @@ impl Workdir {
         outcome
     }
 
+    /// A directory of its own for each call in this process (the campaigns of tests running
+    /// side by side each need one): the process's, with a number after it.
+    pub fn unique() -> Workdir {
+        static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let process = Workdir::for_process().path;
+        let mut name = process.file_name().unwrap_or_default().to_os_string();
+        name.push(format!("-{call}"));
+        Workdir {
+            path: process.with_file_name(name),
+        }
+    }
+
     /// The directory.
     pub fn path(&self) -> &Path {
         &self.path
