@@ -46,12 +46,17 @@ impl Workdir {
     /// A directory named for this process under `$TLFR_FUZZ_DIR`, else `/dev/shm` when it
     /// exists (no disk writes), else the system's temporary directory.
     pub fn for_process() -> Workdir {
+        Workdir::named(format!("tlfr-fuzz-{}", std::process::id()))
+    }
+
+    /// `name` under `$TLFR_FUZZ_DIR`, `/dev/shm` or the temporary directory.
+    fn named(name: String) -> Workdir {
         let base = std::env::var_os("TLFR_FUZZ_DIR")
             .map(PathBuf::from)
             .or_else(|| Some(PathBuf::from("/dev/shm")).filter(|p| p.is_dir()))
             .unwrap_or_else(std::env::temp_dir);
         Workdir {
-            path: base.join(format!("tlfr-fuzz-{}", std::process::id())),
+            path: base.join(name),
         }
     }
 
@@ -70,12 +75,7 @@ impl Workdir {
     pub fn unique() -> Workdir {
         static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
         let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let process = Workdir::for_process().path;
-        let mut name = process.file_name().unwrap_or_default().to_os_string();
-        name.push(format!("-{call}"));
-        Workdir {
-            path: process.with_file_name(name),
-        }
+        Workdir::named(format!("tlfr-fuzz-{}-{call}", std::process::id()))
     }
 
     /// The directory.

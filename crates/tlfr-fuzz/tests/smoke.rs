@@ -76,10 +76,10 @@ fn a_worker_death_is_reported_on_the_input_that_caused_it() {
     let reports = campaign::smoke(exe, &options).expect("cannot run the smoke campaign");
     let summary = campaign::summary(&reports);
     println!("{summary}");
-    let scratch = std::env::temp_dir().join(format!("tlfr-fuzz-seeds-{}", std::process::id()));
-    std::fs::create_dir_all(&scratch).unwrap();
-    let seeds = tlfr_fuzz::seeds::seeds(Target::Exr, &scratch).len();
-    let _ = std::fs::remove_dir_all(&scratch);
+    let scratch = tlfr_fuzz::Workdir::unique();
+    std::fs::create_dir_all(scratch.path()).unwrap();
+    let seeds = tlfr_fuzz::seeds::seeds(Target::Exr, scratch.path()).len();
+    let _ = std::fs::remove_dir_all(scratch.path());
     assert_eq!(reports[0].execs, seeds + execs, "{summary}");
     let deaths: Vec<_> = reports[0]
         .findings

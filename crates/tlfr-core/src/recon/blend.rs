@@ -232,6 +232,7 @@ impl SummedArea {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sampling::{bits_to_unit, hash_words};
 
     #[test]
     fn local_means_skip_unknown_values() {
@@ -380,17 +381,11 @@ mod tests {
     #[test]
     fn window_sums_of_variances_are_never_negative() {
         let (width, height) = (1920usize, 1080usize);
-        let mut state = 1u64;
-        let mut random = move || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 40) as f32 / (1u64 << 24) as f32
-        };
         let flat = |x: usize, y: usize| x >= width / 2 && y >= height / 2;
         let variances: Vec<f32> = (0..width * height)
             .map(|i| {
-                let v = 10f32.powf(-6.0 + 5.0 * random());
+                let random = bits_to_unit(hash_words(&[i as u32]));
+                let v = 10f32.powf(-6.0 + 5.0 * random);
                 if flat(i % width, i / width) {
                     0.0
                 } else {
