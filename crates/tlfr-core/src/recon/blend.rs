@@ -13,8 +13,15 @@
 //! Then a correction of the reconstruction's local bias (the filter's, and the choice of the
 //! visible surface among layers of similar depth): the mean difference between box and the
 //! reconstruction over a few pixels estimates it, with box's noise over that many pixels, and
-//! the estimate is kept in the proportion by which it stands out of that noise (James-Stein
-//! shrinkage), so where box cannot tell, nothing changes.
+//! the estimate is kept in the proportion by which it stands out of [`BIAS_NOISE_MARGIN`]
+//! times that noise (James-Stein shrinkage), so where box cannot tell, nothing changes.
+//!
+//! Both variances are estimates, and each errs in a known direction. The spread of a pixel's
+//! locations over `rps (rps - 1)` is the variance of their mean for independent locations;
+//! the stratified pattern's mean is closer, so the blend takes [`RECON_VARIANCE_SHARE`] of it.
+//! The spread of box's samples overstates box's noise where the renderer stratified them;
+//! the mean square difference between box and the reconstruction over a window is box's noise
+//! plus the reconstruction's error, so box's noise in the bias test is at most that.
 
 use crate::box_filter::BoxMoment;
 use crate::image::Image;
@@ -31,23 +38,72 @@ pub const BIAS_RADIUS: usize = 3;
 /// compared to decide how much of it to keep: 5x5 pixels.
 pub const SHRINK_RADIUS: usize = 2;
 
+/// Share of the spread of a pixel's locations over `rps (rps - 1)` that the blend takes as
+/// the variance of their mean. The pattern is stratified, so its mean is closer than that of
+/// independent locations: where the error is all the locations' integration (strong defocus
+/// over fine texture, no bias), it was 0.36 to 0.42 of the full figure.
+pub const RECON_VARIANCE_SHARE: f32 = 0.5;
+
+/// How many times its noise a bias estimate's mean square must exceed before any of it is
+/// kept. The mean square is itself estimated over few independent windows (the
+/// [`SHRINK_RADIUS`] window of [`BIAS_RADIUS`] windows spans about 2.5 of them), so with a
+/// margin of 1 pure noise was often taken for a bias: over a finely textured, strongly
+/// defocused wall, where box's predicted noise was right within 3% and the true bias 6% of it,
+/// the correction cost 1.7 dB at 4 spp.
+pub const BIAS_NOISE_MARGIN: f32 = 3.0;
+
 /// Combines each pixel of `image` (the reconstruction) with its box estimate `boxes`, given
 /// the variance of the reconstruction's mean at each pixel, `variances`: the blend, then the
 /// correction of the local bias, both reading one summed-area table of box's variances.
 pub fn combine_with_box(image: &mut Image, variances: &[f32], boxes: &[BoxMoment]) {
+    let (width, height) = (image.width as usize, image.height as usize);
     let box_variances: Vec<f32> = boxes.iter().map(|b| b.variance).collect();
-    let table = SummedArea::new(&box_variances, image.width as usize, image.height as usize);
+    let predicted = SummedArea::new(&box_variances, width, height);
     drop(box_variances);
-    blend_with_box(image, variances, boxes, &table);
-    correct_bias(image, boxes, &table);
+    let bounded = bounded_box_variances(image, boxes, &predicted);
+    blend_with_box(image, variances, boxes, &predicted);
+    drop(predicted);
+    correct_bias(image, boxes, &SummedArea::new(&bounded, width, height));
+}
+
+/// Each pixel's box variance, scaled down where box's mean square difference from the
+/// reconstruction `image` over the [`WINDOW_RADIUS`] window is below the window's mean box
+/// variance (`predicted`, the table of the boxes' variances): that difference is box's noise
+/// plus the reconstruction's error, so box's noise is at most it. Unknown variances stay
+/// unknown.
+fn bounded_box_variances(image: &Image, boxes: &[BoxMoment], predicted: &SummedArea) -> Vec<f32> {
+    let (width, height) = (image.width as usize, image.height as usize);
+    let squares: Vec<f32> = (image.pixels.iter().zip(boxes))
+        .map(|(pixel, b)| {
+            if b.variance.is_finite() {
+                (0..3).map(|c| (b.mean[c] - pixel[c]).powi(2)).sum::<f32>() / 3.0
+            } else {
+                f32::INFINITY
+            }
+        })
+        .collect();
+    let observed = local_means(&squares, width, height, WINDOW_RADIUS);
+    let predicted = predicted.map_windows(WINDOW_RADIUS, window_mean);
+    boxes
+        .iter()
+        .zip(observed.iter().zip(&predicted))
+        .map(|(b, (observed, predicted))| {
+            if b.variance.is_finite() {
+                // 0 / 0 over a flat window is NaN, and min keeps the 1.
+                b.variance * (observed / predicted).min(1.0)
+            } else {
+                b.variance
+            }
+        })
+        .collect()
 }
 
 /// Blends each pixel of `image` with its box estimate `boxes` (`box_variances` the table of
 /// their variances), given the variance of the reconstruction's mean at each pixel,
 /// `variances`: weight
-/// `V / (V + B)` for box, with `V` and `B` the means of the reconstruction's and box's
-/// variances over the [`WINDOW_RADIUS`] window (box's over the pixels with at least two
-/// samples). A pixel of fewer than two samples stays as it is: its box value's variance is
+/// `V / (V + B)` for box, with `V` [`RECON_VARIANCE_SHARE`] of the mean of the
+/// reconstruction's variances over the [`WINDOW_RADIUS`] window and `B` the mean of box's
+/// there (over the pixels with at least two samples). A pixel of fewer than two samples stays as it is: its box value's variance is
 /// unknown, and without samples that value is black.
 fn blend_with_box(
     image: &mut Image,
@@ -59,7 +115,7 @@ fn blend_with_box(
     let recon = local_means(variances, width, height, WINDOW_RADIUS);
     let boxed = box_variances.map_windows(WINDOW_RADIUS, window_mean);
     for (i, pixel) in image.pixels.iter_mut().enumerate() {
-        let weight = box_weight(recon[i], boxed[i]);
+        let weight = box_weight(RECON_VARIANCE_SHARE * recon[i], boxed[i]);
         if weight > 0.0 && boxes[i].variance.is_finite() {
             let mean = boxes[i].mean;
             *pixel = [0, 1, 2].map(|c| (1.0 - weight) * pixel[c] + weight * mean[c]);
@@ -70,9 +126,10 @@ fn blend_with_box(
 /// Adds to each pixel of `image` the part of its estimated bias that stands out of box's
 /// noise: `keep * d`, with `d` the mean of `box - image` over the [`BIAS_RADIUS`] window (over
 /// the pixels with a box variance), `n` the variance of that mean (their box variances summed,
-/// over their count squared) and `keep = max(0, 1 - n / |d|^2)` (`|d|^2` the mean over the
-/// channels of `d^2`), `n` and `|d|^2` averaged over the
-/// [`SHRINK_RADIUS`] window first (`box_variances` the table of the boxes' variances).
+/// over their count squared) and `keep = max(0, 1 - m n / |d|^2)` (`|d|^2` the mean over the
+/// channels of `d^2`, `m` the [`BIAS_NOISE_MARGIN`]), `n` and `|d|^2` averaged over the
+/// [`SHRINK_RADIUS`] window first (`box_variances` the table of the boxes' variances, bounded
+/// as [`bounded_box_variances`] does).
 /// Pixels whose windows hold no box variance stay as they are.
 fn correct_bias(image: &mut Image, boxes: &[BoxMoment], box_variances: &SummedArea) {
     let (width, height) = (image.width as usize, image.height as usize);
@@ -87,7 +144,7 @@ fn correct_bias(image: &mut Image, boxes: &[BoxMoment], box_variances: &SummedAr
     for (i, pixel) in image.pixels.iter_mut().enumerate() {
         // The averaged size and noise can be known next to pixels whose own windows hold no
         // box variance; those have no bias estimate.
-        let keep = kept_fraction(size[i], noise[i]);
+        let keep = kept_fraction(size[i], BIAS_NOISE_MARGIN * noise[i]);
         if keep > 0.0 && bias[0][i].is_finite() {
             for (c, value) in pixel.iter_mut().enumerate() {
                 *value += keep * bias[c][i];
@@ -273,8 +330,9 @@ mod tests {
                 variance: 3.0,
             },
         ];
-        // Reconstruction variance 1 against box's 3: a quarter of box.
-        blend(&mut image, &[1.0, 1.0], &boxes);
+        // Reconstruction variance 2, of which the blend takes 1, against box's 3: a quarter
+        // of box.
+        blend(&mut image, &[2.0, 2.0], &boxes);
         assert_eq!(image.pixels, vec![[0.75; 3], [0.75; 3]]);
     }
 
@@ -318,10 +376,11 @@ mod tests {
     fn a_bias_that_stands_out_of_box_noise_is_corrected() {
         let mut image = Image::new(20, 12);
         image.pixels = vec![[0.5; 3]; 240];
-        // Box 0.1 above everywhere, its noise over a 7x7 window 1e-4 / 49: kept nearly whole.
+        // Box 0.1 above everywhere, its noise over a 7x7 window 1e-4 / 49 (more at the
+        // borders, whose windows are clipped): kept nearly whole.
         correct(&mut image, &uniform_boxes(240, 0.6, 1e-4));
         for p in &image.pixels {
-            assert!((p[0] - 0.6).abs() < 1e-4, "{p:?}");
+            assert!((p[0] - 0.6).abs() < 3e-4, "{p:?}");
         }
     }
 
@@ -334,6 +393,77 @@ mod tests {
         // Without any box variance (one sample per pixel) box's noise is unknown.
         correct(&mut image, &uniform_boxes(240, 0.6, f32::INFINITY));
         assert_eq!(image.pixels, vec![[0.5; 3]; 240]);
+    }
+
+    #[test]
+    fn a_bias_within_the_margin_of_its_noise_changes_nothing() {
+        let mut image = Image::new(20, 12);
+        image.pixels = vec![[0.5; 3]; 240];
+        // A difference of 0.1 (mean square 0.01) against a noise of 0.245 / 49 = 0.005 over
+        // the 7x7 window: twice the noise, within the margin.
+        correct(&mut image, &uniform_boxes(240, 0.6, 0.245));
+        assert_eq!(image.pixels, vec![[0.5; 3]; 240]);
+    }
+
+    #[test]
+    fn box_noise_is_at_most_its_mean_square_difference_from_the_reconstruction() {
+        let (width, height) = (20, 12);
+        let mut image = Image::new(width, height);
+        image.pixels = vec![[0.5; 3]; 240];
+        let mut boxes = uniform_boxes(240, 0.51, 1.0);
+        boxes[7].variance = f32::INFINITY;
+        let predicted = table(&boxes, width as usize, height as usize);
+        let bounded = bounded_box_variances(&image, &boxes, &predicted);
+        for (i, v) in bounded.iter().enumerate() {
+            if i == 7 {
+                assert_eq!(*v, f32::INFINITY);
+            } else {
+                assert!((v - 1e-4).abs() < 1e-7, "pixel {i}: {v}");
+            }
+        }
+        // Where box differs more than its variance says, its variance stands.
+        let boxes = uniform_boxes(240, 2.5, 1.0);
+        let predicted = table(&boxes, width as usize, height as usize);
+        assert_eq!(
+            bounded_box_variances(&image, &boxes, &predicted),
+            vec![1.0; 240]
+        );
+    }
+
+    #[test]
+    fn box_noise_alone_leaves_an_accurate_reconstruction_nearly_unchanged() {
+        // The reconstruction's error 0.01 (RMS) everywhere, box's 11 times that: its noise
+        // over a 7x7 window is still 2.5 times the reconstruction's error (as over a finely
+        // textured, strongly defocused wall at 4 spp), and the combination must not add error
+        // by taking that noise for a bias.
+        let (width, height) = (96, 96);
+        let truth = 0.5;
+        let uniform = |i: usize, stream: u32| bits_to_unit(hash_words(&[i as u32, stream])) - 0.5;
+        let mut image = Image::new(width, height);
+        let count = (width * height) as usize;
+        let recon_error = 0.01 * 12f32.sqrt();
+        let box_deviation = (0.01225f32 * 12.0).sqrt();
+        image.pixels = (0..count)
+            .map(|i| [truth + recon_error * uniform(i, 1); 3])
+            .collect();
+        let boxes: Vec<BoxMoment> = (0..count)
+            .map(|i| BoxMoment {
+                mean: [truth + box_deviation * uniform(i, 2); 3],
+                variance: 0.01225,
+            })
+            .collect();
+        let error = |image: &Image| {
+            image
+                .pixels
+                .iter()
+                .map(|p| (p[0] - truth).powi(2))
+                .sum::<f32>()
+                / count as f32
+        };
+        let before = error(&image);
+        combine_with_box(&mut image, &vec![1e-4; count], &boxes);
+        let after = error(&image);
+        assert!(after < 1.1 * before, "error {before} became {after}");
     }
 
     #[test]
