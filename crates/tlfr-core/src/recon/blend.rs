@@ -53,8 +53,9 @@ pub const RECON_VARIANCE_SHARE: f32 = 0.5;
 pub const BIAS_NOISE_MARGIN: f32 = 3.0;
 
 /// Combines each pixel of `image` (the reconstruction) with its box estimate `boxes`, given
-/// the variance of the reconstruction's mean at each pixel, `variances`: the blend, then the
-/// correction of the local bias, both reading one summed-area table of box's variances.
+/// the variance of the reconstruction's mean at each pixel, `variances`: the blend, by box's
+/// variances as its samples give them, then the correction of the local bias, by box's
+/// variances bounded as [`bounded_box_variances`] does.
 pub fn combine_with_box(image: &mut Image, variances: &[f32], boxes: &[BoxMoment]) {
     let (width, height) = (image.width as usize, image.height as usize);
     let box_variances: Vec<f32> = boxes.iter().map(|b| b.variance).collect();
@@ -103,8 +104,8 @@ fn bounded_box_variances(image: &Image, boxes: &[BoxMoment], predicted: &SummedA
 /// `variances`: weight
 /// `V / (V + B)` for box, with `V` [`RECON_VARIANCE_SHARE`] of the mean of the
 /// reconstruction's variances over the [`WINDOW_RADIUS`] window and `B` the mean of box's
-/// there (over the pixels with at least two samples). A pixel of fewer than two samples stays as it is: its box value's variance is
-/// unknown, and without samples that value is black.
+/// there (over the pixels with at least two samples). A pixel of fewer than two samples stays
+/// as it is: its box value's variance is unknown, and without samples that value is black.
 fn blend_with_box(
     image: &mut Image,
     variances: &[f32],
