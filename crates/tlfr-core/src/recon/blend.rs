@@ -55,7 +55,7 @@ pub const BIAS_NOISE_MARGIN: f32 = 3.0;
 /// Combines each pixel of `image` (the reconstruction) with its box estimate `boxes`, given
 /// the variance of the reconstruction's mean at each pixel, `variances`: the blend, by box's
 /// variances as its samples give them, then the correction of the local bias, by box's
-/// variances bounded as [`bounded_box_variances`] does.
+/// variances bounded by their mean square difference from the reconstruction.
 pub fn combine_with_box(image: &mut Image, variances: &[f32], boxes: &[BoxMoment]) {
     let (width, height) = (image.width as usize, image.height as usize);
     let box_variances: Vec<f32> = boxes.iter().map(|b| b.variance).collect();
