@@ -59,20 +59,20 @@ pub const BIAS_NOISE_MARGIN: f32 = 3.0;
 pub fn combine_with_box(image: &mut Image, variances: &[f32], boxes: &[BoxMoment]) {
     let (width, height) = (image.width as usize, image.height as usize);
     let box_variances: Vec<f32> = boxes.iter().map(|b| b.variance).collect();
-    let predicted = SummedArea::new(&box_variances, width, height);
+    let box_means = local_means(&box_variances, width, height, WINDOW_RADIUS);
     drop(box_variances);
-    let bounded = bounded_box_variances(image, boxes, &predicted);
-    blend_with_box(image, variances, boxes, &predicted);
-    drop(predicted);
+    let bounded = bounded_box_variances(image, boxes, &box_means);
+    blend_with_box(image, variances, boxes, &box_means);
+    drop(box_means);
     correct_bias(image, boxes, &SummedArea::new(&bounded, width, height));
 }
 
 /// Each pixel's box variance, scaled down where box's mean square difference from the
 /// reconstruction `image` over the [`WINDOW_RADIUS`] window is below the window's mean box
-/// variance (`predicted`, the table of the boxes' variances): that difference is box's noise
-/// plus the reconstruction's error, so box's noise is at most it. Unknown variances stay
+/// variance (`box_means`, over the pixels with a box variance): that difference is box's
+/// noise plus the reconstruction's error, so box's noise is at most it. Unknown variances stay
 /// unknown.
-fn bounded_box_variances(image: &Image, boxes: &[BoxMoment], predicted: &SummedArea) -> Vec<f32> {
+fn bounded_box_variances(image: &Image, boxes: &[BoxMoment], box_means: &[f32]) -> Vec<f32> {
     let (width, height) = (image.width as usize, image.height as usize);
     let squares: Vec<f32> = (image.pixels.iter().zip(boxes))
         .map(|(pixel, b)| {
@@ -84,10 +84,9 @@ fn bounded_box_variances(image: &Image, boxes: &[BoxMoment], predicted: &SummedA
         })
         .collect();
     let observed = local_means(&squares, width, height, WINDOW_RADIUS);
-    let predicted = predicted.map_windows(WINDOW_RADIUS, window_mean);
     boxes
         .iter()
-        .zip(observed.iter().zip(&predicted))
+        .zip(observed.iter().zip(box_means))
         .map(|(b, (observed, predicted))| {
             if b.variance.is_finite() {
                 // 0 / 0 over a flat window is NaN, and min keeps the 1.
@@ -99,24 +98,17 @@ fn bounded_box_variances(image: &Image, boxes: &[BoxMoment], predicted: &SummedA
         .collect()
 }
 
-/// Blends each pixel of `image` with its box estimate `boxes` (`box_variances` the table of
-/// their variances), given the variance of the reconstruction's mean at each pixel,
-/// `variances`: weight
-/// `V / (V + B)` for box, with `V` [`RECON_VARIANCE_SHARE`] of the mean of the
+/// Blends each pixel of `image` with its box estimate `boxes` (`box_means` the means of their
+/// variances over the [`WINDOW_RADIUS`] window), given the variance of the reconstruction's
+/// mean at each pixel, `variances`: weight `V / (V + B)` for box, with `V` [`RECON_VARIANCE_SHARE`] of the mean of the
 /// reconstruction's variances over the [`WINDOW_RADIUS`] window and `B` the mean of box's
 /// there (over the pixels with at least two samples). A pixel of fewer than two samples stays
 /// as it is: its box value's variance is unknown, and without samples that value is black.
-fn blend_with_box(
-    image: &mut Image,
-    variances: &[f32],
-    boxes: &[BoxMoment],
-    box_variances: &SummedArea,
-) {
+fn blend_with_box(image: &mut Image, variances: &[f32], boxes: &[BoxMoment], box_means: &[f32]) {
     let (width, height) = (image.width as usize, image.height as usize);
     let recon = local_means(variances, width, height, WINDOW_RADIUS);
-    let boxed = box_variances.map_windows(WINDOW_RADIUS, window_mean);
     for (i, pixel) in image.pixels.iter_mut().enumerate() {
-        let weight = box_weight(RECON_VARIANCE_SHARE * recon[i], boxed[i]);
+        let weight = box_weight(RECON_VARIANCE_SHARE * recon[i], box_means[i]);
         if weight > 0.0 && boxes[i].variance.is_finite() {
             let mean = boxes[i].mean;
             *pixel = [0, 1, 2].map(|c| (1.0 - weight) * pixel[c] + weight * mean[c]);
@@ -307,9 +299,13 @@ mod tests {
         SummedArea::new(&variances, width, height)
     }
 
+    fn window_means(boxes: &[BoxMoment], width: usize, height: usize) -> Vec<f32> {
+        table(boxes, width, height).map_windows(WINDOW_RADIUS, window_mean)
+    }
+
     fn blend(image: &mut Image, variances: &[f32], boxes: &[BoxMoment]) {
-        let box_variances = table(boxes, image.width as usize, image.height as usize);
-        blend_with_box(image, variances, boxes, &box_variances);
+        let box_means = window_means(boxes, image.width as usize, image.height as usize);
+        blend_with_box(image, variances, boxes, &box_means);
     }
 
     fn correct(image: &mut Image, boxes: &[BoxMoment]) {
@@ -363,6 +359,13 @@ mod tests {
         assert_ne!(image.pixels[0], [1.0; 3]);
     }
 
+    /// A 20x12 image of 0.5 everywhere.
+    fn flat_image() -> Image {
+        let mut image = Image::new(20, 12);
+        image.pixels = vec![[0.5; 3]; 240];
+        image
+    }
+
     fn uniform_boxes(count: usize, mean: f32, variance: f32) -> Vec<BoxMoment> {
         vec![
             BoxMoment {
@@ -375,8 +378,7 @@ mod tests {
 
     #[test]
     fn a_bias_that_stands_out_of_box_noise_is_corrected() {
-        let mut image = Image::new(20, 12);
-        image.pixels = vec![[0.5; 3]; 240];
+        let mut image = flat_image();
         // Box 0.1 above everywhere, its noise over a 7x7 window 1e-4 / 49 (more at the
         // borders, whose windows are clipped): kept nearly whole.
         correct(&mut image, &uniform_boxes(240, 0.6, 1e-4));
@@ -387,8 +389,7 @@ mod tests {
 
     #[test]
     fn a_difference_within_box_noise_changes_nothing() {
-        let mut image = Image::new(20, 12);
-        image.pixels = vec![[0.5; 3]; 240];
+        let mut image = flat_image();
         correct(&mut image, &uniform_boxes(240, 0.6, 49.0));
         assert_eq!(image.pixels, vec![[0.5; 3]; 240]);
         // Without any box variance (one sample per pixel) box's noise is unknown.
@@ -398,8 +399,7 @@ mod tests {
 
     #[test]
     fn a_bias_within_the_margin_of_its_noise_changes_nothing() {
-        let mut image = Image::new(20, 12);
-        image.pixels = vec![[0.5; 3]; 240];
+        let mut image = flat_image();
         // A difference of 0.1 (mean square 0.01) against a noise of 0.245 / 49 = 0.005 over
         // the 7x7 window: twice the noise, within the margin.
         correct(&mut image, &uniform_boxes(240, 0.6, 0.245));
@@ -409,12 +409,11 @@ mod tests {
     #[test]
     fn box_noise_is_at_most_its_mean_square_difference_from_the_reconstruction() {
         let (width, height) = (20, 12);
-        let mut image = Image::new(width, height);
-        image.pixels = vec![[0.5; 3]; 240];
+        let image = flat_image();
         let mut boxes = uniform_boxes(240, 0.51, 1.0);
         boxes[7].variance = f32::INFINITY;
-        let predicted = table(&boxes, width as usize, height as usize);
-        let bounded = bounded_box_variances(&image, &boxes, &predicted);
+        let box_means = window_means(&boxes, width as usize, height as usize);
+        let bounded = bounded_box_variances(&image, &boxes, &box_means);
         for (i, v) in bounded.iter().enumerate() {
             if i == 7 {
                 assert_eq!(*v, f32::INFINITY);
@@ -424,9 +423,9 @@ mod tests {
         }
         // Where box differs more than its variance says, its variance stands.
         let boxes = uniform_boxes(240, 2.5, 1.0);
-        let predicted = table(&boxes, width as usize, height as usize);
+        let box_means = window_means(&boxes, width as usize, height as usize);
         assert_eq!(
-            bounded_box_variances(&image, &boxes, &predicted),
+            bounded_box_variances(&image, &boxes, &box_means),
             vec![1.0; 240]
         );
     }
