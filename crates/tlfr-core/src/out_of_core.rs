@@ -552,12 +552,13 @@ pub fn reconstruct_tile(
     })
 }
 
-/// The image of the window from every tile of `plan`, each given once, in any order.
+/// The image of the window from every tile of `plan`, each given once, in any order, and how
+/// many of its pixels were not a number ([`finish_image`]).
 pub fn assemble<P: Borrow<TilePart>>(
     plan: &TilePlan,
     parts: &[P],
     options: &ReconstructOptions,
-) -> Result<Image> {
+) -> Result<(Image, u64)> {
     let w = plan.window;
     let pixels = (w.width * w.height) as usize;
     let mut estimates = vec![Estimate::default(); pixels];
@@ -639,7 +640,8 @@ pub fn reconstruct(
         parts.push(part);
         progress(done as u64 + 1, tiles.len() as u64);
     }
-    let image = assemble(plan, &parts, options)?;
+    let (image, nan_pixels) = assemble(plan, &parts, options)?;
+    stats.nan_pixels = nan_pixels;
     stats.reconstruct_seconds = start.elapsed().as_secs_f64() - stats.hierarchy_seconds;
     Ok((image, stats))
 }

@@ -204,8 +204,8 @@ fn parts_round_trip_through_bytes_exactly_and_bad_bytes_are_refused() {
         .map(|part| out_of_core::TilePart::from_bytes(&part.to_bytes()).unwrap())
         .collect();
     assert!(decoded == parts, "a part changed through its bytes");
-    let direct = out_of_core::assemble(&plan, &parts, &options).unwrap();
-    let through = out_of_core::assemble(&plan, &decoded, &options).unwrap();
+    let (direct, _) = out_of_core::assemble(&plan, &parts, &options).unwrap();
+    let (through, _) = out_of_core::assemble(&plan, &decoded, &options).unwrap();
     assert!(bits(&direct) == bits(&through), "the images differ");
 
     let bytes = parts[0].to_bytes();

@@ -59,6 +59,9 @@ pub struct GpuStats {
     pub download_seconds: f64,
     /// Seconds assembling the image and blending it with box integration.
     pub blend_seconds: f64,
+    /// Pixels that came out not a number and were made black
+    /// ([`tlfr_core::recon::ensure_finite`]).
+    pub nan_pixels: u64,
 }
 
 impl GpuStats {
@@ -414,10 +417,11 @@ impl Gpu {
         }
         stats.queries = window.width as u64 * window.height as u64 * pattern.rps as u64;
         let blend = Instant::now();
-        let image = reconstructor.finish(&estimates, options);
+        let (image, nan_pixels) = reconstructor.finish(&estimates, options);
         stats.blend_seconds = blend.elapsed().as_secs_f64();
         let mut recon_stats = reconstructor.preparation_stats();
         recon_stats.queries = stats.queries;
+        recon_stats.nan_pixels = nan_pixels;
         recon_stats.reconstruct_seconds = start.elapsed().as_secs_f64();
         Ok((image, recon_stats, stats))
     }

@@ -138,7 +138,7 @@ impl Gpu {
             stats.on_cpu += result.on_cpu.len() as u64;
         }
         stats.queries = window.width as u64 * window.height as u64 * pattern.rps as u64;
-        tlfr_core::recon::ensure_finite(&mut image);
+        stats.nan_pixels = tlfr_core::recon::ensure_finite(&mut image);
         Ok((image, stats))
     }
 }

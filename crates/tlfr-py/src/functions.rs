@@ -105,6 +105,7 @@ pub fn stats_dict<'py>(py: Python<'py>, stats: &ReconstructStats) -> PyResult<Bo
     d.set_item("regathers", stats.regathers)?;
     d.set_item("uncovered", stats.uncovered)?;
     d.set_item("empty", stats.empty)?;
+    d.set_item("nan_pixels", stats.nan_pixels)?;
     Ok(d)
 }
 

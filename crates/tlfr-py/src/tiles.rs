@@ -7,9 +7,10 @@ use crate::arrays::image_to_numpy;
 use crate::errors::core_error;
 use crate::functions::{on_pool, stats_dict, Options};
 use numpy::PyArray3;
-use pyo3::exceptions::{PyIndexError, PyValueError};
+use pyo3::exceptions::{PyIndexError, PyRuntimeWarning, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyTuple};
+use std::ffi::CString;
 use std::path::PathBuf;
 use tlfr_core::out_of_core::{self, TilePart, TilePlan};
 use tlfr_core::PixelWindow;
@@ -355,8 +356,17 @@ fn assemble_tiles<'py>(
     .tiled()?;
     let plan = &plan.inner;
     let parts: Vec<&TilePart> = parts.iter().map(|p| &p.get().inner).collect();
-    let image = py
+    let (image, nan_pixels) = py
         .detach(|| on_pool(threads, || out_of_core::assemble(plan, &parts, &options)))?
         .map_err(core_error)?;
+    if nan_pixels > 0 {
+        let message = format!("{nan_pixels} pixels came out not a number and were made black");
+        PyErr::warn(
+            py,
+            &py.get_type::<PyRuntimeWarning>(),
+            &CString::new(message)?,
+            1,
+        )?;
+    }
     image_to_numpy(py, image)
 }

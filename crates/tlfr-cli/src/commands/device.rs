@@ -92,7 +92,10 @@ impl Backend {
             Backend::Gpu(gpu) => {
                 let (image, gpu_stats) =
                     gpu.reconstruct_shadowed(&reconstructor, options, &GpuSettings::default())?;
-                let stats = reconstructor.stats(options, gpu_stats.total_seconds());
+                let stats = ReconstructStats {
+                    nan_pixels: gpu_stats.nan_pixels,
+                    ..reconstructor.stats(options, gpu_stats.total_seconds())
+                };
                 (image, stats, Some(gpu_stats))
             }
         })

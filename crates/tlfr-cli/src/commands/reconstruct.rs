@@ -446,7 +446,7 @@ impl BufferFacts {
 }
 
 /// A line for each thing a reconstruction of `buffer` left out or changed: samples behind
-/// the camera or out of range, radiance clamped.
+/// the camera or out of range, radiance clamped, pixels that were not a number.
 pub fn warnings(stats: &ReconstructStats, buffer: &BufferFacts) -> Vec<String> {
     let dropped = DroppedCounts {
         behind_camera: stats.dropped_behind_camera,
@@ -466,6 +466,12 @@ pub fn warnings(stats: &ReconstructStats, buffer: &BufferFacts) -> Vec<String> {
             "warning: {} samples have a radiance beyond {MAX_RADIANCE:e} in magnitude, clamped \
              to it",
             stats.clamped_radiance
+        ));
+    }
+    if stats.nan_pixels > 0 {
+        lines.push(format!(
+            "warning: {} pixels came out not a number and were written black",
+            stats.nan_pixels
         ));
     }
     lines
@@ -556,6 +562,25 @@ mod tests {
         let hint = locations_hint(64, 128).expect("128 locations are too few at 64 spp");
         assert!(hint.contains("--rps 512"), "{hint}");
         assert!(locations_hint(u32::MAX, 1 << 16).is_some());
+    }
+
+    #[test]
+    fn pixels_that_were_not_a_number_are_reported() {
+        let facts = BufferFacts {
+            samples: 4,
+            coc: CocCoefficients { c0: 0.0, c1: 0.0 },
+            width: 2,
+            height: 2,
+        };
+        let clean = ReconstructStats::default();
+        assert!(warnings(&clean, &facts).is_empty());
+        let faulty = ReconstructStats {
+            nan_pixels: 3,
+            ..Default::default()
+        };
+        let lines = warnings(&faulty, &facts);
+        assert_eq!(lines.len(), 1);
+        assert!(lines[0].starts_with("warning: 3 pixels"), "{}", lines[0]);
     }
 
     #[test]

@@ -127,6 +127,10 @@ pub struct ReconstructStats {
     pub uncovered: u64,
     /// Locations with no sample within the largest radius.
     pub empty: u64,
+    /// Pixels that came out not a number and were made black ([`ensure_finite`]): none from
+    /// valid input, so any is a fault worth reporting.
+    #[serde(default)]
+    pub nan_pixels: u64,
 }
 
 impl ReconstructStats {
@@ -297,7 +301,8 @@ impl Reconstructor {
     ) -> Result<(Image, ReconstructStats)> {
         let start = Instant::now();
         let (estimates, mut stats) = self.estimates(options, progress)?;
-        let image = self.finish(&estimates, options);
+        let (image, nan_pixels) = self.finish(&estimates, options);
+        stats.nan_pixels = nan_pixels;
         stats.reconstruct_seconds = start.elapsed().as_secs_f64();
         Ok((image, stats))
     }
@@ -360,8 +365,9 @@ impl Reconstructor {
 
     /// The image of the window from each pixel's estimate (row-major over the window), as
     /// every back end ends: the means, combined with box integration when `options` ask
-    /// ([`ReconstructOptions::blends`]).
-    pub fn finish(&self, estimates: &[Estimate], options: &ReconstructOptions) -> Image {
+    /// ([`ReconstructOptions::blends`]); and how many of its pixels [`ensure_finite`] found
+    /// not a number.
+    pub fn finish(&self, estimates: &[Estimate], options: &ReconstructOptions) -> (Image, u64) {
         let w = self.window;
         finish_image((w.width, w.height), estimates, &self.boxes, options)
     }
@@ -603,13 +609,13 @@ impl Preparation {
 
 /// The `width` x `height` image of each pixel's estimate and box moment (row-major), as
 /// every back end ends: the means, combined with box integration when `options` ask
-/// ([`ReconstructOptions::blends`]), made finite.
+/// ([`ReconstructOptions::blends`]), made finite; and how many pixels were not a number.
 pub fn finish_image(
     (width, height): (u32, u32),
     estimates: &[Estimate],
     boxes: &[BoxMoment],
     options: &ReconstructOptions,
-) -> Image {
+) -> (Image, u64) {
     let mut image = Image::new(width, height);
     for (pixel, estimate) in image.pixels.iter_mut().zip(estimates) {
         *pixel = estimate.rgb;
@@ -618,8 +624,8 @@ pub fn finish_image(
         let variances: Vec<f32> = estimates.iter().map(|e| e.variance).collect();
         blend::combine_with_box(&mut image, &variances, boxes);
     }
-    ensure_finite(&mut image);
-    image
+    let nan_pixels = ensure_finite(&mut image);
+    (image, nan_pixels)
 }
 
 /// How many samples of a buffer reconstruction leaves out, by reason.
@@ -729,17 +735,23 @@ fn prepare(
     (prepared, kept, dropped)
 }
 
-/// Makes every pixel finite, within [`MAX_RADIANCE`] in magnitude (NaN becomes black): the
-/// guarantee that an image reconstructed from finite samples is finite. Radiance is clamped
-/// before any sum, so this changes nothing but what rounding at the limit could leave.
-pub fn ensure_finite(image: &mut Image) {
-    for value in image.pixels.iter_mut().flatten() {
-        *value = if value.is_nan() {
-            0.0
-        } else {
-            value.clamp(-MAX_RADIANCE, MAX_RADIANCE)
-        };
+/// Makes every pixel finite, within [`MAX_RADIANCE`] in magnitude, and returns how many
+/// pixels held a NaN, which become black: the guarantee that an image reconstructed from
+/// finite samples is finite. Radiance is clamped before any sum, so this changes nothing but
+/// what rounding at the limit could leave; a NaN is a fault, which the count makes visible.
+pub fn ensure_finite(image: &mut Image) -> u64 {
+    let mut nan_pixels = 0;
+    for pixel in image.pixels.iter_mut() {
+        nan_pixels += u64::from(pixel.iter().any(|c| c.is_nan()));
+        for value in pixel.iter_mut() {
+            *value = if value.is_nan() {
+                0.0
+            } else {
+                value.clamp(-MAX_RADIANCE, MAX_RADIANCE)
+            };
+        }
     }
+    nan_pixels
 }
 
 /// The error for the invalid sample `(index, field, problem)` of a buffer.
@@ -807,4 +819,24 @@ pub fn reconstruct(
 ) -> Result<(Image, ReconstructStats)> {
     validate_options(options)?;
     Reconstructor::new(buffer)?.reconstruct(options, progress)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pixels_not_a_number_are_counted_and_made_black() {
+        let mut image = Image::new(3, 1);
+        image.pixels = vec![
+            [0.5, f32::NAN, 0.25],
+            [f32::INFINITY, -f32::INFINITY, 1.0],
+            [f32::NAN; 3],
+        ];
+        assert_eq!(ensure_finite(&mut image), 2);
+        assert_eq!(image.pixels[0], [0.5, 0.0, 0.25]);
+        assert_eq!(image.pixels[1], [MAX_RADIANCE, -MAX_RADIANCE, 1.0]);
+        assert_eq!(image.pixels[2], [0.0; 3]);
+        assert_eq!(ensure_finite(&mut image), 0);
+    }
 }

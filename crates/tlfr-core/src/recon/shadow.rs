@@ -279,8 +279,15 @@ impl ShadowReconstructor {
             .collect();
         let mut image = Image::new(w.width, w.height);
         image.pixels = rows.into_iter().flatten().collect();
-        super::ensure_finite(&mut image);
-        Ok((image, self.stats(options, start.elapsed().as_secs_f64())))
+        let nan_pixels = super::ensure_finite(&mut image);
+        let stats = self.stats(options, start.elapsed().as_secs_f64());
+        Ok((
+            image,
+            ReconstructStats {
+                nan_pixels,
+                ..stats
+            },
+        ))
     }
 
     /// The statistics of a reconstruction with `options` whose locations took `seconds`.
