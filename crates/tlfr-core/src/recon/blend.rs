@@ -300,7 +300,8 @@ mod tests {
     }
 
     fn window_means(boxes: &[BoxMoment], width: usize, height: usize) -> Vec<f32> {
-        table(boxes, width, height).map_windows(WINDOW_RADIUS, window_mean)
+        let variances: Vec<f32> = boxes.iter().map(|b| b.variance).collect();
+        local_means(&variances, width, height, WINDOW_RADIUS)
     }
 
     fn blend(image: &mut Image, variances: &[f32], boxes: &[BoxMoment]) {

@@ -742,14 +742,16 @@ fn prepare(
 pub fn ensure_finite(image: &mut Image) -> u64 {
     let mut nan_pixels = 0;
     for pixel in image.pixels.iter_mut() {
-        nan_pixels += u64::from(pixel.iter().any(|c| c.is_nan()));
+        let mut nan = false;
         for value in pixel.iter_mut() {
-            *value = if value.is_nan() {
-                0.0
+            if value.is_nan() {
+                nan = true;
+                *value = 0.0;
             } else {
-                value.clamp(-MAX_RADIANCE, MAX_RADIANCE)
-            };
+                *value = value.clamp(-MAX_RADIANCE, MAX_RADIANCE);
+            }
         }
+        nan_pixels += u64::from(nan);
     }
     nan_pixels
 }
