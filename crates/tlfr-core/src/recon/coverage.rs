@@ -66,6 +66,7 @@ pub fn contains_origin(a: (f32, f32), b: (f32, f32), c: (f32, f32)) -> bool {
 /// The vertices (indices into `surface`) of a triangle that covers the query, if any: every
 /// edge at most `max_edge`, a vertex within `anchor` of the query. Only the
 /// [`MAX_TRIANGLE_VERTICES`] samples nearest the query are tried; `nearest` is scratch space.
+#[inline(always)]
 pub fn covering_triangle(
     surface: &[Hit],
     max_edge: f32,

@@ -370,7 +370,46 @@ fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut De
 }
 
 /// Reconstructs the locations of `tile` in `cell` from its time cell's `lists`.
+///
+/// Where the processor has AVX2 and FMA, the whole per-location query (gather, surfaces,
+/// coverage, filter, inlined into [`reconstruct_cell_avx2`]) is compiled for them: about a
+/// tenth faster than the baseline instruction set with its few vector kernels, with the same
+/// arithmetic (no contraction into fused multiply-adds), so the same image.
 fn reconstruct_cell(
+    ctx: &Context,
+    tile: &mut TileLocations,
+    cell: usize,
+    lists: &mut TimeCellLists,
+    location: &mut Scratch,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: the processor has AVX2 and FMA.
+        return unsafe { reconstruct_cell_avx2(ctx, tile, cell, lists, location) };
+    }
+    reconstruct_cell_on(ctx, tile, cell, lists, location)
+}
+
+/// [`reconstruct_cell_on`] compiled for AVX2 and FMA.
+///
+/// # Safety
+/// The processor must have AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn reconstruct_cell_avx2(
+    ctx: &Context,
+    tile: &mut TileLocations,
+    cell: usize,
+    lists: &mut TimeCellLists,
+    location: &mut Scratch,
+) {
+    reconstruct_cell_on(ctx, tile, cell, lists, location)
+}
+
+/// The body of [`reconstruct_cell`], inlined into each instruction set's version with the
+/// per-location query beneath it (marked `#[inline(always)]` down to the gathers).
+#[inline(always)]
+fn reconstruct_cell_on(
     ctx: &Context,
     tile: &mut TileLocations,
     cell: usize,

@@ -6,6 +6,7 @@ use super::gather::Hit;
 
 /// The tent-weighted average of `colour(index)` over `surface` around the query, with
 /// weights `1 - d / radius`; the nearest sample's colour when no sample has any weight.
+#[inline(always)]
 pub fn tent(surface: &[Hit], colour: impl Fn(u32) -> [f32; 3], radius: f32) -> [f32; 3] {
     let inv = 1.0 / radius;
     let mut sum = [0.0f32; 3];

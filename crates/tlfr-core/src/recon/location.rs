@@ -104,6 +104,7 @@ fn walk<'a>(ctx: &Context<'a>) -> Walk<'a> {
 
 /// Reconstructs location `q` with the hits that `gather` finds at the base radius and, as
 /// needed, at doubled radii.
+#[inline(always)]
 pub fn reconstruct_with(
     ctx: &Context,
     q: &Location,
@@ -133,6 +134,7 @@ impl Covering {
     /// The surface's value of the per-sample quantity `colour` (indexed as the hierarchy's
     /// samples) at `q`: the tent filter, blended towards the footprint mean of a sharp surface
     /// (from `sharp`, which indexes the same quantity) by the footprint's weight.
+    #[inline(always)]
     pub fn filter(
         &self,
         sharp: &SharpIndex,
@@ -160,6 +162,7 @@ pub fn cover(ctx: &Context, q: &Location, scratch: &mut Scratch) -> Option<Cover
 
 /// Finds the surface covering location `q` with the hits `gather` finds: apparent surfaces
 /// and coverage at the base radius, then at doubled radii.
+#[inline(always)]
 pub fn cover_with(
     ctx: &Context,
     q: &Location,

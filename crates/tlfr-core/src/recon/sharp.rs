@@ -171,6 +171,7 @@ impl SharpIndex {
     /// (those within the surface's depth range) filtered by the adaptive tent, weighted by how
     /// little the surface's samples move; `None` when some sample moves [`SHARP_REACH`] or
     /// more or no such sample lies within [`MAX_SUPPORT`] pixels of the location's pixel.
+    #[inline(always)]
     pub fn footprint(&self, surface: &[Hit], x: f32, y: f32) -> Option<Footprint> {
         // Stops at the first sample that moves too far: most surfaces are not sharp.
         let farthest = surface.iter().map(reach).try_fold(0.0f32, |farthest, r| {

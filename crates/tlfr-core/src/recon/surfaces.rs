@@ -102,6 +102,7 @@ pub struct Surfaces<'a> {
 
 impl<'a> Surfaces<'a> {
     /// Sorts `hits` front to back and starts at the front-most surface.
+    #[inline(always)]
     pub fn new(hits: &'a mut [Hit], n: &'a Neighbourhood) -> Surfaces<'a> {
         sort_front_to_back(hits);
         Surfaces {
@@ -119,6 +120,7 @@ impl<'a> Surfaces<'a> {
 
     /// The next surface of at least `min_samples` samples: surfaces of fewer samples are
     /// merged into the next one back (the last one stays as it is).
+    #[inline(always)]
     pub fn next_merged(&mut self, min_samples: usize) -> Option<std::ops::Range<usize>> {
         let first = self.next()?;
         let mut end = first.end;
@@ -135,6 +137,7 @@ impl<'a> Surfaces<'a> {
 impl Iterator for Surfaces<'_> {
     type Item = std::ops::Range<usize>;
 
+    #[inline(always)]
     fn next(&mut self) -> Option<Self::Item> {
         let (hits, start) = (self.hits, self.next);
         if start >= hits.len() {
@@ -157,6 +160,7 @@ impl Iterator for Surfaces<'_> {
 /// The end of the surface that starts at hit `start`: the first later hit that crosses one
 /// of the hits before it from `start` on, spending one of `budget`'s pair tests per member
 /// tested; the end of the hits once the budget would not cover a hit's tests.
+#[inline(always)]
 fn surface_end(hits: &[Hit], start: usize, n: &Neighbourhood, budget: &mut usize) -> usize {
     let mut slopes = SlopeRange::of(&hits[start]);
     let mut end = start + 1;
@@ -410,6 +414,7 @@ const SHORT_LIST_MAX: usize = 64;
 
 /// Sorts `hits` front to back (gathered depths exceed `MIN_DEPTH > 0`): by ranks for the
 /// short lists of most gathers.
+#[inline(always)]
 fn sort_front_to_back(hits: &mut [Hit]) {
     let n = hits.len();
     if n < 2 {
@@ -444,6 +449,7 @@ fn sort_key(h: &Hit) -> i64 {
 /// number of keys below its own, every pair compared without a branch to mispredict. Returns
 /// false, leaving `hits` as they were, if two keys are equal (the ranks are then no
 /// permutation).
+#[inline(always)]
 fn sort_by_ranks(hits: &mut [Hit]) -> bool {
     let n = hits.len();
     let mut keys = RankKeys([i64::MAX; SHORT_LIST_MAX]);

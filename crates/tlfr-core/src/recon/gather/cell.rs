@@ -97,6 +97,7 @@ impl CellGather<'_> {
 }
 
 impl Gather for CellGather<'_> {
+    #[inline(always)]
     fn gather(&mut self, q: &Location, radius: f32, hits: &mut Vec<Hit>) {
         let (hierarchy, coc) = (self.hierarchy, self.coc);
         if radius > LIST_REACH * self.radius {

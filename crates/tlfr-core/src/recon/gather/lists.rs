@@ -222,7 +222,7 @@ impl LinearCandidates {
     /// [`LinearCandidates::scan`] of a list padded by [`LinearCandidates::pad`]: eight
     /// candidates at a time up to the end of the range, the lanes past it masked off, so that
     /// a short range costs no candidate-by-candidate remainder.
-    #[inline]
+    #[inline(always)]
     pub(super) fn scan_padded(
         &self,
         q: &Location,
@@ -355,7 +355,7 @@ impl CurvedCandidates {
     /// [`CurvedCandidates::scan`] of the candidates of `range` of a list padded by
     /// [`CurvedCandidates::pad`]: eight at a time up to the end of the range, the lanes past
     /// it masked off. `d2` is scratch for processors without AVX.
-    #[inline]
+    #[inline(always)]
     pub(super) fn scan_padded(
         &self,
         q: &Location,
@@ -867,6 +867,7 @@ impl Candidates {
     /// Gives exactly the hits of [`gather_point`] whenever the list was filled for a box
     /// containing `q`: the scan only preselects, with a margin for its own rounding, and
     /// every hit is decided by the same arithmetic as there.
+    #[inline(always)]
     pub fn gather(
         &mut self,
         hierarchy: &Hierarchy,

@@ -63,7 +63,7 @@ pub struct Hit {
 impl Hit {
     /// Sample `p` (index `index`) reprojected to `q`, or `None` when it is then behind the
     /// camera.
-    #[inline]
+    #[inline(always)]
     pub fn new(index: u32, p: &Prepared, coc: (f32, f32), q: &Location) -> Option<Hit> {
         let pr = p.project(coc, q.u, q.v, q.t);
         let (dx, dy) = (pr.x - q.x, pr.y - q.y);

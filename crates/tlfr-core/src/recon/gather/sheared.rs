@@ -402,6 +402,7 @@ impl<R: Runs> ShearedList<R> {
     ///
     /// The hits are exactly those of the same samples in a [`super::lists::Candidates`]
     /// list: the bins only preselect, and every hit is decided by the same arithmetic.
+    #[inline(always)]
     pub fn gather(
         &mut self,
         hierarchy: &Hierarchy,
@@ -470,12 +471,12 @@ impl Runs for LinearCandidates {
         LinearCandidates::pad(self);
     }
 
-    #[inline]
+    #[inline(always)]
     fn sample(&self, i: usize) -> u32 {
         LinearCandidates::sample(self, i)
     }
 
-    #[inline]
+    #[inline(always)]
     fn scan(
         &self,
         q: &Location,
@@ -511,12 +512,12 @@ impl Runs for CurvedCandidates {
         CurvedCandidates::pad(self);
     }
 
-    #[inline]
+    #[inline(always)]
     fn sample(&self, i: usize) -> u32 {
         CurvedCandidates::sample(self, i)
     }
 
-    #[inline]
+    #[inline(always)]
     fn scan(
         &self,
         q: &Location,
