@@ -57,16 +57,26 @@ fn portable_at_most_mask(group: &[f32], bound: f32) -> u32 {
         .fold(0, |mask, (j, &v)| mask | (((v <= bound) as u32) << j))
 }
 
-/// Appends to `found[*count..]` the position `first + j` of every bit `j` set in `mask`, in
-/// increasing order: the candidates that one vector comparison found.
+/// Appends to `found[*count..]` the position `first + j` of every bit `j` set in `mask` (an
+/// 8-bit mask), in increasing order: the candidates that one vector comparison found.
+///
+/// Eight entries are written whatever the mask, the lanes found first (by [`LEFT_PACK`]), so
+/// that the found candidates cost no branch each: `found` holds [`SCAN_SLACK`] entries more
+/// than the candidates scanned.
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn note_lanes(mut mask: u32, first: usize, found: &mut [u32], count: &mut usize) {
-    while mask != 0 {
-        found[*count] = (first + mask.trailing_zeros() as usize) as u32;
-        *count += 1;
-        mask &= mask - 1;
+fn note_lanes(mask: u32, first: usize, found: &mut [u32], count: &mut usize) {
+    let lanes = &LEFT_PACK[mask as usize];
+    let first = first as u32;
+    for (to, &lane) in found[*count..*count + 8].iter_mut().zip(lanes) {
+        *to = first + lane as u32;
     }
+    *count += mask.count_ones() as usize;
 }
+
+/// Entries of a scan's `found` beyond one per candidate scanned: [`note_lanes`] writes a whole
+/// group's eight whatever it found.
+pub(super) const SCAN_SLACK: usize = 8;
 
 /// The bounded samples that one hierarchy query may reach, with their linear models packed
 /// eight to a group: walked once for a large box, split into the candidate lists of smaller
@@ -255,7 +265,7 @@ impl LinearCandidates {
 
     /// Writes to the front of `found`, in increasing order, every candidate `i` of `range`
     /// whose reprojection to `q` lies within a squared distance `bound` of it; returns how
-    /// many. `found` holds at least one entry per candidate of the range. The distances are those of
+    /// many. `found` holds [`SCAN_SLACK`] entries more than the range has candidates. The distances are those of
     /// [`LinearCandidates::squared_distance`] up to rounding (with fused multiply-adds where
     /// the processor has them), which the caller's bound must allow for.
     ///
@@ -394,7 +404,7 @@ impl CurvedCandidates {
     /// [`LinearCandidates::scan`] for trajectories that change depth: writes to the front of
     /// `found` every candidate whose reprojection to `q` lies within a squared distance
     /// `bound` of it and in front of the camera, up to rounding as there; returns how many.
-    /// `d2` is scratch; both hold at least one entry per candidate.
+    /// `d2` is scratch, of one entry per candidate; `found` holds [`SCAN_SLACK`] entries more.
     #[inline]
     fn scan(
         &self,
@@ -745,8 +755,10 @@ impl Candidates {
             }
         }
         self.d2.resize(self.curved.index.len(), 0.0);
-        self.found
-            .resize(self.linear.index.len().max(self.curved.index.len()), 0);
+        self.found.resize(
+            self.linear.index.len().max(self.curved.index.len()) + SCAN_SLACK,
+            0,
+        );
     }
 
     /// Appends the candidates of `list` that may reach `query`: those of constant depth with
@@ -1008,7 +1020,7 @@ mod tests {
                     .filter(|&i| list.squared_distance(i, &q, coc) <= bound)
                     .map(|i| i as u32)
                     .collect();
-                let (mut d2, mut found) = (vec![0.0; n], vec![0; n]);
+                let (mut d2, mut found) = (vec![0.0; n], vec![0; n + SCAN_SLACK]);
                 let found_count = list.scan(&q, coc, bound, &mut d2, &mut found);
                 let distance = |i: usize| list.squared_distance(i, &q, coc);
                 assert_agrees(&found[..found_count], distance, 0..n, bound);
@@ -1194,7 +1206,7 @@ mod tests {
                     .filter(|&i| list.squared_distance(i, &q) <= bound)
                     .map(|i| i as u32)
                     .collect();
-                let mut found = vec![0; n];
+                let mut found = vec![0; n + SCAN_SLACK];
                 let distance = |i: usize| list.squared_distance(i, &q);
                 let count = list.scan(&q, bound, range.clone(), &mut found);
                 assert_agrees(&found[..count], distance, range.clone(), bound);

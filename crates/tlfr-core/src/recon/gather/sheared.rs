@@ -15,7 +15,7 @@
 //! [`ShearedList`] of `LinearCandidates` or of `CurvedCandidates`), scanned with their own
 //! arithmetic.
 
-use super::lists::{CurvedCandidates, LinearCandidates, ModelList};
+use super::lists::{CurvedCandidates, LinearCandidates, ModelList, SCAN_SLACK};
 use super::{keep_within, scan_bound, Hit, Location};
 use crate::recon::hierarchy::{for_each_bit, Hierarchy, ModelLanes, QueryBox, LEAF_SIZE};
 use crate::recon::preprocess::Prepared;
@@ -35,7 +35,8 @@ pub trait Runs: Default {
     /// Sample index of candidate `i`.
     fn sample(&self, i: usize) -> u32;
     /// Writes to the front of `found` the candidates of `range` within a squared distance
-    /// `bound` of `q`, up to the scans' rounding; returns how many. `d2` is scratch.
+    /// `bound` of `q`, up to the scans' rounding; returns how many. `d2` is scratch; `found`
+    /// holds [`SCAN_SLACK`] entries more than `range` has candidates.
     fn scan(
         &self,
         q: &Location,
@@ -383,7 +384,7 @@ impl<R: Runs> ShearedList<R> {
             *cursor += 1;
         }
         self.candidates.pad();
-        self.found.resize(self.entries.len(), 0);
+        self.found.resize(self.entries.len() + SCAN_SLACK, 0);
         self.d2.resize(self.entries.len(), 0.0);
     }
 
