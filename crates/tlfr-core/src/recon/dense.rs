@@ -372,9 +372,9 @@ fn reconstruct_tiles(ctx: &Context, cells: &Cells, used: usize, scratch: &mut De
 /// Reconstructs the locations of `tile` in `cell` from its time cell's `lists`.
 ///
 /// Where the processor has AVX2 and FMA, the whole per-location query (gather, surfaces,
-/// coverage, filter, inlined into [`reconstruct_cell_avx2`]) is compiled for them: about a
-/// tenth faster than the baseline instruction set with its few vector kernels, with the same
-/// arithmetic (no contraction into fused multiply-adds), so the same image.
+/// coverage, filter, inlined into [`reconstruct_cell_avx2`]) is compiled for them, not only
+/// its hand-written vector kernels. The arithmetic is the same (Rust does not contract
+/// multiplies and adds into fused ones), so the image is too.
 fn reconstruct_cell(
     ctx: &Context,
     tile: &mut TileLocations,

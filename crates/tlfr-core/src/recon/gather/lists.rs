@@ -265,9 +265,9 @@ impl LinearCandidates {
 
     /// Writes to the front of `found`, in increasing order, every candidate `i` of `range`
     /// whose reprojection to `q` lies within a squared distance `bound` of it; returns how
-    /// many. `found` holds [`SCAN_SLACK`] entries more than the range has candidates. The distances are those of
-    /// [`LinearCandidates::squared_distance`] up to rounding (with fused multiply-adds where
-    /// the processor has them), which the caller's bound must allow for.
+    /// many. `found` holds [`SCAN_SLACK`] entries more than the range has candidates. The
+    /// distances are those of [`LinearCandidates::squared_distance`] up to rounding (with fused
+    /// multiply-adds where the processor has them), which the caller's bound must allow for.
     ///
     /// Few candidates are found, so on x86-64 eight (with AVX and FMA) or four are
     /// reprojected and compared at a time in vector registers, a group without one costs one
