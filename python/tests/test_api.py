@@ -297,3 +297,37 @@ def test_render_and_reference():
         tlfr.render("no-such-scene", 1)
     with pytest.raises(ValueError):
         tlfr.render("chairs", 0)
+
+
+def test_a_shadow_light_field_gives_soft_shadows_and_survives_a_round_trip(tmp_path):
+    buf = tlfr.render("shadows", 4, 128, 72, seed=1, shadow_spp=4)
+    assert buf.has_shadow_field and "shadow field 128x72" in repr(buf)
+    assert {"albedo", "normal", "direct"} <= set(buf.channel_names)
+    assert not tlfr.render("shadows", 1, 16, 16).has_shadow_field
+    shadowed = tlfr.reconstruct(buf, rps=32)
+    unshadowed = tlfr.reconstruct(buf, rps=32, shadows=False)
+    reference = tlfr.render_reference("shadows", 256, 128, 72, seed=1000)
+    brute_force = tlfr.render("shadows", 4, 128, 72, seed=1)
+    box = tlfr.reconstruct(brute_force, method="box")
+    # The camera samples traced no shadow rays: only the light field darkens the shadows, and
+    # with it the image beats box integration of brute-force samples at the same rays.
+    psnr = {name: tlfr.metrics.psnr(image, reference)
+            for name, image in (("7d", shadowed), ("none", unshadowed), ("box", box))}
+    assert psnr["7d"] > psnr["box"] + 1.5 and psnr["7d"] > psnr["none"] + 5.0, psnr
+    path = tmp_path / "shadowed.tlfr"
+    buf.save(path)
+    again = tlfr.load(path)
+    assert again.has_shadow_field
+    np.testing.assert_array_equal(tlfr.reconstruct(again, rps=32), shadowed)
+    for bad in ("shadowed.bin", "shadowed.txt"):
+        with pytest.raises(ValueError, match="only .tlfr files hold"):
+            buf.save(tmp_path / bad)
+    with pytest.raises(ValueError, match="no spatial index"):
+        buf.save(tmp_path / "indexed.tlfr", index_tile=16)
+    with pytest.raises(ValueError, match="shadows=False"):
+        tlfr.reconstruct(buf, method="box")
+    assert tlfr.reconstruct(buf, method="box", shadows=False).shape == (72, 128, 3)
+    with pytest.raises(ValueError, match="shadow_grid needs shadow_spp"):
+        tlfr.render("shadows", 1, 16, 16, shadow_grid=(8, 8))
+    with pytest.raises(ValueError, match="no area light"):
+        tlfr.render("texture_checker", 1, 16, 16, shadow_spp=1)

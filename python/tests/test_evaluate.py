@@ -189,3 +189,24 @@ def test_rates_per_scene_follow_the_first_matching_pattern(tmp_path):
     assert evaluate.scene_reference_spp("chairs", config) == 64
     with pytest.raises(SystemExit):
         evaluate.parse_args(["--out", str(tmp_path), "--reference-spp-for", "defocus_*=1,2"])
+
+
+def test_shadow_scenes_are_reconstructed_from_a_shadow_light_field(tmp_path):
+    def run(*extra):
+        out = tmp_path / f"out{len(extra)}"
+        argv = ["--out", str(out), "--scenes", "shadows,chairs", "--spp", "4", "--size",
+                "128x72", "--reference-spp", "64", "--rps", "32", "--methods", "tlfr",
+                "--table-only", *extra]
+        evaluate.run(evaluate.parse_args(argv), log=lambda _: None)
+        results = json.loads((out / "results.json").read_text())
+        return results["shadow_field"], {r["scene"]: r for r in results["rows"]}
+
+    shadowed, rows = run()
+    assert shadowed == ["shadows"]
+    brute_force, rows_5d = run("--shadow-field", "")
+    assert brute_force == []
+    # Box integration always uses the brute-force samples; tlfr on shadows uses the light
+    # field, whose soft shadows come out closer to the reference than the 5D ones.
+    assert rows["shadows"]["box"]["psnr"] == rows_5d["shadows"]["box"]["psnr"]
+    assert rows["chairs"]["tlfr"]["psnr"] == rows_5d["chairs"]["tlfr"]["psnr"]
+    assert rows["shadows"]["tlfr"]["psnr"] > rows_5d["shadows"]["tlfr"]["psnr"] + 1.0

@@ -34,7 +34,9 @@ class CheckReport(TypedDict):
     fields: List[CheckField]
 
 class SampleBuffer:
-    """A buffer of camera samples and the camera constants needed to reconstruct from them."""
+    """A buffer of camera samples and the camera constants needed to reconstruct from them,
+    with the shadow light field of the scene's area light when the samples were rendered for
+    soft-shadow (7D) reconstruction."""
 
     @staticmethod
     def from_arrays(
@@ -60,7 +62,12 @@ class SampleBuffer:
     ) -> SampleBuffer: ...
     def save(self, path: _Path, index_tile: Optional[int] = None) -> None:
         """Writes the buffer in the format its extension names; ``index_tile=N`` gives a
-        ``.tlfr`` file a spatial index of ``N``-pixel tiles, as ``tlfr convert`` writes."""
+        ``.tlfr`` file a spatial index of ``N``-pixel tiles, as ``tlfr convert`` writes. A
+        buffer with a shadow light field goes to a ``.tlfr`` file only, without an index."""
+    @property
+    def has_shadow_field(self) -> bool:
+        """Whether the buffer holds a shadow light field, from which ``reconstruct`` makes
+        soft shadows."""
     @property
     def width(self) -> int: ...
     @property
@@ -118,6 +125,7 @@ def reconstruct(
     box_blend: bool = True,
     tent_radius: float = 2.0,
     device: Literal["cpu", "gpu", "auto"] = "cpu",
+    shadows: bool = True,
 ) -> _Image: ...
 @overload
 def reconstruct(
@@ -133,6 +141,7 @@ def reconstruct(
     box_blend: bool = True,
     tent_radius: float = 2.0,
     device: Literal["cpu", "gpu", "auto"] = "cpu",
+    shadows: bool = True,
 ) -> Tuple[_Image, Dict[str, Union[float, str]]]: ...
 class Features(TypedDict, total=False):
     """Reconstructed features: ``depth`` always, ``albedo`` and ``normal`` when the samples
@@ -161,6 +170,8 @@ def render(
     overscan: int = 0,
     sampler: str = "sobol",
     frame: int = 0,
+    shadow_spp: Optional[int] = None,
+    shadow_grid: Optional[Tuple[int, int]] = None,
 ) -> SampleBuffer: ...
 def render_reference(
     scene: str,

@@ -48,6 +48,11 @@ DEFAULT_SCENES = ("butterflies", "chairs", "foliage", "shadows", "excavator", *T
                   "cornell")
 #: Name of the Mitsuba scene.
 MITSUBA_SCENE = "cornell"
+#: Scenes (fnmatch patterns) whose tlfr methods reconstruct soft shadows in 7D, from camera
+#: samples that trace no shadow rays and a shadow light field of as many light-space rays
+#: per pixel as the camera samples (``tlfr.render(..., shadow_spp=spp)``): the ray budget of
+#: the brute-force samples of these presets, which trace one shadow ray each.
+SHADOW_FIELD_SCENES = ("shadows", "excavator")
 #: The report's columns.
 METHODS = ("box", "oidn", "oidn_aux", "tlfr", "tlfr_oidn")
 #: tlfr's variants: locations per pixel (None: the configured rate) and the blend with box.
@@ -105,6 +110,8 @@ class Config:
     maps: Optional[Path] = None
     #: Error-map scale: an error of 1 / map_gain is white.
     map_gain: float = 10.0
+    #: Scenes (fnmatch patterns) reconstructed in 7D from a shadow light field.
+    shadow_field: Sequence[str] = SHADOW_FIELD_SCENES
 
 
 @dataclass
@@ -132,6 +139,8 @@ class SceneResult:
     runs: Dict[int, Dict[str, Outcome]] = field(default_factory=dict)
     render_seconds: Dict[int, float] = field(default_factory=dict)
     sweep: Dict[int, float] = field(default_factory=dict)
+    #: Whether tlfr reconstructed soft shadows from a shadow light field (7D).
+    shadow_field: bool = False
 
 
 def timed(work: Callable[[], np.ndarray]):
@@ -172,6 +181,8 @@ class SceneSource:
             self.mitsuba_scene = tm.load(tm.cornell_box(size, size))
         else:
             self.width, self.height = config.width, config.height
+        self.shadow_field = scene != MITSUBA_SCENE and any(
+            fnmatch.fnmatchcase(self.name, pattern) for pattern in config.shadow_field)
 
     def reference(self) -> np.ndarray:
         """The reference, from the cache when it holds it (and into the cache otherwise)."""
@@ -216,10 +227,21 @@ class SceneSource:
             threads=c.threads,
         )
 
+    def tlfr_samples(self, spp: int, brute_force):
+        """The samples tlfr reconstructs at ``spp``: for a scene of ``shadow_field``, camera
+        samples and a shadow light field of ``spp`` rays per pixel; else ``brute_force``."""
+        if not self.shadow_field:
+            return brute_force
+        c = self.config
+        return tlfr.render(self.scene, spp, self.width, self.height, seed=c.seed,
+                           threads=c.threads, shadow_spp=spp)
 
-def run_methods(buffer, config: Config) -> Dict[str, Outcome]:
-    """Box and the other methods of ``config.methods`` on one buffer, timed."""
+
+def run_methods(buffer, config: Config, tlfr_buffer=None) -> Dict[str, Outcome]:
+    """Box and the other methods of ``config.methods`` on one buffer, timed; tlfr's methods
+    on ``tlfr_buffer`` when given (a buffer with a shadow light field)."""
     threads, wanted = config.threads, set(config.methods)
+    samples = buffer if tlfr_buffer is None else tlfr_buffer
     box, box_s = timed(lambda: tlfr.reconstruct(buffer, method="box", threads=threads))
     out = {"box": Outcome(box, box_s)}
     if "tent" in wanted:
@@ -237,12 +259,12 @@ def run_methods(buffer, config: Config) -> Dict[str, Outcome]:
     for method, (rps, blend) in TLFR_VARIANTS.items():
         if method in wanted:
             image, s = timed(lambda: tlfr.reconstruct(
-                buffer, rps=rps or config.rps, seed=config.seed, threads=threads,
+                samples, rps=rps or config.rps, seed=config.seed, threads=threads,
                 box_blend=blend))
             out[method] = Outcome(image, s)
-    if "tlfr_oidn" in wanted and {"albedo", "normal"} <= names:
+    if "tlfr_oidn" in wanted and {"albedo", "normal"} <= set(samples.channel_names):
         image, s = timed(lambda: tlfr.reconstruct(
-            buffer, rps=config.rps, seed=config.seed, threads=threads, denoise="oidn"))
+            samples, rps=config.rps, seed=config.seed, threads=threads, denoise="oidn"))
         out["tlfr_oidn"] = Outcome(image, s)
     return out
 
@@ -285,11 +307,12 @@ def evaluate_scene(scene: str, config: Config, log: Callable[[str], None]) -> Sc
     log(f"{name}: reference {source.reference_spp} spp "
         + ("from the cache" if cached else f"in {ref_s:.1f} s"))
     result = SceneResult(name, source.width, source.height, ref_s, reference,
-                         source.reference_spp)
+                         source.reference_spp, shadow_field=source.shadow_field)
     for spp in scene_spp(name, config):
         buffer, render_s = timed(lambda: source.samples(spp))
         result.render_seconds[spp] = render_s
-        runs = run_methods(buffer, config)
+        tlfr_buffer = source.tlfr_samples(spp, buffer)
+        runs = run_methods(buffer, config, tlfr_buffer)
         for outcome in runs.values():
             score(outcome, reference, flip=not config.table_only)
         result.runs[spp] = runs
@@ -301,7 +324,8 @@ def evaluate_scene(scene: str, config: Config, log: Callable[[str], None]) -> Sc
             write_error_maps(config.maps, result, spp, config.map_gain)
         if spp == config.sweep_spp and not config.table_only:
             for rps in config.rps_sweep:
-                image = tlfr.reconstruct(buffer, rps=rps, seed=config.seed, threads=config.threads)
+                image = tlfr.reconstruct(tlfr_buffer, rps=rps, seed=config.seed,
+                                         threads=config.threads)
                 result.sweep[rps] = metrics.psnr(image, reference)
     return result
 
@@ -640,6 +664,7 @@ def results_json(results: List[SceneResult], config: Config, total_seconds: floa
                     "sweep_spp": config.sweep_spp},
          "rows": table_rows(results),
          "sweeps": {r.name: r.sweep for r in results},
+         "shadow_field": [r.name for r in results if r.shadow_field],
          "mse_falls": mse_falls(results),
          "reference_seconds": {r.name: r.reference_seconds for r in results},
          "total_seconds": total_seconds}, indent=1)
@@ -669,7 +694,7 @@ and tlfr at {config.rps} locations per pixel. Figures are measured against a
 marks the zoomed window, where box integration errs most), that window enlarged, the NVIDIA
 FLIP error map (scale beside it: 0 no visible difference, 1 the largest), and PSNR, mean FLIP
 and time. Times are wall-clock seconds of the reconstruction (OIDN's include the box
-integration it denoises). Whole report: {total_seconds:.0f} s.</p>
+integration it denoises). {shadow_note(results)}Whole report: {total_seconds:.0f} s.</p>
 {html_table(rows)}
 {''.join(sections)}
 </body></html>
@@ -677,6 +702,16 @@ integration it denoises). Whole report: {total_seconds:.0f} s.</p>
     path = out / "index.html"
     path.write_text(page)
     return path
+
+
+def shadow_note(results: List[SceneResult]) -> str:
+    """The report's sentence on the scenes whose soft shadows tlfr reconstructed in 7D."""
+    names = [r.name for r in results if r.shadow_field]
+    if not names:
+        return ""
+    return (f"On {', '.join(names)}, tlfr's columns reconstruct soft shadows in 7D: from camera "
+            "samples that trace no shadow rays and a shadow light field of as many light-space "
+            "rays per pixel, the ray budget of the brute-force samples the other columns use. ")
 
 
 def prepare_out(out: Path) -> None:
@@ -840,6 +875,11 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> Config:
                         help="folder for every method's image and error map per scene and spp")
     parser.add_argument("--map-gain", type=float, default=10.0,
                         help="error-map scale: an error of 1/GAIN is white")
+    parser.add_argument("--shadow-field", default=",".join(SHADOW_FIELD_SCENES),
+                        metavar="PATTERNS",
+                        help="comma-separated scene-name patterns whose tlfr methods "
+                             "reconstruct soft shadows in 7D from a shadow light field of as "
+                             "many rays per pixel as camera samples ('' for none)")
     args = parser.parse_args(argv)
     scenes, unknown = expand_scenes([s for s in args.scenes.split(",") if s])
     if unknown:
@@ -857,7 +897,8 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> Config:
                   sweep_spp=args.sweep_spp, threads=args.threads, seed=args.seed,
                   spp_for=args.spp_for, reference_spp_for=args.reference_spp_for,
                   methods=methods, cache=args.cache, table_only=args.table_only,
-                  maps=args.maps, map_gain=args.map_gain)
+                  maps=args.maps, map_gain=args.map_gain,
+                  shadow_field=[p for p in args.shadow_field.split(",") if p])
 
 
 def expand_scenes(tokens: Sequence[str]):

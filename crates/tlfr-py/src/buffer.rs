@@ -9,13 +9,19 @@ use pyo3::types::PyDict;
 use std::path::PathBuf;
 use tlfr_core::format::{native, FormatKind};
 use tlfr_core::sample::check_image_size;
+use tlfr_core::shadow::ShadowBuffer;
 use tlfr_core::{Camera, Channel, CocCoefficients, Sample, SampleBuffer, ThinLens};
 
-/// A buffer of camera samples and the camera constants needed to reconstruct from them.
+/// A buffer of camera samples and the camera constants needed to reconstruct from them, with
+/// the shadow light field of the scene's area light when the samples were rendered for
+/// soft-shadow (7D) reconstruction.
 #[pyclass(name = "SampleBuffer", module = "tlfr", frozen)]
 pub struct PySampleBuffer {
     /// The wrapped buffer.
     pub inner: SampleBuffer,
+    /// The shadow light field, for buffers of `render(..., shadow_spp=N)` or of a `.tlfr`
+    /// file that holds one.
+    pub shadow: Option<ShadowBuffer>,
 }
 
 /// The 1-component fields of a sample, by their Python names.
@@ -108,6 +114,14 @@ fn thin_lens_from_dict(value: &Bound<'_, PyAny>) -> PyResult<ThinLens> {
 }
 
 impl PySampleBuffer {
+    /// Camera samples alone, without a shadow light field.
+    pub fn new(inner: SampleBuffer) -> PySampleBuffer {
+        PySampleBuffer {
+            inner,
+            shadow: None,
+        }
+    }
+
     fn scalar_column(&self, name: &str) -> Vec<f32> {
         self.inner
             .samples
@@ -258,16 +272,20 @@ impl PySampleBuffer {
                 data,
             });
         }
-        Ok(PySampleBuffer { inner: buffer })
+        Ok(PySampleBuffer::new(buffer))
     }
 
     /// Writes the buffer in the format its extension names (`.bin`, `.txt`, `.tlfr`).
     /// `index_tile=N` gives a `.tlfr` file a spatial index of `N`-pixel tiles, as
     /// `tlfr convert` writes (its samples stored tile by tile, so that a region is read
-    /// without scanning the file, e.g. by `reconstruct_tile`).
+    /// without scanning the file, e.g. by `reconstruct_tile`). A buffer with a shadow light
+    /// field is written, with it, to a `.tlfr` file only, and without a spatial index.
     #[pyo3(signature = (path, index_tile=None))]
     fn save(&self, py: Python<'_>, path: PathBuf, index_tile: Option<u32>) -> PyResult<()> {
         let buffer = &self.inner;
+        if let Some(shadow) = &self.shadow {
+            return save_with_shadow(py, buffer, shadow, &path, index_tile);
+        }
         match index_tile {
             None => py.detach(|| tlfr_core::format::save(buffer, &path)),
             Some(tile) => {
@@ -281,6 +299,13 @@ impl PySampleBuffer {
             }
         }
         .map_err(core_error)
+    }
+
+    /// Whether the buffer holds a shadow light field (`render(..., shadow_spp=N)`), from
+    /// which `reconstruct` makes soft shadows.
+    #[getter]
+    fn has_shadow_field(&self) -> bool {
+        self.shadow.is_some()
     }
 
     /// Image width in pixels.
@@ -442,8 +467,17 @@ impl PySampleBuffer {
     fn __repr__(&self) -> String {
         let (lo, hi) = self.inner.spp_range();
         let coc = self.inner.camera.coc;
+        let shadow = match &self.shadow {
+            Some(field) => format!(
+                ", shadow field {}x{} with {} rays",
+                field.samples.width,
+                field.samples.height,
+                field.samples.len()
+            ),
+            None => String::new(),
+        };
         format!(
-            "SampleBuffer({}x{}, {} samples, spp {lo}..{hi}, coc=({}, {}))",
+            "SampleBuffer({}x{}, {} samples, spp {lo}..{hi}, coc=({}, {}){shadow})",
             self.inner.width,
             self.inner.height,
             self.inner.len(),
@@ -451,4 +485,29 @@ impl PySampleBuffer {
             coc.c1
         )
     }
+}
+
+/// Writes camera samples and their shadow light field to the `.tlfr` file `path`; other
+/// formats, and a spatial index, cannot hold the field, and are refused rather than losing it.
+fn save_with_shadow(
+    py: Python<'_>,
+    buffer: &SampleBuffer,
+    shadow: &ShadowBuffer,
+    path: &std::path::Path,
+    index_tile: Option<u32>,
+) -> PyResult<()> {
+    if FormatKind::from_path(path).map_err(core_error)? != FormatKind::Native {
+        return Err(PyValueError::new_err(format!(
+            "{}: only .tlfr files hold the buffer's shadow light field",
+            path.display()
+        )));
+    }
+    if index_tile.is_some() {
+        return Err(PyValueError::new_err(format!(
+            "{}: a .tlfr file with a shadow light field has no spatial index (index_tile)",
+            path.display()
+        )));
+    }
+    py.detach(|| native::write_with_shadow(buffer, Some(shadow), path))
+        .map_err(core_error)
 }

@@ -9,11 +9,15 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::borrow::Cow;
 use std::path::PathBuf;
+use tlfr_core::format::{native, FormatKind};
 use tlfr_core::image::{Image, WriteOptions};
+use tlfr_core::recon::shadow::ShadowReconstructor;
 use tlfr_core::recon::{ReconstructOptions, ReconstructStats, Reconstructor};
 use tlfr_core::refocus::focus_buffer_at;
+use tlfr_core::shadow::{ShadowBuffer, ShadowedBuffer};
 use tlfr_core::SampleBuffer;
 use tlfr_gpu::{DeviceChoice, Gpu, GpuSettings};
+use tlfr_render::shadow_field::{render_shadowed, ShadowOptions};
 use tlfr_render::{RenderOptions, Sampler};
 
 /// Adds the functions to the extension module.
@@ -33,13 +37,17 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     Ok(())
 }
 
-/// Reads and validates a sample buffer (`.bin`, `.txt` v1.3 or `.tlfr`).
+/// Reads and validates a sample buffer (`.bin`, `.txt` v1.3 or `.tlfr`), with the shadow
+/// light field a `.tlfr` file holds.
 #[pyfunction]
 fn load(py: Python<'_>, path: PathBuf) -> PyResult<PySampleBuffer> {
-    let inner = py
-        .detach(|| tlfr_core::format::load(&path))
+    let (inner, shadow) = py
+        .detach(|| match FormatKind::from_path(&path)? {
+            FormatKind::Native => native::read_with_shadow(&path),
+            _ => Ok((tlfr_core::format::load(&path)?, None)),
+        })
         .map_err(core_error)?;
-    Ok(PySampleBuffer { inner })
+    Ok(PySampleBuffer { inner, shadow })
 }
 
 /// Tests the buffer's conventions against its own samples, as `tlfr check` does: a dict
@@ -227,10 +235,16 @@ impl Options {
 /// `"cpu"`, `"gpu"` (any GPU adapter, a CPU software rasteriser included; an error without
 /// one) or `"auto"` (a hardware GPU when there is one, else the CPU); `stats["device"]` names
 /// what reconstructed.
+///
+/// A buffer with a shadow light field (`buffer.has_shadow_field`) is reconstructed in 7D:
+/// soft shadows from the camera samples and the light-space rays (never blended with box).
+/// `shadows=False` reconstructs its camera samples alone, an image without shadows; box and
+/// tent filters need it, as those samples traced no shadow rays.
 #[pyfunction]
 #[pyo3(signature = (
     buffer, rps=128, method="tlfr", threads=None, focus_distance=None, aperture=None, seed=0,
-    stats=false, box_blend=true, tent_radius=tlfr_core::tent_filter::DEFAULT_RADIUS, device="cpu"
+    stats=false, box_blend=true, tent_radius=tlfr_core::tent_filter::DEFAULT_RADIUS, device="cpu",
+    shadows=true
 ))]
 #[allow(clippy::too_many_arguments)]
 fn reconstruct<'py>(
@@ -246,6 +260,7 @@ fn reconstruct<'py>(
     box_blend: bool,
     tent_radius: f32,
     device: &str,
+    shadows: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
     let options = Options::parse(
         rps,
@@ -265,12 +280,26 @@ fn reconstruct<'py>(
         Cow::Borrowed(source)
     };
     let target = target.as_ref();
+    let shadow = buffer.shadow.as_ref().filter(|_| shadows);
+    if shadow.is_some() && options.method != Method::Tlfr {
+        return Err(PyValueError::new_err(format!(
+            "the samples were rendered for soft-shadow reconstruction and traced no shadow \
+             rays, so method={:?} would show no shadows; use method=\"tlfr\", or \
+             shadows=False to filter them anyway",
+            method
+        )));
+    }
     let (image, run_stats, used): (Image, ReconstructStats, String) = match options.method {
         Method::Tlfr => {
             let keeps_rays = tlfr_core::refocus::keeps_rays(&source.camera, &target.camera);
             let tlfr = options.tlfr(keeps_rays);
             let choice = options.device;
-            py.detach(|| on_pool(options.threads, || reconstruct_on(choice, target, &tlfr)))??
+            py.detach(|| {
+                on_pool(options.threads, || match shadow {
+                    None => reconstruct_on(choice, target, &tlfr),
+                    Some(shadow) => reconstruct_shadowed_on(choice, target, shadow, &tlfr),
+                })
+            })??
         }
         Method::Box => {
             let image = py.detach(|| {
@@ -378,6 +407,39 @@ fn reconstruct_on(
     }
 }
 
+/// Reconstructs soft shadows from `camera` and the light field `shadow` on the device
+/// `choice` asks for; also names the device used.
+fn reconstruct_shadowed_on(
+    choice: DeviceChoice,
+    camera: &SampleBuffer,
+    shadow: &ShadowBuffer,
+    options: &ReconstructOptions,
+) -> PyResult<(Image, ReconstructStats, String)> {
+    let shadowed = ShadowedBuffer {
+        camera: camera.clone(),
+        shadow: shadow.clone(),
+    };
+    let reconstructor = ShadowReconstructor::new(&shadowed).map_err(core_error)?;
+    match Gpu::open(choice).map_err(gpu_error)? {
+        None => {
+            let (image, stats) = reconstructor
+                .reconstruct(options, &|_, _| {})
+                .map_err(core_error)?;
+            Ok((image, stats, "cpu".to_string()))
+        }
+        Some(gpu) => {
+            let (image, gpu_stats) = gpu
+                .reconstruct_shadowed(&reconstructor, options, &GpuSettings::default())
+                .map_err(gpu_error)?;
+            let stats = ReconstructStats {
+                nan_pixels: gpu_stats.nan_pixels,
+                ..reconstructor.stats(options, gpu_stats.total_seconds())
+            };
+            Ok((image, stats, format!("gpu: {}", gpu.description())))
+        }
+    }
+}
+
 fn render_options(
     spp: u32,
     width: u32,
@@ -402,8 +464,17 @@ fn render_options(
 /// `sampler` is `"sobol"` (stratified, the default) or `"independent"` (uniform random);
 /// `frame` renders that frame of the scene's animation (its shutter is `[frame, frame + 1]`
 /// of the scene's motion), with the same sampling patterns in every frame.
+///
+/// `shadow_spp=N` renders for soft-shadow (7D) reconstruction, as `tlfr render --shadow-spp`
+/// does: camera samples that trace no shadow rays (with the channels that reconstruction
+/// shades with, albedo and normal among them, whatever `extra_channels` says) and the shadow
+/// light field of the scene's area light, `N` light-space rays per cell of a grid the size of
+/// the rendered film, or `shadow_grid=(width, height)`.
 #[pyfunction]
-#[pyo3(signature = (scene, spp, width=320, height=180, seed=0, extra_channels=false, threads=None, overscan=0, sampler="sobol", frame=0))]
+#[pyo3(signature = (
+    scene, spp, width=320, height=180, seed=0, extra_channels=false, threads=None, overscan=0,
+    sampler="sobol", frame=0, shadow_spp=None, shadow_grid=None
+))]
 #[allow(clippy::too_many_arguments)]
 fn render(
     py: Python<'_>,
@@ -417,6 +488,8 @@ fn render(
     overscan: u32,
     sampler: &str,
     frame: u32,
+    shadow_spp: Option<u32>,
+    shadow_grid: Option<(u32, u32)>,
 ) -> PyResult<PySampleBuffer> {
     let sampler = Sampler::from_name(sampler).ok_or_else(|| {
         PyValueError::new_err(format!(
@@ -428,15 +501,45 @@ fn render(
         sampler,
         ..render_options(spp, width, height, seed, extra_channels)
     };
-    let inner = py
+    let shadow = shadow_options(&options, shadow_spp, shadow_grid)?;
+    let (inner, shadow) = py
         .detach(|| {
             on_pool(threads, || {
                 let scene = tlfr_render::load_scene_frame(scene, frame)?;
-                tlfr_render::render_samples(&scene, &options, &|_| {})
+                match &shadow {
+                    None => Ok((
+                        tlfr_render::render_samples(&scene, &options, &|_| {})?,
+                        None,
+                    )),
+                    Some(shadow) => {
+                        let (shadowed, _) = render_shadowed(&scene, &options, shadow, &|_| {})?;
+                        Ok((shadowed.camera, Some(shadowed.shadow)))
+                    }
+                }
             })
         })?
         .map_err(render_error)?;
-    Ok(PySampleBuffer { inner })
+    Ok(PySampleBuffer { inner, shadow })
+}
+
+/// The shadow light field `render` is asked for: `spp` rays per cell of `grid`, by default
+/// the rendered film (the image and its guard band).
+fn shadow_options(
+    options: &RenderOptions,
+    spp: Option<u32>,
+    grid: Option<(u32, u32)>,
+) -> PyResult<Option<ShadowOptions>> {
+    let Some(spp) = spp else {
+        return match grid {
+            Some(_) => Err(PyValueError::new_err(
+                "shadow_grid needs shadow_spp: the light-space rays per grid cell",
+            )),
+            None => Ok(None),
+        };
+    };
+    let film = |side: u32| side.saturating_add(options.overscan.saturating_mul(2));
+    let (width, height) = grid.unwrap_or((film(options.width), film(options.height)));
+    Ok(Some(ShadowOptions { width, height, spp }))
 }
 
 /// Renders a box-filtered image at `spp` samples per pixel without keeping the samples (for

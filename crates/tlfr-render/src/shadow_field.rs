@@ -4,7 +4,9 @@
 //! Camera samples store what the 7D reconstruction shades with: channels `direct` (the
 //! unoccluded direct radiance, integrated over the light in closed form, so no ray is traced
 //! for it), `indirect` (everything else: here the ambient term), `position` (world-space hit
-//! point at mid-shutter), `velocity` (its motion over the shutter) and `normal`; their radiance is `indirect + direct`, the image without shadows.
+//! point at mid-shutter), `velocity` (its motion over the shutter), `normal` and `albedo` (the
+//! last two also what a denoiser's auxiliary images are made of); their radiance is
+//! `indirect + direct`, the image without shadows.
 //! The light-space rays leave low-discrepancy points of the light, cross the virtual plane of
 //! [`LightProjection::covering`] (fitted to the camera samples' hit points) and record the
 //! depth of their first hit, with its motion, as a [`ShadowBuffer`]; their radiance holds the
@@ -18,7 +20,7 @@ use crate::math::{Ray, Vec3};
 use crate::render::{check_rendered_buffer, prepare, split_channels, RenderOptions};
 use crate::scene::Scene;
 use rayon::prelude::*;
-use tlfr_core::sample::channel_names::{DIRECT, INDIRECT, NORMAL};
+use tlfr_core::sample::channel_names::{ALBEDO, DIRECT, INDIRECT, NORMAL};
 use tlfr_core::sampling::{hash_words, pixel_coordinate, sample};
 use tlfr_core::shadow::{
     AreaLight, LightProjection, ShadowBuffer, ShadowedBuffer, POSITION_CHANNEL, VELOCITY_CHANNEL,
@@ -37,17 +39,19 @@ fn depth_moments(z: f32) -> [f32; 3] {
     [z, z * z, 0.0]
 }
 
-/// Camera-sample channels: direct, indirect, position, normal, velocity, 3 components each.
-pub const SHADOWED_CHANNELS: [(&str, u32); 5] = [
+/// Camera-sample channels: direct, indirect, position, normal, velocity, albedo, 3
+/// components each.
+pub const SHADOWED_CHANNELS: [(&str, u32); 6] = [
     (DIRECT, 3),
     (INDIRECT, 3),
     (POSITION_CHANNEL, 3),
     (NORMAL, 3),
     (VELOCITY_CHANNEL, 3),
+    (ALBEDO, 3),
 ];
 
 /// Values of the [`SHADOWED_CHANNELS`] of one sample.
-const CHANNEL_VALUES: usize = 15;
+const CHANNEL_VALUES: usize = 18;
 
 /// Resolution and rate of the shadow light field.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -116,6 +120,7 @@ fn camera_sample(
     extra[6..9].copy_from_slice(&mid.to_array());
     extra[9..12].copy_from_slice(&surf.normal.to_array());
     extra[12..15].copy_from_slice(&velocity.to_array());
+    extra[15..18].copy_from_slice(&albedo.to_array());
     (out, extra)
 }
 
