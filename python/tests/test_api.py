@@ -173,6 +173,12 @@ def test_reconstruction_on_a_gpu_agrees_with_the_cpu():
     assert np.array_equal(gpu, tlfr.reconstruct(buf, rps=8, device="gpu"))
     with pytest.raises(ValueError, match="cpu, gpu or auto"):
         tlfr.reconstruct(buf, device="tpu")
+    shadowed = tlfr.render("shadows", 2, 48, 27, seed=3, shadow_spp=2)
+    cpu = tlfr.reconstruct(shadowed, rps=8)
+    gpu, gpu_stats = tlfr.reconstruct(shadowed, rps=8, stats=True, device="gpu")
+    assert gpu_stats["device"].startswith("gpu: ") and np.isfinite(gpu).all()
+    mse = float(np.mean((np.clip(gpu, 0, 1) - np.clip(cpu, 0, 1)) ** 2))
+    assert mse <= 1e-6, mse
 
 
 def test_box_blend_can_be_left_out():
