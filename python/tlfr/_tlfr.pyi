@@ -126,6 +126,7 @@ def reconstruct(
     tent_radius: float = 2.0,
     device: Literal["cpu", "gpu", "auto"] = "cpu",
     shadows: bool = True,
+    lens_integral: bool = False,
 ) -> _Image: ...
 @overload
 def reconstruct(
@@ -142,6 +143,7 @@ def reconstruct(
     tent_radius: float = 2.0,
     device: Literal["cpu", "gpu", "auto"] = "cpu",
     shadows: bool = True,
+    lens_integral: bool = False,
 ) -> Tuple[_Image, Dict[str, Union[float, str]]]: ...
 class Features(TypedDict, total=False):
     """Reconstructed features: ``depth`` always, ``albedo`` and ``normal`` when the samples

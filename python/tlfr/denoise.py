@@ -60,7 +60,8 @@ def _arguments(buffer, args, kwargs) -> dict:
 def reconstruct(buffer, *args: Any, denoise: Optional[str] = None, **kwargs: Any):
     """Reconstructs an image from a sample buffer (the arguments of the extension's
     ``reconstruct``: ``rps``, ``method``, ``threads``, ``focus_distance``, ``aperture``,
-    ``seed``, ``stats``, ``box_blend``, ``tent_radius``, ``device``, ``shadows``).
+    ``seed``, ``stats``, ``box_blend``, ``tent_radius``, ``device``, ``shadows``,
+    ``lens_integral``).
 
     ``denoise="oidn"`` then runs Intel Open Image Denoise on the image with the albedo and
     normal reconstructed at the same locations (method ``tlfr`` only; the samples need

@@ -55,12 +55,14 @@ MITSUBA_SCENE = "cornell"
 SHADOW_FIELD_SCENES = ("shadows", "excavator")
 #: The report's columns.
 METHODS = ("box", "oidn", "oidn_aux", "tlfr", "tlfr_oidn")
-#: tlfr's variants: locations per pixel (None: the configured rate) and the blend with box.
+#: tlfr's variants: locations per pixel (None: the configured rate), the blend with box and
+#: the lens integral.
 TLFR_VARIANTS = {
-    "tlfr": (None, True),
-    "tlfr_no_blend": (None, False),
-    "tlfr_512": (512, True),
-    "tlfr_512_no_blend": (512, False),
+    "tlfr": (None, True, False),
+    "tlfr_no_blend": (None, False, False),
+    "tlfr_512": (512, True, False),
+    "tlfr_512_no_blend": (512, False, False),
+    "tlfr_lens": (None, True, True),
 }
 #: Every method ``--methods`` can name.
 ALL_METHODS = ("box", "tent", "oidn", "oidn_aux", *TLFR_VARIANTS, "tlfr_oidn")
@@ -73,6 +75,7 @@ LABELS = {
     "tlfr_no_blend": "tlfr, no box blend",
     "tlfr_512": "tlfr, 512 rps",
     "tlfr_512_no_blend": "tlfr, 512 rps, no box blend",
+    "tlfr_lens": "tlfr, lens integral",
     "tlfr_oidn": "tlfr + OIDN (tlfr's albedo, normal)",
 }
 #: Seed of every reference render.
@@ -256,11 +259,11 @@ def run_methods(buffer, config: Config, tlfr_buffer=None) -> Dict[str, Outcome]:
         normal = pixel_mean(buffer, buffer.channel("normal"))
         denoised, s = timed(lambda: oidn(box, albedo, normal))
         out["oidn_aux"] = Outcome(denoised, box_s + s)
-    for method, (rps, blend) in TLFR_VARIANTS.items():
-        if method in wanted:
+    for method, (rps, blend, lens) in TLFR_VARIANTS.items():
+        if method in wanted and not (lens and samples.has_shadow_field):
             image, s = timed(lambda: tlfr.reconstruct(
                 samples, rps=rps or config.rps, seed=config.seed, threads=threads,
-                box_blend=blend))
+                box_blend=blend, lens_integral=lens))
             out[method] = Outcome(image, s)
     if "tlfr_oidn" in wanted and {"albedo", "normal"} <= set(samples.channel_names):
         image, s = timed(lambda: tlfr.reconstruct(

@@ -529,6 +529,11 @@ pub fn reconstruct_tile(
     options: &ReconstructOptions,
 ) -> Result<TilePart> {
     plan.check_tile(tile)?;
+    if options.lens_integral {
+        return Err(Error::Invalid(
+            "the lens integral reconstructs in memory, not tile by tile".into(),
+        ));
+    }
     let part = native::read_samples_in(path, tile, plan.region(tile))?;
     let whole = WholeBuffer {
         nominal_spp: plan.nominal_spp,

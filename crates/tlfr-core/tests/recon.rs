@@ -455,6 +455,7 @@ fn dense_reconstruction_is_the_mean_of_its_locations_reconstructed_one_by_one() 
         at: None,
         seed: 3,
         blend_with_box: false,
+        lens_integral: false,
     };
     let (image, stats) = rec.reconstruct(&opts, &silent).unwrap();
     assert!(stats.regathers * 20 > stats.queries, "{stats:?}");

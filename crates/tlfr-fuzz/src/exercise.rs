@@ -85,12 +85,26 @@ pub fn sample_buffer(buffer: &SampleBuffer, shadow: Option<&ShadowBuffer>) {
         at: Some([0.25, -0.5, 0.75]),
         seed: 3,
         blend_with_box: false,
+        lens_integral: false,
     };
     stage("5D reconstruction at one lens point", || {
         reconstruct_5d(
             "5D reconstruction at (0.25, -0.5, 0.75)",
             buffer,
             &pinhole,
+            &check,
+        );
+    });
+    let lens = ReconstructOptions {
+        rps: FEW_RPS,
+        lens_integral: true,
+        ..Default::default()
+    };
+    stage("5D reconstruction with the lens integral", || {
+        reconstruct_5d(
+            "5D reconstruction with the lens integral",
+            buffer,
+            &lens,
             &check,
         );
     });

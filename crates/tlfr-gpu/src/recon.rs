@@ -898,6 +898,11 @@ pub(crate) fn options_valid(options: &ReconstructOptions) -> Result<(), GpuError
             options.rps
         ))));
     }
+    if options.lens_integral {
+        return Err(GpuError::Core(tlfr_core::Error::Invalid(
+            "the lens integral is computed on the CPU only (device cpu)".into(),
+        )));
+    }
     Ok(())
 }
 

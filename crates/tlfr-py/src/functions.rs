@@ -148,6 +148,9 @@ pub struct Options {
     pub tent_radius: f32,
     /// The device asked for.
     pub device: DeviceChoice,
+    /// Whether pixels that see one still surface far out of focus are blended towards its
+    /// lens integral.
+    pub lens_integral: bool,
 }
 
 impl Options {
@@ -185,6 +188,7 @@ impl Options {
             box_blend,
             tent_radius,
             device: device.parse().map_err(PyValueError::new_err)?,
+            lens_integral: false,
         })
     }
 
@@ -200,6 +204,7 @@ impl Options {
             rps: self.rps,
             seed: self.seed,
             blend_with_box: self.box_blend && keeps_rays,
+            lens_integral: self.lens_integral,
             ..Default::default()
         }
     }
@@ -236,6 +241,10 @@ impl Options {
 /// one) or `"auto"` (a hardware GPU when there is one, else the CPU); `stats["device"]` names
 /// what reconstructed.
 ///
+/// `lens_integral=True` blends the pixels that see one still surface far out of focus towards
+/// that surface integrated over its circle of confusion from all of its samples (`tlfr
+/// reconstruct --lens-integral`; CPU, without refocusing or soft shadows).
+///
 /// A buffer with a shadow light field (`buffer.has_shadow_field`) is reconstructed in 7D:
 /// soft shadows from the camera samples and the light-space rays (never blended with box).
 /// `shadows=False` reconstructs its camera samples alone, an image without shadows; box and
@@ -244,7 +253,7 @@ impl Options {
 #[pyo3(signature = (
     buffer, rps=128, method="tlfr", threads=None, focus_distance=None, aperture=None, seed=0,
     stats=false, box_blend=true, tent_radius=tlfr_core::tent_filter::DEFAULT_RADIUS, device="cpu",
-    shadows=true
+    shadows=true, lens_integral=false
 ))]
 #[allow(clippy::too_many_arguments)]
 fn reconstruct<'py>(
@@ -261,18 +270,27 @@ fn reconstruct<'py>(
     tent_radius: f32,
     device: &str,
     shadows: bool,
+    lens_integral: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let options = Options::parse(
-        rps,
-        method,
-        threads,
-        focus_distance,
-        aperture,
-        seed,
-        box_blend,
-        tent_radius,
-        device,
-    )?;
+    let options = Options {
+        lens_integral,
+        ..Options::parse(
+            rps,
+            method,
+            threads,
+            focus_distance,
+            aperture,
+            seed,
+            box_blend,
+            tent_radius,
+            device,
+        )?
+    };
+    if options.lens_integral && options.refocuses() {
+        return Err(PyValueError::new_err(
+            "lens_integral integrates the samples as rendered: it does not refocus",
+        ));
+    }
     let source = &buffer.inner;
     let target: Cow<'_, SampleBuffer> = if options.refocuses() {
         Cow::Owned(py.detach(|| refocused(source, focus_distance, aperture))?)

@@ -244,6 +244,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 at: None,
                 seed: args.seed,
                 blend_with_box: refocus::keeps_rays(&buffer.camera, &camera),
+                lens_integral: false,
             };
             let (frame, stats) = input.reconstruct(
                 refocus::with_camera(buffer, camera),

@@ -19,6 +19,7 @@ pub mod features;
 pub mod filter;
 pub mod gather;
 pub mod hierarchy;
+pub mod lens_integral;
 pub mod location;
 pub mod pattern;
 pub mod preprocess;
@@ -63,6 +64,10 @@ pub struct ReconstructOptions {
     /// inverse-variance weights, then corrected by the local bias box reveals); never with
     /// `at`, whose image box integration does not estimate.
     pub blend_with_box: bool,
+    /// Integrate the pixels that see one still surface far out of focus over its circle of
+    /// confusion from all of its samples, and blend them towards that integral by the two
+    /// estimates' errors ([`lens_integral`]; CPU, in memory, not with `at`).
+    pub lens_integral: bool,
 }
 
 impl ReconstructOptions {
@@ -89,6 +94,7 @@ impl Default for ReconstructOptions {
             at: None,
             seed: 0,
             blend_with_box: true,
+            lens_integral: false,
         }
     }
 }
@@ -301,10 +307,50 @@ impl Reconstructor {
     ) -> Result<(Image, ReconstructStats)> {
         let start = Instant::now();
         let (estimates, mut stats) = self.estimates(options, progress)?;
-        let (image, nan_pixels) = self.finish(&estimates, options);
+        let (mut image, nan_pixels) = self.finish(&estimates, options);
+        if options.lens_integral {
+            self.integrate_lens(&mut image, &estimates, options)?;
+        }
         stats.nan_pixels = nan_pixels;
         stats.reconstruct_seconds = start.elapsed().as_secs_f64();
         Ok((image, stats))
+    }
+
+    /// Blends the pixels of `image` (this reconstruction's, from `estimates`) that see one
+    /// still layer far out of focus towards its lens integral ([`lens_integral::combine`]),
+    /// the locations' error taken from the first half of them, reconstructed again when any
+    /// pixel has an integral.
+    fn integrate_lens(
+        &self,
+        image: &mut Image,
+        estimates: &[Estimate],
+        options: &ReconstructOptions,
+    ) -> Result<()> {
+        let w = self.window;
+        let lens: Vec<Option<lens_integral::LensEstimate>> = (0..w.width * w.height)
+            .into_par_iter()
+            .map_init(lens_integral::LensScratch::default, |scratch, i| {
+                let pixel = (w.x + i % w.width, w.y + i / w.width);
+                lens_integral::lens_integral(&self.hierarchy, self.params.coc, pixel, scratch)
+            })
+            .collect();
+        if lens.iter().all(Option::is_none) {
+            return Ok(());
+        }
+        let half = ReconstructOptions {
+            rps: (options.rps / 2).max(1),
+            ..*options
+        };
+        let (halves, _) = self.estimates(&half, &|_, _| {})?;
+        let means = |e: &[Estimate]| e.iter().map(|e| e.rgb).collect::<Vec<_>>();
+        let errors = lens_integral::location_errors(
+            &means(estimates),
+            &means(&halves),
+            w.width as usize,
+            w.height as usize,
+        );
+        lens_integral::combine(image, &lens, &errors);
+        Ok(())
     }
 
     /// Each pixel's estimate over the window (row-major), before [`Reconstructor::finish`]:
@@ -798,6 +844,11 @@ fn validate_options(options: &ReconstructOptions) -> Result<()> {
             "locations per pixel must be in 1..={MAX_RPS}, got {}",
             options.rps
         )));
+    }
+    if options.lens_integral && options.at.is_some() {
+        return Err(Error::Invalid(
+            "the lens integral integrates over the lens, not at one lens point (--at)".into(),
+        ));
     }
     if let Some([u, v, t]) = options.at {
         let finite = u.is_finite() && v.is_finite() && t.is_finite();
