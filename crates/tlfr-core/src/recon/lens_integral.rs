@@ -115,7 +115,7 @@ fn covering_layer(hierarchy: &Hierarchy, coc: (f32, f32), centre: [f32; 2]) -> O
             return;
         };
         let (dx, dy) = (pin[0] - centre[0], pin[1] - centre[1]);
-        if (dx * dx + dy * dy).sqrt() <= radius + 0.5 {
+        if dx * dx + dy * dy <= (radius + 0.5) * (radius + 0.5) {
             count += 1;
             sum += p.hw as f64;
             square += (p.hw as f64).powi(2);
@@ -186,14 +186,15 @@ fn bin_layer(
     }
     scratch.cells.clear();
     scratch.cells.resize(side * side, CellSums::default());
+    let band = [depth * (-LAYER_BAND).exp(), depth * LAYER_BAND.exp()];
     for &i in &scratch.layer {
         let p = &samples[i as usize];
+        if !(band[0]..=band[1]).contains(&p.hw) {
+            continue;
+        }
         let Some((pin, _)) = still(p, coc) else {
             continue;
         };
-        if (p.hw / depth).ln().abs() > LAYER_BAND {
-            continue;
-        }
         let cx = (pin[0] - origin[0]) / CELL;
         let cy = (pin[1] - origin[1]) / CELL;
         if !(cx >= 0.0 && cy >= 0.0 && cx < side as f32 && cy < side as f32) {
