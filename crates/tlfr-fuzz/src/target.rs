@@ -5,7 +5,7 @@ use crate::exercise::{self, assert_finite, is_small};
 use crate::framing::{self, File};
 use crate::watchdog::stage;
 use std::path::{Path, PathBuf};
-use tlfr_core::format::{self, native};
+use tlfr_core::format;
 use tlfr_core::image;
 use tlfr_render::generators::GeneratorDesc;
 use tlfr_render::scene::{parse_scene, SceneDesc, ShapeDesc};
@@ -146,12 +146,7 @@ fn check_refusal(target: &Target, message: &str) {
 }
 
 fn sample_buffer(path: &Path, dir: &Path) -> Outcome {
-    let read = if path.extension().is_some_and(|e| e == "tlfr") {
-        native::read_with_shadow(path)
-    } else {
-        format::load(path).map(|buffer| (buffer, None))
-    };
-    match read {
+    match format::load_with_shadow(path) {
         Err(e) => Outcome::Refused(e.to_string()),
         Ok((buffer, shadow)) => {
             exercise::sample_buffer(&buffer, shadow.as_ref());

@@ -9,7 +9,6 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::borrow::Cow;
 use std::path::PathBuf;
-use tlfr_core::format::{native, FormatKind};
 use tlfr_core::image::{Image, WriteOptions};
 use tlfr_core::recon::shadow::ShadowReconstructor;
 use tlfr_core::recon::{ReconstructOptions, ReconstructStats, Reconstructor};
@@ -42,10 +41,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 #[pyfunction]
 fn load(py: Python<'_>, path: PathBuf) -> PyResult<PySampleBuffer> {
     let (inner, shadow) = py
-        .detach(|| match FormatKind::from_path(&path)? {
-            FormatKind::Native => native::read_with_shadow(&path),
-            _ => Ok((tlfr_core::format::load(&path)?, None)),
-        })
+        .detach(|| tlfr_core::format::load_with_shadow(&path))
         .map_err(core_error)?;
     Ok(PySampleBuffer { inner, shadow })
 }

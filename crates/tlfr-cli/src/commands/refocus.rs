@@ -9,7 +9,6 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use tlfr_core::camera::focus_pull;
-use tlfr_core::format::{native, FormatKind};
 use tlfr_core::image::Image;
 use tlfr_core::image::{self, WriteOptions};
 use tlfr_core::recon::{ReconstructOptions, ReconstructStats, MAX_RPS};
@@ -90,11 +89,10 @@ impl Input {
     /// Loads `path`, with its shadow light field unless `no_shadows`, refocused as `focus`
     /// asks (the camera samples only: the light's "lens" does not change).
     pub fn load(path: &Path, focus: &FocusArgs, no_shadows: bool) -> anyhow::Result<Input> {
-        let is_native = matches!(FormatKind::from_path(path)?, FormatKind::Native);
-        let (camera, shadow) = if is_native && !no_shadows {
-            native::read_with_shadow(path)?
-        } else {
+        let (camera, shadow) = if no_shadows {
             (format::load(path)?, None)
+        } else {
+            format::load_with_shadow(path)?
         };
         let rendered = camera.camera.clone();
         let band = refocus::guard_band(&camera);

@@ -64,6 +64,14 @@ pub fn load(path: &Path) -> Result<SampleBuffer> {
     }
 }
 
+/// [`load`], with the shadow light field of a `.tlfr` file that holds one (v1.3 holds none).
+pub fn load_with_shadow(path: &Path) -> Result<(SampleBuffer, Option<ShadowBuffer>)> {
+    match FormatKind::from_path(path)? {
+        FormatKind::Native => native::read_with_shadow(path),
+        FormatKind::V13Binary | FormatKind::V13Text => Ok((v13::read(path)?, None)),
+    }
+}
+
 /// What a file of format `kind` could not hold of `buffer`, with its shadow light field
 /// `shadow` and the sections `sections` of the file it came from (`camera` and `shadow` are
 /// accounted for, and the spatial index, which the samples alone determine): one phrase per
