@@ -59,7 +59,6 @@ pub struct LensEstimate {
 /// Per-thread working memory of [`lens_integral`].
 #[derive(Default)]
 pub struct LensScratch {
-    layer: Vec<u32>,
     /// Per cell: samples, radiance sums, sums of the channel-mean squares.
     cells: Vec<CellSums>,
     /// Summed-area table of `cells`.
@@ -173,40 +172,35 @@ fn bin_layer(
         x: [origin[0], origin[0] + extent],
         y: [origin[1], origin[1] + extent],
     };
-    scratch.layer.clear();
+    scratch.cells.clear();
+    scratch.cells.resize(side * side, CellSums::default());
+    let cells = &mut scratch.cells;
+    let band = [depth * (-LAYER_BAND).exp(), depth * LAYER_BAND.exp()];
     let mut candidates = 0;
     hierarchy.for_each_candidate(&query, |i| {
         candidates += 1;
-        if candidates <= MAX_SAMPLES {
-            scratch.layer.push(i);
-        }
-    });
-    if candidates > MAX_SAMPLES {
-        return None;
-    }
-    scratch.cells.clear();
-    scratch.cells.resize(side * side, CellSums::default());
-    let band = [depth * (-LAYER_BAND).exp(), depth * LAYER_BAND.exp()];
-    for &i in &scratch.layer {
         let p = &samples[i as usize];
-        if !(band[0]..=band[1]).contains(&p.hw) {
-            continue;
+        if candidates > MAX_SAMPLES || !(band[0]..=band[1]).contains(&p.hw) {
+            return;
         }
         let Some((pin, _)) = still(p, coc) else {
-            continue;
+            return;
         };
         let cx = (pin[0] - origin[0]) / CELL;
         let cy = (pin[1] - origin[1]) / CELL;
         if !(cx >= 0.0 && cy >= 0.0 && cx < side as f32 && cy < side as f32) {
-            continue;
+            return;
         }
-        let cell = &mut scratch.cells[cx as usize + side * cy as usize];
+        let cell = &mut cells[cx as usize + side * cy as usize];
         let rgb = p.rgb.map(|c| c as f64);
         cell.count += 1.0;
         for (sum, value) in cell.rgb.iter_mut().zip(rgb) {
             *sum += value;
         }
         cell.square += rgb.iter().map(|c| c * c).sum::<f64>() / 3.0;
+    });
+    if candidates > MAX_SAMPLES {
+        return None;
     }
     summed_area(&scratch.cells, side, &mut scratch.table);
     Some(())
