@@ -342,11 +342,11 @@ def test_a_shadow_light_field_gives_soft_shadows_and_survives_a_round_trip(tmp_p
 def test_the_lens_integral_helps_a_textured_wall_far_out_of_focus():
     buf = tlfr.render("defocus_pebbles", 4, 160, 90, seed=1)
     reference = tlfr.render_reference("defocus_pebbles", 256, 160, 90, seed=1000)
-    plain = tlfr.reconstruct(buf, rps=32)
-    lens = tlfr.reconstruct(buf, rps=32, lens_integral=True)
+    plain = tlfr.reconstruct(buf, rps=32, lens_integral=False)
+    lens = tlfr.reconstruct(buf, rps=32)
     gain = tlfr.metrics.psnr(lens, reference) - tlfr.metrics.psnr(plain, reference)
     assert gain > 2.0, gain
-    with pytest.raises(ValueError, match="does not refocus"):
-        tlfr.reconstruct(buf, lens_integral=True, focus_distance=3.0)
-    with pytest.raises(ValueError, match="CPU only"):
-        tlfr.reconstruct(buf, rps=8, lens_integral=True, device="gpu")
+    # Refocused samples are reconstructed by their locations alone.
+    refocused = tlfr.reconstruct(buf, rps=8, focus_distance=3.0)
+    unused = tlfr.reconstruct(buf, rps=8, focus_distance=3.0, lens_integral=False)
+    assert np.array_equal(refocused, unused)

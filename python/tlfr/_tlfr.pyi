@@ -126,7 +126,7 @@ def reconstruct(
     tent_radius: float = 2.0,
     device: Literal["cpu", "gpu", "auto"] = "cpu",
     shadows: bool = True,
-    lens_integral: bool = False,
+    lens_integral: bool = True,
 ) -> _Image: ...
 @overload
 def reconstruct(
@@ -143,7 +143,7 @@ def reconstruct(
     tent_radius: float = 2.0,
     device: Literal["cpu", "gpu", "auto"] = "cpu",
     shadows: bool = True,
-    lens_integral: bool = False,
+    lens_integral: bool = True,
 ) -> Tuple[_Image, Dict[str, Union[float, str]]]: ...
 class Features(TypedDict, total=False):
     """Reconstructed features: ``depth`` always, ``albedo`` and ``normal`` when the samples

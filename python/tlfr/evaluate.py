@@ -58,11 +58,11 @@ METHODS = ("box", "oidn", "oidn_aux", "tlfr", "tlfr_oidn")
 #: tlfr's variants: locations per pixel (None: the configured rate), the blend with box and
 #: the lens integral.
 TLFR_VARIANTS = {
-    "tlfr": (None, True, False),
-    "tlfr_no_blend": (None, False, False),
-    "tlfr_512": (512, True, False),
-    "tlfr_512_no_blend": (512, False, False),
-    "tlfr_lens": (None, True, True),
+    "tlfr": (None, True, True),
+    "tlfr_no_blend": (None, False, True),
+    "tlfr_512": (512, True, True),
+    "tlfr_512_no_blend": (512, False, True),
+    "tlfr_no_lens": (None, True, False),
 }
 #: Every method ``--methods`` can name.
 ALL_METHODS = ("box", "tent", "oidn", "oidn_aux", *TLFR_VARIANTS, "tlfr_oidn")
@@ -75,7 +75,7 @@ LABELS = {
     "tlfr_no_blend": "tlfr, no box blend",
     "tlfr_512": "tlfr, 512 rps",
     "tlfr_512_no_blend": "tlfr, 512 rps, no box blend",
-    "tlfr_lens": "tlfr, lens integral",
+    "tlfr_no_lens": "tlfr without the lens integral",
     "tlfr_oidn": "tlfr + OIDN (tlfr's albedo, normal)",
 }
 #: Seed of every reference render.
@@ -260,7 +260,7 @@ def run_methods(buffer, config: Config, tlfr_buffer=None) -> Dict[str, Outcome]:
         denoised, s = timed(lambda: oidn(box, albedo, normal))
         out["oidn_aux"] = Outcome(denoised, box_s + s)
     for method, (rps, blend, lens) in TLFR_VARIANTS.items():
-        if method in wanted and not (lens and samples.has_shadow_field):
+        if method in wanted:
             image, s = timed(lambda: tlfr.reconstruct(
                 samples, rps=rps or config.rps, seed=config.seed, threads=threads,
                 box_blend=blend, lens_integral=lens))

@@ -1,12 +1,12 @@
-//! `tlfr reconstruct --lens-integral`: it changes the defocused pixels, and the modes it does
-//! not serve refuse it naming why.
+//! The lens integral of `tlfr reconstruct`: it changes the defocused pixels unless
+//! `--no-lens-integral`, tile by tile as in memory.
 
 mod common;
 
 use common::{assert_success, path, tlfr};
 
 #[test]
-fn the_lens_integral_changes_defocused_pixels_and_is_refused_where_it_does_not_apply() {
+fn the_lens_integral_changes_defocused_pixels_tile_by_tile_as_in_memory() {
     let dir = tempfile::tempdir().unwrap();
     let samples = path(dir.path(), "pebbles.tlfr");
     assert_success(&tlfr(&[
@@ -36,20 +36,24 @@ fn the_lens_integral_changes_defocused_pixels_and_is_refused_where_it_does_not_a
         tlfr(&args)
     };
     let (plain, lens) = (path(dir.path(), "plain.pfm"), path(dir.path(), "lens.pfm"));
-    assert_success(&reconstruct(&plain, &[]));
-    assert_success(&reconstruct(&lens, &["--lens-integral"]));
+    assert_success(&reconstruct(&plain, &["--no-lens-integral"]));
+    assert_success(&reconstruct(&lens, &[]));
     assert!(std::fs::read(&plain).unwrap() != std::fs::read(&lens).unwrap());
-    let refused = |extra: &[&str], why: &str| {
-        let out = reconstruct(&path(dir.path(), "x.pfm"), extra);
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success() && stderr.contains(why), "{stderr}");
-    };
-    refused(
-        &["--lens-integral", "--tile-size", "16"],
-        "not tile by tile",
+    let tiled = path(dir.path(), "tiled.pfm");
+    assert_success(&reconstruct(&tiled, &["--tile-size", "16"]));
+    assert_eq!(
+        std::fs::read(&tiled).unwrap(),
+        std::fs::read(&lens).unwrap()
     );
-    refused(
-        &["--lens-integral", "--at", "0,0,0.5"],
-        "not at one lens point",
+    // At one lens point there is no circle to integrate: the option is left unused.
+    let (at, at_plain) = (path(dir.path(), "at.pfm"), path(dir.path(), "at_plain.pfm"));
+    assert_success(&reconstruct(&at, &["--at", "0,0,0.5"]));
+    assert_success(&reconstruct(
+        &at_plain,
+        &["--at", "0,0,0.5", "--no-lens-integral"],
+    ));
+    assert_eq!(
+        std::fs::read(&at).unwrap(),
+        std::fs::read(&at_plain).unwrap()
     );
 }

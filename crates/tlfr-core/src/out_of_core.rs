@@ -24,6 +24,7 @@ use crate::error::{Error, Result};
 use crate::format::native;
 use crate::image::Image;
 use crate::recon::dense::{BlockBlur, Estimate, Grouping, BLOCK};
+use crate::recon::lens_integral::{self, LensEstimate};
 use crate::recon::preprocess::{coc_limit, LinearTrajectory, Prepared, MAX_RADIANCE};
 use crate::recon::{
     dispersion, finish_image, location, DroppedCounts, ReconstructOptions, ReconstructStats,
@@ -84,6 +85,9 @@ pub struct TilePart {
     pub estimates: Vec<Estimate>,
     /// Each pixel's box moment.
     pub boxes: Vec<BoxMoment>,
+    /// Each pixel's lens integral, `None` where it has none or the options do not ask for
+    /// it ([`ReconstructOptions::lens_integral`]).
+    pub lens: Vec<Option<LensEstimate>>,
     /// What the tile's reconstruction did.
     pub stats: ReconstructStats,
     /// Samples read for the tile (its own and its guard band's).
@@ -94,11 +98,12 @@ pub struct TilePart {
 const PART_MAGIC: &[u8; 8] = b"TLFRPART";
 
 /// Version of [`TilePart::to_bytes`]'s encoding.
-const PART_VERSION: u32 = 1;
+const PART_VERSION: u32 = 2;
 
-/// Little-endian `f32` values per pixel in [`TilePart::to_bytes`]: the estimate's mean and
-/// variance, then the box moment's.
-const PART_VALUES_PER_PIXEL: usize = 8;
+/// Little-endian `f32` values per pixel in [`TilePart::to_bytes`]: the estimate's mean,
+/// variance and mean of its first half of locations, the box moment's mean and variance, the
+/// lens integral's mean and variance (-1 where the pixel has none).
+const PART_VALUES_PER_PIXEL: usize = 15;
 
 /// What [`TilePart::to_bytes`] stores before the pixels, as JSON.
 #[derive(Serialize, Deserialize)]
@@ -111,8 +116,9 @@ struct PartHeader {
 impl TilePart {
     /// The part as bytes, to send to another process: `TLFRPART`, the version (u32), the
     /// length of a JSON header (u32) holding the tile, the samples read and the stats, the
-    /// header, then each pixel's estimate (mean, variance) and box moment (mean, variance) as
-    /// eight little-endian `f32`s, row-major. [`TilePart::from_bytes`] gives the part back
+    /// header, then each pixel's estimate (mean, variance, half mean), box moment (mean,
+    /// variance) and lens integral (mean, variance, or a variance of -1 for none) as fifteen
+    /// little-endian `f32`s, row-major. [`TilePart::from_bytes`] gives the part back
     /// exactly.
     pub fn to_bytes(&self) -> Vec<u8> {
         let header = serde_json::to_vec(&PartHeader {
@@ -127,10 +133,15 @@ impl TilePart {
         bytes.extend_from_slice(&PART_VERSION.to_le_bytes());
         bytes.extend_from_slice(&(header.len() as u32).to_le_bytes());
         bytes.extend_from_slice(&header);
-        for (e, b) in self.estimates.iter().zip(&self.boxes) {
+        for ((e, b), lens) in self.estimates.iter().zip(&self.boxes).zip(&self.lens) {
+            let l = lens.unwrap_or(LensEstimate {
+                rgb: [0.0; 3],
+                variance: -1.0,
+            });
             let values = [
-                e.rgb[0], e.rgb[1], e.rgb[2], e.variance, b.mean[0], b.mean[1], b.mean[2],
-                b.variance,
+                e.rgb[0], e.rgb[1], e.rgb[2], e.variance, e.half[0], e.half[1], e.half[2],
+                b.mean[0], b.mean[1], b.mean[2], b.variance, l.rgb[0], l.rgb[1], l.rgb[2],
+                l.variance,
             ];
             for v in values {
                 bytes.extend_from_slice(&v.to_le_bytes());
@@ -177,28 +188,37 @@ impl TilePart {
         }
         let mut estimates = Vec::with_capacity(pixels);
         let mut boxes = Vec::with_capacity(pixels);
+        let mut lens = Vec::with_capacity(pixels);
         for pixel in values.chunks_exact(PART_VALUES_PER_PIXEL * 4) {
             let mut v = [0f32; PART_VALUES_PER_PIXEL];
             for (value, b) in v.iter_mut().zip(pixel.chunks_exact(4)) {
                 *value = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
             }
-            let means_finite = v[..3].iter().chain(&v[4..7]).all(|x| x.is_finite());
-            if !means_finite || v[3].is_nan() || v[7].is_nan() {
+            let means_finite = [&v[..3], &v[4..10], &v[11..14]]
+                .iter()
+                .all(|m| m.iter().all(|x| x.is_finite()));
+            if !means_finite || v[3].is_nan() || v[10].is_nan() || v[14].is_nan() {
                 return Err(bad("a pixel's mean is not finite or its variance is NaN"));
             }
             estimates.push(Estimate {
                 rgb: [v[0], v[1], v[2]],
                 variance: v[3],
+                half: [v[4], v[5], v[6]],
             });
             boxes.push(BoxMoment {
-                mean: [v[4], v[5], v[6]],
-                variance: v[7],
+                mean: [v[7], v[8], v[9]],
+                variance: v[10],
             });
+            lens.push((v[14] >= 0.0).then_some(LensEstimate {
+                rgb: [v[11], v[12], v[13]],
+                variance: v[14],
+            }));
         }
         Ok(TilePart {
             tile: t,
             estimates,
             boxes,
+            lens,
             stats: header.stats,
             samples_read: header.samples_read,
         })
@@ -529,11 +549,6 @@ pub fn reconstruct_tile(
     options: &ReconstructOptions,
 ) -> Result<TilePart> {
     plan.check_tile(tile)?;
-    if options.lens_integral {
-        return Err(Error::Invalid(
-            "the lens integral reconstructs in memory, not tile by tile".into(),
-        ));
-    }
     let part = native::read_samples_in(path, tile, plan.region(tile))?;
     let whole = WholeBuffer {
         nominal_spp: plan.nominal_spp,
@@ -548,10 +563,15 @@ pub fn reconstruct_tile(
     let (estimates, stats) = reconstructor
         .estimates(options, &|_, _| {})
         .map_err(in_file)?;
+    let lens = match options.integrates_lens() {
+        true => reconstructor.lens_integrals(),
+        false => vec![None; estimates.len()],
+    };
     Ok(TilePart {
         tile,
         estimates,
         boxes: reconstructor.box_moments().to_vec(),
+        lens,
         stats,
         samples_read,
     })
@@ -568,6 +588,7 @@ pub fn assemble<P: Borrow<TilePart>>(
     let pixels = (w.width * w.height) as usize;
     let mut estimates = vec![Estimate::default(); pixels];
     let mut boxes = vec![BoxMoment::default(); pixels];
+    let mut lens = vec![None; pixels];
     let mut seen = vec![false; plan.tiles().len()];
     let tiles = plan.tiles();
     for part in parts {
@@ -575,7 +596,10 @@ pub fn assemble<P: Borrow<TilePart>>(
         let slot = tiles.iter().position(|t| *t == part.tile);
         let area = (part.tile.width * part.tile.height) as usize;
         match slot {
-            Some(i) if !seen[i] && part.estimates.len() == area && part.boxes.len() == area => {
+            Some(i)
+                if !seen[i]
+                    && [part.estimates.len(), part.boxes.len(), part.lens.len()] == [area; 3] =>
+            {
                 seen[i] = true
             }
             _ => {
@@ -591,7 +615,8 @@ pub fn assemble<P: Borrow<TilePart>>(
             let from = (row * t.width) as usize..((row + 1) * t.width) as usize;
             let at = ((t.y - w.y + row) * w.width + t.x - w.x) as usize;
             estimates[at..at + t.width as usize].copy_from_slice(&part.estimates[from.clone()]);
-            boxes[at..at + t.width as usize].copy_from_slice(&part.boxes[from]);
+            boxes[at..at + t.width as usize].copy_from_slice(&part.boxes[from.clone()]);
+            lens[at..at + t.width as usize].copy_from_slice(&part.lens[from]);
         }
     }
     if let Some(missing) = seen.iter().position(|s| !s) {
@@ -601,12 +626,11 @@ pub fn assemble<P: Borrow<TilePart>>(
             t.width, t.height, t.x, t.y
         )));
     }
-    Ok(finish_image(
-        (w.width, w.height),
-        &estimates,
-        &boxes,
-        options,
-    ))
+    let (mut image, nan_pixels) = finish_image((w.width, w.height), &estimates, &boxes, options);
+    if options.integrates_lens() {
+        lens_integral::apply(&mut image, &estimates, &lens);
+    }
+    Ok((image, nan_pixels))
 }
 
 /// Reconstructs the `.tlfr` file at `path` tile by tile with `plan` (one tile in memory at a

@@ -11,7 +11,7 @@ use tlfr_core::recon::hierarchy::{LEAF_WORDS, NODE_WORDS};
 use tlfr_core::recon::location::Scratch;
 use tlfr_core::recon::pattern::{reversed_sobol_tables, Pattern};
 use tlfr_core::recon::work::{Constants, Estimate, TileWork, SAMPLE_PLANES};
-use tlfr_core::recon::{ReconstructOptions, ReconstructStats, Reconstructor};
+use tlfr_core::recon::{lens_integral, ReconstructOptions, ReconstructStats, Reconstructor};
 use tlfr_core::sampling::{sobol_bits, SOBOL_DIMENSIONS};
 use tlfr_core::PixelWindow;
 use wgpu::util::DeviceExt;
@@ -24,6 +24,10 @@ const LOCATIONS_PER_DISPATCH: u32 = 1 << 20;
 
 /// Most bytes of the per-location values of one tile (the tile's size follows).
 const VALUES_BUDGET: u64 = 256 << 20;
+
+/// Bytes of one pixel's estimate as the reduction writes it: the mean and variance, then the
+/// mean of the first half of the locations and a pad.
+const ESTIMATE_BYTES: u64 = 32;
 
 /// Hits a location keeps in private memory (`LOCAL_CAP` in the shader).
 pub const LOCAL_HITS: usize = 96;
@@ -417,7 +421,10 @@ impl Gpu {
         }
         stats.queries = window.width as u64 * window.height as u64 * pattern.rps as u64;
         let blend = Instant::now();
-        let (image, nan_pixels) = reconstructor.finish(&estimates, options);
+        let (mut image, nan_pixels) = reconstructor.finish(&estimates, options);
+        if options.integrates_lens() {
+            lens_integral::apply(&mut image, &estimates, &reconstructor.lens_integrals());
+        }
         stats.blend_seconds = blend.elapsed().as_secs_f64();
         let mut recon_stats = reconstructor.preparation_stats();
         recon_stats.queries = stats.queries;
@@ -542,7 +549,7 @@ impl Gpu {
         let queue_buffer = empty("queue", 4 * locations as u64, wgpu::BufferUsages::COPY_SRC);
         let estimates = empty(
             "estimates",
-            16 * pixels as u64,
+            ESTIMATE_BYTES * pixels as u64,
             wgpu::BufferUsages::COPY_SRC,
         );
         let pipelines = self.pipelines();
@@ -626,16 +633,17 @@ impl Gpu {
         stats.query_seconds += queries.elapsed().as_secs_f64();
 
         let download = Instant::now();
-        let bytes = self.read(&estimates, 16 * pixels as u64)?;
+        let bytes = self.read(&estimates, ESTIMATE_BYTES * pixels as u64)?;
         let estimates = bytes
-            .chunks_exact(16)
+            .chunks_exact(ESTIMATE_BYTES as usize)
             .map(|b| {
-                let v: [f32; 4] = std::array::from_fn(|k| {
+                let v: [f32; 8] = std::array::from_fn(|k| {
                     f32::from_le_bytes(b[4 * k..4 * k + 4].try_into().expect("four bytes"))
                 });
                 Estimate {
                     rgb: [v[0], v[1], v[2]],
                     variance: v[3],
+                    half: [v[4], v[5], v[6]],
                 }
             })
             .collect();
@@ -897,11 +905,6 @@ pub(crate) fn options_valid(options: &ReconstructOptions) -> Result<(), GpuError
             tlfr_core::recon::MAX_RPS,
             options.rps
         ))));
-    }
-    if options.lens_integral {
-        return Err(GpuError::Core(tlfr_core::Error::Invalid(
-            "the lens integral is computed on the CPU only (device cpu)".into(),
-        )));
     }
     Ok(())
 }

@@ -1173,9 +1173,14 @@ fn reduce(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invocation_ind
         return;
     }
     let first = pixel * params.rps;
+    let half = max(params.rps / 2u, 1u);
     var sum = vec3<f32>(0.0);
+    var half_sum = vec3<f32>(0.0);
     for (var i = 0u; i < params.rps; i += 1u) {
         sum += values[first + i].xyz;
+        if i < half {
+            half_sum += values[first + i].xyz;
+        }
     }
     let n = f32(params.rps);
     let mean = sum / n;
@@ -1188,7 +1193,8 @@ fn reduce(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invocation_ind
     if params.rps > 1u {
         variance = spread / (3.0 * n * (n - 1.0));
     }
-    estimates[pixel] = vec4<f32>(mean, variance);
+    estimates[2u * pixel] = vec4<f32>(mean, variance);
+    estimates[2u * pixel + 1u] = vec4<f32>(half_sum / f32(half), 0.0);
 }
 
 // The slots location i gathers, for tests of the gather against the CPU's: the location and

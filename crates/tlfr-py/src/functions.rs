@@ -184,7 +184,7 @@ impl Options {
             box_blend,
             tent_radius,
             device: device.parse().map_err(PyValueError::new_err)?,
-            lens_integral: false,
+            lens_integral: true,
         })
     }
 
@@ -194,13 +194,14 @@ impl Options {
     }
 
     /// The options of a `tlfr` reconstruction, blended with box when asked for and the
-    /// samples still carry their own lens's rays (`keeps_rays`).
+    /// samples still carry their own lens's rays (`keeps_rays`), towards the lens integral
+    /// when asked for and the samples are not refocused.
     pub fn tlfr(&self, keeps_rays: bool) -> ReconstructOptions {
         ReconstructOptions {
             rps: self.rps,
             seed: self.seed,
             blend_with_box: self.box_blend && keeps_rays,
-            lens_integral: self.lens_integral,
+            lens_integral: self.lens_integral && !self.refocuses(),
             ..Default::default()
         }
     }
@@ -237,9 +238,10 @@ impl Options {
 /// one) or `"auto"` (a hardware GPU when there is one, else the CPU); `stats["device"]` names
 /// what reconstructed.
 ///
-/// `lens_integral=True` blends the pixels that see one still surface far out of focus towards
-/// that surface integrated over its circle of confusion from all of its samples (`tlfr
-/// reconstruct --lens-integral`; CPU, without refocusing or soft shadows).
+/// `lens_integral=False` keeps every pixel as its locations reconstruct it, without blending
+/// the pixels that see one still surface far out of focus towards that surface integrated
+/// over its circle of confusion from all of its samples (`tlfr reconstruct
+/// --no-lens-integral`; refocusing and soft shadows never use it).
 ///
 /// A buffer with a shadow light field (`buffer.has_shadow_field`) is reconstructed in 7D:
 /// soft shadows from the camera samples and the light-space rays (never blended with box).
@@ -249,7 +251,7 @@ impl Options {
 #[pyo3(signature = (
     buffer, rps=128, method="tlfr", threads=None, focus_distance=None, aperture=None, seed=0,
     stats=false, box_blend=true, tent_radius=tlfr_core::tent_filter::DEFAULT_RADIUS, device="cpu",
-    shadows=true, lens_integral=false
+    shadows=true, lens_integral=true
 ))]
 #[allow(clippy::too_many_arguments)]
 fn reconstruct<'py>(
@@ -282,11 +284,6 @@ fn reconstruct<'py>(
             device,
         )?
     };
-    if options.lens_integral && options.refocuses() {
-        return Err(PyValueError::new_err(
-            "lens_integral integrates the samples as rendered: it does not refocus",
-        ));
-    }
     let source = &buffer.inner;
     let target: Cow<'_, SampleBuffer> = if options.refocuses() {
         Cow::Owned(py.detach(|| refocused(source, focus_distance, aperture))?)

@@ -80,12 +80,12 @@ pub struct Args {
     /// OUT.depth.pfm beside it.
     #[arg(long)]
     pub aux: bool,
-    /// Integrate the pixels that see one still surface far out of focus (a circle of
-    /// confusion over 2 px) over that circle from all of the surface's samples, and blend
-    /// each towards it by the two estimates' errors: less of the noise of the locations'
-    /// integration over the lens (method `tlfr`, on the CPU, in memory, without soft shadows).
+    /// Keep every pixel as its locations reconstruct it, without blending the pixels that
+    /// see one still surface far out of focus (a circle of confusion over 2 px) towards that
+    /// surface's integral over the circle from all of its samples (method `tlfr`; soft
+    /// shadows and `--at` never use it).
     #[arg(long)]
-    pub lens_integral: bool,
+    pub no_lens_integral: bool,
     /// Memory the reconstruction may take, e.g. `8G` or `512M` (default: the memory available
     /// now). A .tlfr buffer that would need more is reconstructed tile by tile, reading each
     /// tile's samples through the file's spatial index, with the same image.
@@ -248,7 +248,7 @@ fn tlfr_options(args: &Args, blend_with_box: bool) -> ReconstructOptions {
         at: args.at.map(|at| [at.u, at.v, at.t]),
         seed: args.seed,
         blend_with_box,
-        lens_integral: args.lens_integral,
+        lens_integral: !args.no_lens_integral,
     }
 }
 

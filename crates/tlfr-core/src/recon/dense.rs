@@ -167,6 +167,8 @@ struct TileLocations {
     values: Vec<[f32; 3]>,
     /// Sum of each pixel's values.
     sums: Vec<[f32; 3]>,
+    /// Sum of each pixel's values at the first half of its location indices.
+    half_sums: Vec<[f32; 3]>,
     /// Sum over each pixel's values and channels of the squared deviation from its mean.
     spreads: Vec<f32>,
 }
@@ -256,11 +258,21 @@ impl TileLocations {
         let (_, _, width, height) = self.rect;
         self.sums.clear();
         self.sums.resize((width * height) as usize, [0.0; 3]);
+        self.half_sums.clear();
+        self.half_sums.resize((width * height) as usize, [0.0; 3]);
+        let half = half_count(rps);
         for &m in &self.order {
             let (value, pixel) = (self.values[m as usize], self.queries[m as usize].1);
             let sum = &mut self.sums[pixel as usize];
             for k in 0..3 {
                 sum[k] += value[k];
+            }
+            // Each pixel's locations follow one another in index order.
+            if m % rps < half {
+                let sum = &mut self.half_sums[pixel as usize];
+                for k in 0..3 {
+                    sum[k] += value[k];
+                }
             }
         }
         self.spreads.clear();
@@ -282,6 +294,14 @@ pub struct Estimate {
     /// Variance of that mean, averaged over the channels: the values' spread over
     /// `rps (rps - 1)` (0 for a single location).
     pub variance: f32,
+    /// Mean of the values of the first [`half_count`] location indices: how far it lies
+    /// from `rgb` tracks the error of the stratified pattern's mean.
+    pub half: [f32; 3],
+}
+
+/// How many of `rps` locations per pixel make the first half of them (at least one).
+pub fn half_count(rps: u32) -> u32 {
+    (rps / 2).max(1)
 }
 
 /// Reconstructs the block whose top-left pixel is `(bx, by)`, clipped to the columns and rows
@@ -327,9 +347,11 @@ pub fn reconstruct_block(
                 } else {
                     0.0
                 };
+                let half = half_count(pattern.rps) as f32;
                 out[at] = Estimate {
                     rgb: tile.sums[p].map(|s| s / n),
                     variance,
+                    half: tile.half_sums[p].map(|s| s / half),
                 };
             }
         }

@@ -265,10 +265,13 @@ mod tests {
         buffer
     }
 
+    /// The features are the means of the locations: the colour too, without the blend with
+    /// box or the lens integral.
     fn options(rps: u32) -> ReconstructOptions {
         ReconstructOptions {
             rps,
             blend_with_box: false,
+            lens_integral: false,
             ..Default::default()
         }
     }

@@ -4,31 +4,50 @@
 //! A pixel's reconstruction averages its locations, each a point of the lens. Where a pixel
 //! sees one unoccluded, still surface far out of focus, the pixel value is the surface's
 //! radiance averaged over the disk its circle of confusion spans: every sample whose pinhole
-//! position lies in that disk saw it. This module estimates that integral directly:
+//! position lies in that disk saw it. This module estimates that integral directly, in
+//! square tiles of [`TILE`] pixels that share one list of the samples near them:
 //!
-//! * the pixel qualifies when the samples whose circle of confusion (grown by half a pixel)
-//!   covers its centre all lie in one depth layer, none of them moves, and the layer's circle
-//!   of confusion exceeds [`MIN_COC`] pixels;
+//! * a region of the tile qualifies when the still samples seen from its pixel centres (their
+//!   circle of confusion grown by half a pixel, and at least [`SPARSE_REACH`]) lie within [`LAYER_RANGE`] of one depth, no moving sample
+//!   can reach it, and its circle of confusion exceeds [`MIN_COC`] pixels; a region that
+//!   does not is split in four, down to single pixels, where the test is exact;
+//! * the depth of each pixel of a region is a plane fitted to the region's samples (their
+//!   mean for a single pixel), and gives the pixel's circle of confusion;
 //! * the layer's radiance is first averaged over a small window around each point of a fine
 //!   grid of pinhole positions, which undoes the uneven density of the layer's samples (rays
 //!   that other geometry stopped elsewhere in the image), then integrated over the pixel's
 //!   coverage by the circle of confusion centred on each grid point;
 //! * its variance follows from the spread of the samples in each window.
 //!
+//! Every test reads the samples alone and every sum runs over them in one sorted order, so a
+//! pixel's integral does not depend on which other samples a hierarchy holds: the part of a
+//! buffer read for one tile gives the whole buffer's integral there.
+//!
 //! [`combine`] then weighs it against the locations' value by the two estimates' errors.
 
+use rayon::prelude::*;
+
+use super::dense::Estimate;
 use super::hierarchy::{Hierarchy, QueryBox};
 use super::preprocess::Prepared;
+use crate::camera::PixelWindow;
 use crate::image::Image;
 
 /// Smallest circle-of-confusion radius, in pixels, of a layer whose pixels are integrated:
 /// below it the locations already sample the lens densely.
 pub const MIN_COC: f32 = 2.0;
 
-/// Largest relative standard deviation of the depths of one layer's samples.
-const LAYER_SPREAD: f32 = 0.02;
+/// Largest circle-of-confusion radius, in pixels, integrated: wider blur is left to the
+/// locations, so that each tile takes bounded time and memory.
+const MAX_COC: f32 = 30.0;
 
-/// Samples within this relative depth of the covering samples' mean belong to their layer.
+/// Pixels per side of the tiles (from the window's corner) that share one list of samples.
+pub const TILE: u32 = 8;
+
+/// Largest relative depth range (`max / min - 1`) of the samples one layer's pixels see.
+const LAYER_RANGE: f32 = 0.07;
+
+/// Samples within this relative depth outside a layer's range are binned with it.
 const LAYER_BAND: f32 = 0.03;
 
 /// Side of a cell of the grid of pinhole positions, in pixels.
@@ -38,11 +57,14 @@ const CELL: f32 = 0.5;
 /// cell (3x3 cells: 1.5 px square).
 const WINDOW: usize = 1;
 
-/// Most samples a pixel's integral reads, and most cells per axis of its grid: pixels whose
-/// circle of confusion holds more (blur of tens of pixels at high rates) are left to the
-/// locations, so that each pixel takes bounded time and memory.
-const MAX_SAMPLES: usize = 1 << 17;
-const MAX_SIDE: usize = 128;
+/// How far beyond its circle of confusion, in pixels, a still sample's pinhole position may
+/// lie from a tile's pixel centres and still be listed: the binning reads samples up to a
+/// cell's window beyond the covered cells. (A tile of a buffer read tile by tile holds every
+/// sample within its circle of confusion and 2 px of it.)
+const LIST_MARGIN: f32 = 2.0;
+
+/// Most samples one tile lists: tiles whose blur holds more are left to the locations.
+const MAX_LISTED: usize = 1 << 18;
 
 /// Points per axis at which a cell's coverage of the pixel is tested.
 const COVERAGE_STEPS: usize = 4;
@@ -56,13 +78,85 @@ pub struct LensEstimate {
     pub variance: f32,
 }
 
-/// Per-thread working memory of [`lens_integral`].
+/// Per-thread working memory of [`tile_integrals`].
 #[derive(Default)]
 pub struct LensScratch {
-    /// Per cell: samples, radiance sums, sums of the channel-mean squares.
+    /// The tile's still samples.
+    listed: Vec<Seen>,
+    /// Where moving samples may land.
+    taints: Vec<Rect>,
+    /// Per cell of a layer's grid: samples, radiance sums, sums of the channel-mean squares.
     cells: Vec<CellSums>,
-    /// Summed-area table of `cells`.
-    table: Vec<CellSums>,
+    /// Per cell: the window's mean radiance and the variance of that mean, when the window
+    /// holds a sample.
+    means: Vec<Option<([f64; 3], f64)>>,
+}
+
+/// A still sample as the integral reads it.
+#[derive(Clone, Copy, Debug)]
+struct Seen {
+    pin: [f32; 2],
+    radius: f32,
+    depth: f32,
+    rgb: [f32; 3],
+}
+
+impl Seen {
+    /// The bits of every field, for a total order that does not depend on where the sample
+    /// came from.
+    fn key(&self) -> [u32; 7] {
+        let [x, y] = self.pin;
+        let [r, g, b] = self.rgb;
+        [x, y, self.depth, self.radius, r, g, b].map(f32::to_bits)
+    }
+}
+
+/// A rectangle of pixel-centre positions, `lo..=hi` on each axis.
+#[derive(Clone, Copy, Debug)]
+struct Rect {
+    lo: [f32; 2],
+    hi: [f32; 2],
+}
+
+impl Rect {
+    /// Every position.
+    const EVERYWHERE: Rect = Rect {
+        lo: [f32::NEG_INFINITY; 2],
+        hi: [f32::INFINITY; 2],
+    };
+
+    /// Whether the rectangle holds all of `other`.
+    fn holds(&self, other: &Rect) -> bool {
+        (0..2).all(|a| self.lo[a] <= other.lo[a] && other.hi[a] <= self.hi[a])
+    }
+
+    /// The centres of the pixels of `window`.
+    fn centres(window: PixelWindow) -> Rect {
+        Rect {
+            lo: [window.x as f32 + 0.5, window.y as f32 + 0.5],
+            hi: [
+                (window.x + window.width) as f32 - 0.5,
+                (window.y + window.height) as f32 - 0.5,
+            ],
+        }
+    }
+
+    /// Squared distance from `p` to the rectangle.
+    fn distance_squared(&self, p: [f32; 2]) -> f32 {
+        let d = |a: usize| (self.lo[a] - p[a]).max(p[a] - self.hi[a]).max(0.0);
+        d(0) * d(0) + d(1) * d(1)
+    }
+
+    /// Squared distance from `p` to the farthest point of the rectangle.
+    fn farthest_squared(&self, p: [f32; 2]) -> f32 {
+        let d = |a: usize| (p[a] - self.lo[a]).abs().max((self.hi[a] - p[a]).abs());
+        d(0) * d(0) + d(1) * d(1)
+    }
+
+    /// Whether the two rectangles overlap.
+    fn overlaps(&self, other: &Rect) -> bool {
+        (0..2).all(|a| self.lo[a] <= other.hi[a] && other.lo[a] <= self.hi[a])
+    }
 }
 
 #[derive(Clone, Copy, Default)]
@@ -73,210 +167,453 @@ struct CellSums {
 }
 
 impl CellSums {
-    fn add(&mut self, other: &CellSums, sign: f64) {
-        self.count += sign * other.count;
+    fn add(&mut self, other: &CellSums) {
+        self.count += other.count;
         for c in 0..3 {
-            self.rgb[c] += sign * other.rgb[c];
+            self.rgb[c] += other.rgb[c];
         }
-        self.square += sign * other.square;
+        self.square += other.square;
     }
 }
 
-/// The pinhole position and circle-of-confusion radius of a still sample in front of the
-/// camera, or `None`.
-fn still(p: &Prepared, coc: (f32, f32)) -> Option<([f32; 2], f32)> {
-    (p.motion == [0.0; 3] && p.hw > 0.0)
-        .then(|| ([p.hx / p.hw, p.hy / p.hw], (coc.0 / p.hw + coc.1).abs()))
+/// The circle-of-confusion radius, in pixels, at depth `w`.
+fn coc_radius(coc: (f32, f32), w: f32) -> f32 {
+    (coc.0 / w + coc.1).abs()
 }
 
-/// The depth layer seen from every lens point of pixel `(px, py)`: the mean depth of the
-/// samples whose circle of confusion covers the pixel centre, when they are all still and
-/// within [`LAYER_SPREAD`] of it.
-fn covering_layer(hierarchy: &Hierarchy, coc: (f32, f32), centre: [f32; 2]) -> Option<f32> {
-    let samples = hierarchy.samples();
+/// The lens integral of every pixel of `window` (row-major), `None` where a pixel does not
+/// see one still layer far enough out of focus (see the module's doc); tiles in parallel on
+/// the current rayon pool.
+pub fn lens_integrals(
+    hierarchy: &Hierarchy,
+    coc: (f32, f32),
+    window: PixelWindow,
+) -> Vec<Option<LensEstimate>> {
+    let tiles_x = window.width.div_ceil(TILE);
+    let tiles = tiles_x * window.height.div_ceil(TILE);
+    let results: Vec<(PixelWindow, Vec<Option<LensEstimate>>)> = (0..tiles)
+        .into_par_iter()
+        .map_init(LensScratch::default, |scratch, t| {
+            let (tx, ty) = ((t % tiles_x) * TILE, (t / tiles_x) * TILE);
+            let tile = PixelWindow {
+                x: window.x + tx,
+                y: window.y + ty,
+                width: TILE.min(window.width - tx),
+                height: TILE.min(window.height - ty),
+            };
+            (tile, tile_integrals(hierarchy, coc, tile, scratch))
+        })
+        .collect();
+    let mut out = vec![None; (window.width * window.height) as usize];
+    for (tile, values) in results {
+        for (i, value) in values.into_iter().enumerate() {
+            let (x, y) = (tile.x - window.x + i as u32 % tile.width, tile.y - window.y);
+            out[(x + window.width * (y + i as u32 / tile.width)) as usize] = value;
+        }
+    }
+    out
+}
+
+/// The lens integral of every pixel of `tile` (row-major).
+pub fn tile_integrals(
+    hierarchy: &Hierarchy,
+    coc: (f32, f32),
+    tile: PixelWindow,
+    scratch: &mut LensScratch,
+) -> Vec<Option<LensEstimate>> {
+    let mut out = vec![None; (tile.width * tile.height) as usize];
+    if !list_samples(hierarchy, coc, tile, scratch) {
+        return out;
+    }
+    let mut listed = std::mem::take(&mut scratch.listed);
+    let mut layers = Vec::new();
+    find_layers(tile, &listed, &scratch.taints, &mut layers);
+    if !layers.is_empty() {
+        // The sums then run in an order of the samples alone.
+        listed.sort_unstable_by_key(Seen::key);
+    }
+    for (region, seen) in &mut layers {
+        seen.sort_unstable_by_key(Seen::key);
+        integrate_layer(coc, *region, seen, &listed, scratch, &mut |x, y, value| {
+            out[((x - tile.x) + tile.width * (y - tile.y)) as usize] = value;
+        });
+    }
+    scratch.listed = listed;
+    out
+}
+
+/// Lists in `scratch` the still samples within their circle of confusion and
+/// [`LIST_MARGIN`] of the pixel centres of `tile`, and where moving samples may land;
+/// `false` when the tile lists more than [`MAX_LISTED`].
+fn list_samples(
+    hierarchy: &Hierarchy,
+    coc: (f32, f32),
+    tile: PixelWindow,
+    scratch: &mut LensScratch,
+) -> bool {
+    let centres = Rect::centres(tile);
+    let reach = LIST_MARGIN + 0.5;
     let query = QueryBox {
         u: [-1.0, 1.0],
         v: [-1.0, 1.0],
         s: [-0.5, 0.5],
-        x: [centre[0] - 0.5, centre[0] + 0.5],
-        y: [centre[1] - 0.5, centre[1] + 0.5],
+        x: [centres.lo[0] - reach, centres.hi[0] + reach],
+        y: [centres.lo[1] - reach, centres.hi[1] + reach],
     };
-    let (mut count, mut sum, mut square, mut moving) = (0u32, 0.0f64, 0.0f64, false);
-    let mut candidates = 0;
+    scratch.listed.clear();
+    scratch.taints.clear();
+    let samples = hierarchy.samples();
     hierarchy.for_each_candidate(&query, |i| {
-        candidates += 1;
-        if candidates > MAX_SAMPLES || moving {
+        let p = &samples[i as usize];
+        if p.motion != [0.0; 3] {
+            match moving_reach(p, coc) {
+                Some(area) if !area.overlaps(&centres) => {}
+                Some(area) => scratch.taints.push(area),
+                None => scratch.taints.push(Rect::EVERYWHERE),
+            }
             return;
         }
-        let p = &samples[i as usize];
-        let Some((pin, radius)) = still(p, coc) else {
-            moving = true;
+        if p.hw <= 0.0 || scratch.listed.len() > MAX_LISTED {
             return;
-        };
-        let (dx, dy) = (pin[0] - centre[0], pin[1] - centre[1]);
-        if dx * dx + dy * dy <= (radius + 0.5) * (radius + 0.5) {
-            count += 1;
-            sum += p.hw as f64;
-            square += (p.hw as f64).powi(2);
+        }
+        let pin = [p.hx / p.hw, p.hy / p.hw];
+        let radius = coc_radius(coc, p.hw);
+        let within = radius + LIST_MARGIN;
+        if centres.distance_squared(pin) <= within * within {
+            scratch.listed.push(Seen {
+                pin,
+                radius,
+                depth: p.hw,
+                rgb: p.rgb,
+            });
         }
     });
-    if moving || count == 0 || candidates > MAX_SAMPLES {
-        return None;
-    }
-    let mean = sum / count as f64;
-    let spread = (square / count as f64 - mean * mean).max(0.0).sqrt();
-    (spread < LAYER_SPREAD as f64 * mean).then_some(mean as f32)
+    scratch.listed.len() <= MAX_LISTED
 }
 
-/// The lens integral of pixel `(px, py)`, or `None` when the pixel does not see one still
-/// layer far enough out of focus (see the module's doc).
-pub fn lens_integral(
-    hierarchy: &Hierarchy,
-    coc: (f32, f32),
-    (px, py): (u32, u32),
-    scratch: &mut LensScratch,
-) -> Option<LensEstimate> {
-    let centre = [px as f32 + 0.5, py as f32 + 0.5];
-    let depth = covering_layer(hierarchy, coc, centre)?;
-    let radius = (coc.0 / depth + coc.1).abs();
-    if radius.is_nan() || radius <= MIN_COC {
-        return None;
-    }
-    let reach = radius + 1.0 + WINDOW as f32 * CELL;
-    let side = (2.0 * reach / CELL).ceil() as usize + 1;
-    if side > MAX_SIDE {
-        return None;
-    }
-    let origin = [centre[0] - reach, centre[1] - reach];
-    bin_layer(hierarchy, coc, depth, origin, side, scratch)?;
-    integrate(scratch, origin, side, centre, radius)
-}
-
-/// Bins the still samples of the layer at `depth` by pinhole position into `scratch.cells`
-/// (`side` x `side` cells from `origin`), then builds their summed-area table; `None` when
-/// the cells would hold more than [`MAX_SAMPLES`] candidates.
-fn bin_layer(
-    hierarchy: &Hierarchy,
-    coc: (f32, f32),
-    depth: f32,
-    origin: [f32; 2],
-    side: usize,
-    scratch: &mut LensScratch,
-) -> Option<()> {
-    let samples = hierarchy.samples();
-    let extent = side as f32 * CELL;
-    let query = QueryBox {
-        u: [0.0, 0.0],
-        v: [0.0, 0.0],
-        s: [0.0, 0.0],
-        x: [origin[0], origin[0] + extent],
-        y: [origin[1], origin[1] + extent],
+/// The pixel-centre positions of the pixels a moving sample may reach (its circle of
+/// confusion grown by half a pixel's diagonal, along its motion), or `None` when it is behind the camera at either end of
+/// the shutter (a sample on that edge is rare: its pixels are left to the locations).
+fn moving_reach(p: &Prepared, coc: (f32, f32)) -> Option<Rect> {
+    let end = |s: f32| {
+        let w = p.hw + p.motion[2] * s;
+        let pin = [(p.hx + p.motion[0] * s) / w, (p.hy + p.motion[1] * s) / w];
+        (w > 0.0).then_some((pin, coc_radius(coc, w)))
     };
-    scratch.cells.clear();
-    scratch.cells.resize(side * side, CellSums::default());
-    let cells = &mut scratch.cells;
-    let band = [depth * (-LAYER_BAND).exp(), depth * LAYER_BAND.exp()];
-    let mut candidates = 0;
-    hierarchy.for_each_candidate(&query, |i| {
-        candidates += 1;
-        let p = &samples[i as usize];
-        if candidates > MAX_SAMPLES || !(band[0]..=band[1]).contains(&p.hw) {
-            return;
+    let ((a, ra), (b, rb)) = (end(-0.5)?, end(0.5)?);
+    // In front of the camera throughout, the path is a straight segment and the radius is
+    // largest at one of its ends.
+    let grow = ra.max(rb) + std::f32::consts::FRAC_1_SQRT_2;
+    let area = Rect {
+        lo: [a[0].min(b[0]) - grow, a[1].min(b[1]) - grow],
+        hi: [a[0].max(b[0]) + grow, a[1].max(b[1]) + grow],
+    };
+    area.lo
+        .iter()
+        .chain(&area.hi)
+        .all(|c| c.is_finite())
+        .then_some(area)
+}
+
+/// The regions of `region` that see one still layer, each with the samples that reach it
+/// ([`reach_squared`] of one of its pixel centres), into `layers`.
+fn find_layers(
+    region: PixelWindow,
+    listed: &[Seen],
+    taints: &[Rect],
+    layers: &mut Vec<(PixelWindow, Vec<Seen>)>,
+) {
+    let centres = Rect::centres(region);
+    if taints.iter().any(|t| t.holds(&centres)) {
+        return;
+    }
+    let reaching: Vec<Seen> = listed
+        .iter()
+        .filter(|s| centres.distance_squared(s.pin) <= reach_squared(s))
+        .copied()
+        .collect();
+    if reaching.is_empty() {
+        return;
+    }
+    let tainted = taints.iter().any(|t| t.overlaps(&centres));
+    if !tainted && one_layer(reaching.iter()) {
+        layers.push((region, reaching));
+        return;
+    }
+    // Samples that reach every pixel centre of the region are seen by all of its pixels:
+    // when those alone span more than one layer, no part of the region sees one.
+    let everywhere = reaching
+        .iter()
+        .filter(|s| centres.farthest_squared(s.pin) <= reach_squared(s));
+    if (region.width == 1 && region.height == 1) || !one_layer(everywhere) {
+        return;
+    }
+    for part in quarters(region) {
+        find_layers(part, &reaching, taints, layers);
+    }
+}
+
+/// Squared distance from a pixel centre within which a sample counts as seen from it: its
+/// circle of confusion grown by half a pixel, and at least [`SPARSE_REACH`].
+fn reach_squared(s: &Seen) -> f32 {
+    let reach = (s.radius + 0.5).max(SPARSE_REACH);
+    reach * reach
+}
+
+/// Least reach of a sample, in pixels: a surface in focus leaves each of its samples a
+/// footprint of a fraction of a pixel, so that a pixel that sees it between nearer blur may
+/// hold none of them close to its centre; its neighbours' samples then stand for it.
+const SPARSE_REACH: f32 = 1.5;
+
+/// Whether the samples' depths lie within [`LAYER_RANGE`] of each other.
+fn one_layer<'a>(seen: impl Iterator<Item = &'a Seen>) -> bool {
+    let (lo, hi) = depth_range(seen);
+    hi <= lo * (1.0 + LAYER_RANGE)
+}
+
+/// The least and greatest depth of `seen` (infinity and 0 for none).
+fn depth_range<'a>(seen: impl Iterator<Item = &'a Seen>) -> (f32, f32) {
+    seen.fold((f32::INFINITY, 0.0f32), |(lo, hi), s| {
+        (lo.min(s.depth), hi.max(s.depth))
+    })
+}
+
+/// The non-empty quarters of `region` (halves along an axis one pixel wide).
+fn quarters(region: PixelWindow) -> Vec<PixelWindow> {
+    let halves = |start: u32, size: u32| {
+        let first = size.div_ceil(2);
+        [(start, first), (start + first, size - first)]
+    };
+    let mut parts = Vec::with_capacity(4);
+    for (y, height) in halves(region.y, region.height) {
+        for (x, width) in halves(region.x, region.width) {
+            if width > 0 && height > 0 {
+                parts.push(PixelWindow {
+                    x,
+                    y,
+                    width,
+                    height,
+                });
+            }
         }
-        let Some((pin, _)) = still(p, coc) else {
-            return;
+    }
+    parts
+}
+
+/// The depth of the layer `seen` at pixel centre `at`: the least-squares plane through the
+/// samples' depths over their pinhole positions, or their mean where the plane is not
+/// determined (a single pixel's samples: its mean, as every lens point sees it).
+struct DepthPlane {
+    origin: [f64; 2],
+    coefficients: [f64; 3],
+}
+
+impl DepthPlane {
+    fn fit(seen: &[Seen], region: PixelWindow) -> DepthPlane {
+        let centres = Rect::centres(region);
+        let origin = [0, 1].map(|a| 0.5 * (centres.lo[a] + centres.hi[a]) as f64);
+        let n = seen.len() as f64;
+        let mean = seen.iter().map(|s| s.depth as f64).sum::<f64>() / n;
+        let flat = DepthPlane {
+            origin,
+            coefficients: [mean, 0.0, 0.0],
         };
-        let cx = (pin[0] - origin[0]) / CELL;
-        let cy = (pin[1] - origin[1]) / CELL;
-        if !(cx >= 0.0 && cy >= 0.0 && cx < side as f32 && cy < side as f32) {
-            return;
+        if region.width * region.height == 1 {
+            return flat;
         }
-        let cell = &mut cells[cx as usize + side * cy as usize];
-        let rgb = p.rgb.map(|c| c as f64);
+        // Normal equations of depth = a + b dx + c dy.
+        let mut m = [[0.0f64; 3]; 3];
+        let mut rhs = [0.0f64; 3];
+        for s in seen {
+            let row = [
+                1.0,
+                s.pin[0] as f64 - origin[0],
+                s.pin[1] as f64 - origin[1],
+            ];
+            for i in 0..3 {
+                for j in 0..3 {
+                    m[i][j] += row[i] * row[j];
+                }
+                rhs[i] += row[i] * s.depth as f64;
+            }
+        }
+        match solve3(m, rhs) {
+            Some(coefficients) if coefficients.iter().all(|c| c.is_finite()) => DepthPlane {
+                origin,
+                coefficients,
+            },
+            _ => flat,
+        }
+    }
+
+    fn at(&self, p: [f32; 2]) -> f32 {
+        let [a, b, c] = self.coefficients;
+        (a + b * (p[0] as f64 - self.origin[0]) + c * (p[1] as f64 - self.origin[1])) as f32
+    }
+}
+
+/// The solution of `m x = rhs` by Cramer's rule, or `None` when `m` is near singular.
+fn solve3(m: [[f64; 3]; 3], rhs: [f64; 3]) -> Option<[f64; 3]> {
+    let det = |a: [[f64; 3]; 3]| {
+        a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
+            - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+            + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
+    };
+    let d = det(m);
+    let scale = m[0][0] * m[1][1] * m[2][2];
+    if d.is_nan() || d.abs() <= 1e-9 * scale.abs() {
+        return None;
+    }
+    Some(std::array::from_fn(|k| {
+        let mut a = m;
+        for (row, value) in a.iter_mut().zip(rhs) {
+            row[k] = value;
+        }
+        det(a) / d
+    }))
+}
+
+/// Integrates the layer of `region` (its reaching samples `seen`; the tile's `listed` ones
+/// binned) over each of its pixels, calling `found(x, y, value)` for every pixel whose
+/// circle of confusion is wide enough.
+fn integrate_layer(
+    coc: (f32, f32),
+    region: PixelWindow,
+    seen: &[Seen],
+    listed: &[Seen],
+    scratch: &mut LensScratch,
+    found: &mut impl FnMut(u32, u32, Option<LensEstimate>),
+) {
+    let plane = DepthPlane::fit(seen, region);
+    let centre = |x: u32, y: u32| [x as f32 + 0.5, y as f32 + 0.5];
+    let pixels: Vec<(u32, u32, f32)> = (region.y..region.y + region.height)
+        .flat_map(|y| (region.x..region.x + region.width).map(move |x| (x, y)))
+        .map(|(x, y)| (x, y, coc_radius(coc, plane.at(centre(x, y)))))
+        .collect();
+    let widest = pixels.iter().fold(0.0f32, |m, p| m.max(p.2));
+    if !(widest.is_finite() && widest <= MAX_COC) {
+        return;
+    }
+    let (lo, hi) = depth_range(seen.iter());
+    let band = [lo * (1.0 - LAYER_BAND), hi * (1.0 + LAYER_BAND)];
+    let grid = Grid::around(Rect::centres(region), widest);
+    bin_layer(&grid, band, listed, scratch);
+    for (x, y, radius) in pixels {
+        if radius > MIN_COC {
+            found(x, y, integrate(&grid, scratch, centre(x, y), radius));
+        }
+    }
+}
+
+/// A grid of [`CELL`]-sized cells of pinhole positions.
+struct Grid {
+    origin: [f32; 2],
+    side: [usize; 2],
+}
+
+impl Grid {
+    /// The grid holding every cell whose window a pixel of `centres` with a circle of
+    /// confusion up to `radius` reads.
+    fn around(centres: Rect, radius: f32) -> Grid {
+        let reach = radius + 1.0 + (WINDOW + 1) as f32 * CELL;
+        let side =
+            [0, 1].map(|a| ((centres.hi[a] - centres.lo[a] + 2.0 * reach) / CELL) as usize + 1);
+        Grid {
+            origin: centres.lo.map(|c| c - reach),
+            side,
+        }
+    }
+
+    /// The cell holding `p`, if any.
+    fn cell(&self, p: [f32; 2]) -> Option<usize> {
+        let cx = (p[0] - self.origin[0]) / CELL;
+        let cy = (p[1] - self.origin[1]) / CELL;
+        (cx >= 0.0 && cy >= 0.0 && cx < self.side[0] as f32 && cy < self.side[1] as f32)
+            .then(|| cx as usize + self.side[0] * cy as usize)
+    }
+
+    /// The centre of cell `(x, y)`.
+    fn centre(&self, x: usize, y: usize) -> [f32; 2] {
+        [
+            self.origin[0] + (x as f32 + 0.5) * CELL,
+            self.origin[1] + (y as f32 + 0.5) * CELL,
+        ]
+    }
+}
+
+/// Bins the listed samples within the depth `band` into the cells of `grid`, then averages
+/// each cell's window into `scratch.means`.
+fn bin_layer(grid: &Grid, band: [f32; 2], listed: &[Seen], scratch: &mut LensScratch) {
+    let [w, h] = grid.side;
+    scratch.cells.clear();
+    scratch.cells.resize(w * h, CellSums::default());
+    for s in listed {
+        if !(band[0]..=band[1]).contains(&s.depth) {
+            continue;
+        }
+        let Some(cell) = grid.cell(s.pin) else {
+            continue;
+        };
+        let rgb = s.rgb.map(|c| c as f64);
+        let cell = &mut scratch.cells[cell];
         cell.count += 1.0;
         for (sum, value) in cell.rgb.iter_mut().zip(rgb) {
             *sum += value;
         }
         cell.square += rgb.iter().map(|c| c * c).sum::<f64>() / 3.0;
-    });
-    if candidates > MAX_SAMPLES {
-        return None;
     }
-    summed_area(&scratch.cells, side, &mut scratch.table);
-    Some(())
-}
-
-/// `table[(x + 1) + (side + 1) (y + 1)]`: the sum of the cells before column x + 1 and row
-/// y + 1.
-fn summed_area(cells: &[CellSums], side: usize, table: &mut Vec<CellSums>) {
-    let stride = side + 1;
-    table.clear();
-    table.resize(stride * stride, CellSums::default());
-    for y in 0..side {
-        let mut row = CellSums::default();
-        for x in 0..side {
-            row.add(&cells[x + side * y], 1.0);
-            let mut above = table[(x + 1) + stride * y];
-            above.add(&row, 1.0);
-            table[(x + 1) + stride * (y + 1)] = above;
-        }
-    }
-}
-
-/// The sums of the cells `x0..x1` by `y0..y1`.
-fn window_sums(
-    table: &[CellSums],
-    side: usize,
-    (x0, x1): (usize, usize),
-    (y0, y1): (usize, usize),
-) -> CellSums {
-    let stride = side + 1;
-    let mut sums = table[x1 + stride * y1];
-    sums.add(&table[x0 + stride * y1], -1.0);
-    sums.add(&table[x1 + stride * y0], -1.0);
-    sums.add(&table[x0 + stride * y0], 1.0);
-    sums
-}
-
-/// Integrates the layer binned in `scratch` over the pixel at `centre`: each cell's
-/// window-averaged radiance weighted by the part of the pixel that the circle of confusion
-/// of `radius` around the cell covers, over the cells whose window holds a sample.
-fn integrate(
-    scratch: &LensScratch,
-    origin: [f32; 2],
-    side: usize,
-    centre: [f32; 2],
-    radius: f32,
-) -> Option<LensEstimate> {
-    let (mut weight, mut value, mut variance) = (0.0f64, [0.0f64; 3], 0.0f64);
-    let window_cells = ((2 * WINDOW + 1) * (2 * WINDOW + 1)) as f64;
-    for y in WINDOW..side - WINDOW {
-        for x in WINDOW..side - WINDOW {
-            let at = [
-                origin[0] + (x as f32 + 0.5) * CELL,
-                origin[1] + (y as f32 + 0.5) * CELL,
-            ];
-            let cover = coverage(at, centre, radius);
-            if cover == 0.0 {
-                continue;
+    scratch.means.clear();
+    scratch.means.resize(w * h, None);
+    for y in WINDOW..h.saturating_sub(WINDOW) {
+        for x in WINDOW..w.saturating_sub(WINDOW) {
+            let mut sums = CellSums::default();
+            for wy in y - WINDOW..=y + WINDOW {
+                for wx in x - WINDOW..=x + WINDOW {
+                    sums.add(&scratch.cells[wx + w * wy]);
+                }
             }
-            let sums = window_sums(
-                &scratch.table,
-                side,
-                (x - WINDOW, x + WINDOW + 1),
-                (y - WINDOW, y + WINDOW + 1),
-            );
             if sums.count < 0.5 {
                 continue;
             }
             let mean = sums.rgb.map(|c| c / sums.count);
             let grey = (mean[0] + mean[1] + mean[2]) / 3.0;
             let spread = (sums.square / sums.count - grey * grey).max(0.0);
+            scratch.means[x + w * y] = Some((mean, spread / sums.count));
+        }
+    }
+}
+
+/// Integrates the layer binned in `scratch` over the pixel at `centre`: each cell's
+/// window-averaged radiance weighted by the part of the pixel that the circle of confusion
+/// of `radius` around the cell covers, over the cells whose window holds a sample.
+fn integrate(
+    grid: &Grid,
+    scratch: &LensScratch,
+    centre: [f32; 2],
+    radius: f32,
+) -> Option<LensEstimate> {
+    let (mut weight, mut value, mut variance) = (0.0f64, [0.0f64; 3], 0.0f64);
+    let window_cells = ((2 * WINDOW + 1) * (2 * WINDOW + 1)) as f64;
+    let far = radius + std::f32::consts::FRAC_1_SQRT_2;
+    let span = |a: usize| {
+        let first = ((centre[a] - far - grid.origin[a]) / CELL).floor().max(0.0) as usize;
+        let last = (((centre[a] + far - grid.origin[a]) / CELL).ceil() as usize).min(grid.side[a]);
+        first..last
+    };
+    for y in span(1) {
+        for x in span(0) {
+            let Some((mean, spread)) = scratch.means[x + grid.side[0] * y] else {
+                continue;
+            };
+            let cover = coverage(grid.centre(x, y), centre, radius);
+            if cover == 0.0 {
+                continue;
+            }
             weight += cover;
             for c in 0..3 {
                 value[c] += cover * mean[c];
             }
-            variance += cover * cover * spread / sums.count;
+            variance += cover * cover * spread;
         }
     }
     (weight > 0.0).then(|| LensEstimate {
@@ -309,21 +646,24 @@ fn coverage(at: [f32; 2], centre: [f32; 2], radius: f32) -> f64 {
     inside as f64 / (COVERAGE_STEPS * COVERAGE_STEPS) as f64
 }
 
+/// Blends each pixel of `image` (the window's image, from `estimates`, row-major) that has
+/// a lens integral in `lens` towards it ([`combine`]).
+pub fn apply(image: &mut Image, estimates: &[Estimate], lens: &[Option<LensEstimate>]) {
+    if lens.iter().any(Option::is_some) {
+        let errors = location_errors(estimates, image.width as usize, image.height as usize);
+        combine(image, lens, &errors);
+    }
+}
+
 /// Errors of the locations' estimate, per pixel of a `width` x `height` image: the 3x3 mean
 /// of the squared difference, averaged over the channels, between the mean of all of a
-/// pixel's locations (`full`) and of the first half of them (`half`), both without the
+/// pixel's locations and of the first half of them ([`Estimate::half`]), both without the
 /// blend with box. The difference of the two tracks the error of the stratified pattern's
 /// mean, where the spread of the locations overstates it many times over smooth surfaces.
-pub fn location_errors(
-    full: &[[f32; 3]],
-    half: &[[f32; 3]],
-    width: usize,
-    height: usize,
-) -> Vec<f32> {
-    let squared: Vec<f32> = full
+pub fn location_errors(estimates: &[Estimate], width: usize, height: usize) -> Vec<f32> {
+    let squared: Vec<f32> = estimates
         .iter()
-        .zip(half)
-        .map(|(a, b)| (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f32>() / 3.0)
+        .map(|e| (0..3).map(|c| (e.rgb[c] - e.half[c]).powi(2)).sum::<f32>() / 3.0)
         .collect();
     let mut errors = vec![0.0; width * height];
     for y in 0..height {
@@ -474,17 +814,20 @@ mod tests {
         let buffer = plane(4, true);
         let reconstructor = Reconstructor::new(&buffer).unwrap();
         let coc = reconstructor.params.coc;
-        let mut scratch = LensScratch::default();
-        let mut at = |px| lens_integral(&reconstructor.hierarchy, coc, (px, 8), &mut scratch);
+        let window = PixelWindow::full(WIDTH, HEIGHT);
+        let lens = lens_integrals(&reconstructor.hierarchy, coc, window);
+        let at = |lens: &[Option<LensEstimate>], x: u32, y: u32| lens[(x + WIDTH * y) as usize];
         // The near plane's blur reaches the pixels up to 3 px right of its edge at x = 6.
-        assert!(at(3).is_none() && at(8).is_none());
-        let far = at(16).expect("only the far plane covers x = 16");
+        assert!(at(&lens, 3, 8).is_none() && at(&lens, 8, 8).is_none());
+        let far = at(&lens, 16, 8).expect("only the far plane covers x = 16");
         assert!((far.rgb[0] - plane_pixel(16, 8)).abs() < 0.05, "{far:?}");
         assert!(far.variance > 0.0 && far.variance < 1e-2, "{far:?}");
         let mut moving = plane(4, false);
         moving.samples[WIDTH as usize * 8 * 4 + 16 * 4].motion = [0.5, 0.0, 0.0];
         let moving = Reconstructor::new(&moving).unwrap();
-        assert!(lens_integral(&moving.hierarchy, coc, (16, 8), &mut scratch).is_none());
+        let lens = lens_integrals(&moving.hierarchy, coc, window);
+        // The moving sample's circle of confusion (6 px) reaches x = 16 but not x = 4.
+        assert!(at(&lens, 16, 8).is_none() && at(&lens, 4, 8).is_some());
     }
 
     #[test]
@@ -500,7 +843,12 @@ mod tests {
         ];
         combine(&mut image, &lens, &[3.0, 3.0]);
         assert_eq!(image.pixels, vec![[0.5; 3], [1.0; 3]]);
-        let errors = location_errors(&[[1.0; 3], [0.0; 3]], &[[0.0; 3], [0.0; 3]], 2, 1);
+        let estimate = |rgb| Estimate {
+            rgb,
+            half: [0.0; 3],
+            ..Default::default()
+        };
+        let errors = location_errors(&[estimate([1.0; 3]), estimate([0.0; 3])], 2, 1);
         // 3x3 windows clamped at the edges: each pixel sees the first pixel's 1 six times.
         assert_eq!(errors, vec![6.0 / 9.0, 3.0 / 9.0]);
     }

@@ -66,7 +66,8 @@ pub struct ReconstructOptions {
     pub blend_with_box: bool,
     /// Integrate the pixels that see one still surface far out of focus over its circle of
     /// confusion from all of its samples, and blend them towards that integral by the two
-    /// estimates' errors ([`lens_integral`]; CPU, in memory, not with `at`).
+    /// estimates' errors ([`lens_integral`]); never with `at`, whose image sees one lens
+    /// point, nor in the soft-shadow reconstruction, whose samples' shading is noisy.
     pub lens_integral: bool,
 }
 
@@ -85,6 +86,12 @@ impl ReconstructOptions {
     pub fn blends(&self) -> bool {
         self.blend_with_box && self.at.is_none()
     }
+
+    /// Whether pixels are blended towards their lens integral: asked for, and not a pinhole
+    /// image at one lens point and time.
+    pub fn integrates_lens(&self) -> bool {
+        self.lens_integral && self.at.is_none()
+    }
 }
 
 impl Default for ReconstructOptions {
@@ -94,7 +101,7 @@ impl Default for ReconstructOptions {
             at: None,
             seed: 0,
             blend_with_box: true,
-            lens_integral: false,
+            lens_integral: true,
         }
     }
 }
@@ -308,49 +315,19 @@ impl Reconstructor {
         let start = Instant::now();
         let (estimates, mut stats) = self.estimates(options, progress)?;
         let (mut image, nan_pixels) = self.finish(&estimates, options);
-        if options.lens_integral {
-            self.integrate_lens(&mut image, &estimates, options)?;
+        if options.integrates_lens() {
+            lens_integral::apply(&mut image, &estimates, &self.lens_integrals());
         }
         stats.nan_pixels = nan_pixels;
         stats.reconstruct_seconds = start.elapsed().as_secs_f64();
         Ok((image, stats))
     }
 
-    /// Blends the pixels of `image` (this reconstruction's, from `estimates`) that see one
-    /// still layer far out of focus towards its lens integral ([`lens_integral::combine`]),
-    /// the locations' error taken from the first half of them, reconstructed again when any
-    /// pixel has an integral.
-    fn integrate_lens(
-        &self,
-        image: &mut Image,
-        estimates: &[Estimate],
-        options: &ReconstructOptions,
-    ) -> Result<()> {
-        let w = self.window;
-        let lens: Vec<Option<lens_integral::LensEstimate>> = (0..w.width * w.height)
-            .into_par_iter()
-            .map_init(lens_integral::LensScratch::default, |scratch, i| {
-                let pixel = (w.x + i % w.width, w.y + i / w.width);
-                lens_integral::lens_integral(&self.hierarchy, self.params.coc, pixel, scratch)
-            })
-            .collect();
-        if lens.iter().all(Option::is_none) {
-            return Ok(());
-        }
-        let half = ReconstructOptions {
-            rps: (options.rps / 2).max(1),
-            ..*options
-        };
-        let (halves, _) = self.estimates(&half, &|_, _| {})?;
-        let means = |e: &[Estimate]| e.iter().map(|e| e.rgb).collect::<Vec<_>>();
-        let errors = lens_integral::location_errors(
-            &means(estimates),
-            &means(&halves),
-            w.width as usize,
-            w.height as usize,
-        );
-        lens_integral::combine(image, &lens, &errors);
-        Ok(())
+    /// The lens integral of each pixel of the window (row-major), `None` where the pixel
+    /// does not see one still layer far out of focus ([`lens_integral`]), which
+    /// [`lens_integral::apply`] blends into the image.
+    pub fn lens_integrals(&self) -> Vec<Option<lens_integral::LensEstimate>> {
+        lens_integral::lens_integrals(&self.hierarchy, self.params.coc, self.window)
     }
 
     /// Each pixel's estimate over the window (row-major), before [`Reconstructor::finish`]:
@@ -844,11 +821,6 @@ fn validate_options(options: &ReconstructOptions) -> Result<()> {
             "locations per pixel must be in 1..={MAX_RPS}, got {}",
             options.rps
         )));
-    }
-    if options.lens_integral && options.at.is_some() {
-        return Err(Error::Invalid(
-            "the lens integral integrates over the lens, not at one lens point (--at)".into(),
-        ));
     }
     if let Some([u, v, t]) = options.at {
         let finite = u.is_finite() && v.is_finite() && t.is_finite();

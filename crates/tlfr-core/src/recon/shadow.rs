@@ -263,11 +263,6 @@ impl ShadowReconstructor {
         progress: &(dyn Fn(u64, u64) + Sync),
     ) -> Result<(Image, ReconstructStats)> {
         super::validate_options(options)?;
-        if options.lens_integral {
-            return Err(Error::Invalid(
-                "the lens integral does not reconstruct soft shadows".into(),
-            ));
-        }
         let start = Instant::now();
         let done = AtomicU64::new(0);
         let w = self.window;
