@@ -529,8 +529,8 @@ fn reach(p: &Prepared, coc: &crate::camera::CocCoefficients) -> f32 {
 pub const IN_CORE_BYTES_PER_SAMPLE: u64 = 40;
 
 /// Memory per pixel of the whole image beyond the samples: box sums, the sharp-sample table,
-/// the estimates and box moments of the window, the image.
-const PER_PIXEL_BYTES: u64 = 96;
+/// the estimates, box moments and lens integrals of the window, the image.
+const PER_PIXEL_BYTES: u64 = 128;
 
 /// About how many bytes reconstructing the whole `.tlfr` buffer described by `summary` in
 /// memory takes.

@@ -161,7 +161,7 @@ pub struct PyTilePart {
 
 #[pymethods]
 impl PyTilePart {
-    /// The part as bytes (`TLFRPART`, a JSON header, eight little-endian float32 a pixel).
+    /// The part as bytes (`TLFRPART`, a JSON header, fifteen little-endian float32 a pixel).
     fn to_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
         PyBytes::new(py, &self.inner.to_bytes())
     }

@@ -15,6 +15,8 @@
 //! Samples whose trajectories cannot be bounded (they pass behind or arbitrarily close to the
 //! camera during the shutter) are kept aside and offered to every query.
 
+use std::ops::ControlFlow;
+
 use super::preprocess::{LinearTrajectory, Prepared};
 use super::{greater, lesser};
 use crate::camera::CocCoefficients;
@@ -573,8 +575,29 @@ impl Hierarchy {
     /// rectangle from some lens point and time in its box (conservative: never misses one),
     /// in a fixed order.
     pub fn for_each_candidate(&self, q: &QueryBox, mut found: impl FnMut(u32)) {
-        self.for_each_leaf(q, |first, mask, _| for_each_bit(mask, |j| found(first + j)));
-        self.unbounded().for_each(found);
+        let _ = self.try_for_each_candidate(q, |i| {
+            found(i);
+            ControlFlow::Continue(())
+        });
+    }
+
+    /// [`Hierarchy::for_each_candidate`] until `found` breaks, which ends the walk at the
+    /// end of the leaf that broke it; whether it broke.
+    pub fn try_for_each_candidate(
+        &self,
+        q: &QueryBox,
+        mut found: impl FnMut(u32) -> ControlFlow<()>,
+    ) -> ControlFlow<()> {
+        self.for_each_leaf(q, |first, mask, _| {
+            let mut flow = ControlFlow::Continue(());
+            for_each_bit(mask, |j| {
+                if flow.is_continue() {
+                    flow = found(first + j);
+                }
+            });
+            flow
+        })?;
+        self.unbounded().try_for_each(found)
     }
 
     /// Indices of the samples whose trajectories could not be bounded, which every query
@@ -586,8 +609,13 @@ impl Hierarchy {
     /// The bounded part of [`Hierarchy::for_each_candidate`] leaf by leaf: calls
     /// `found(first, mask, models)` for every leaf with a sample that may reach the query,
     /// `first` the index of the leaf's first sample, bit `j` of `mask` set where sample
-    /// `first + j` may reach it, `models` the leaf's linear models.
-    pub fn for_each_leaf(&self, q: &QueryBox, mut found: impl FnMut(u32, u32, &ModelLanes)) {
+    /// `first + j` may reach it, `models` the leaf's linear models; until `found` breaks,
+    /// and whether it broke.
+    pub fn for_each_leaf(
+        &self,
+        q: &QueryBox,
+        mut found: impl FnMut(u32, u32, &ModelLanes) -> ControlFlow<()>,
+    ) -> ControlFlow<()> {
         // A balanced tree of 2^32 samples is 32 levels deep, and a level leaves at most
         // WIDTH - 1 siblings on the stack.
         let mut stack = [0u32; 32 * (WIDTH - 1) + WIDTH];
@@ -600,7 +628,7 @@ impl Hierarchy {
                 let models = &self.leaves[leaf as usize];
                 let mask = models.reach_mask(q);
                 if mask != 0 {
-                    found(leaf * LEAF_SIZE as u32, mask, models);
+                    found(leaf * LEAF_SIZE as u32, mask, models)?;
                 }
                 continue;
             }
@@ -614,6 +642,7 @@ impl Hierarchy {
                 mask &= !(1 << lane);
             }
         }
+        ControlFlow::Continue(())
     }
 }
 

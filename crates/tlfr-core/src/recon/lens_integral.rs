@@ -7,12 +7,13 @@
 //! position lies in that disk saw it. This module estimates that integral directly, in
 //! square tiles of [`TILE`] pixels that share one list of the samples near them:
 //!
-//! * a region of the tile qualifies when the still samples seen from its pixel centres (their
-//!   circle of confusion grown by half a pixel, and at least [`SPARSE_REACH`]) lie within [`LAYER_RANGE`] of one depth, no moving sample
-//!   can reach it, and its circle of confusion exceeds [`MIN_COC`] pixels; a region that
+//! * a region of the tile qualifies when the still samples seen from its pixel centres
+//!   (within their circle of confusion grown by half a pixel, and at least [`SPARSE_REACH`])
+//!   lie within [`LAYER_RANGE`] of one depth and no moving sample can reach it; a region that
 //!   does not is split in four, down to single pixels, where the test is exact;
 //! * the depth of each pixel of a region is a plane fitted to the region's samples (their
-//!   mean for a single pixel), and gives the pixel's circle of confusion;
+//!   mean for a single pixel), and gives the pixel's circle of confusion, which must exceed
+//!   [`MIN_COC`] pixels;
 //! * the layer's radiance is first averaged over a small window around each point of a fine
 //!   grid of pinhole positions, which undoes the uneven density of the layer's samples (rays
 //!   that other geometry stopped elsewhere in the image), then integrated over the pixel's
@@ -24,6 +25,8 @@
 //! buffer read for one tile gives the whole buffer's integral there.
 //!
 //! [`combine`] then weighs it against the locations' value by the two estimates' errors.
+
+use std::ops::ControlFlow;
 
 use rayon::prelude::*;
 
@@ -50,11 +53,16 @@ const LAYER_RANGE: f32 = 0.07;
 /// Samples within this relative depth outside a layer's range are binned with it.
 const LAYER_BAND: f32 = 0.03;
 
-/// Side of a cell of the grid of pinhole positions, in pixels.
+/// Side of a cell of the grid of pinhole positions, in pixels, for circles of confusion up
+/// to [`CELLS_PER_RADIUS`] times as wide; wider ones get proportionally larger cells, so
+/// that a pixel's integral reads a bounded number of them.
 const CELL: f32 = 0.5;
 
+/// Cells along the radius of the widest circle of confusion of a layer, at least.
+const CELLS_PER_RADIUS: f32 = 24.0;
+
 /// Half side, in cells, of the window over which the layer's radiance is averaged at each
-/// cell (3x3 cells: 1.5 px square).
+/// cell (3x3 cells: 1.5 px square for the smallest cells).
 const WINDOW: usize = 1;
 
 /// How far beyond its circle of confusion, in pixels, a still sample's pinhole position may
@@ -63,7 +71,8 @@ const WINDOW: usize = 1;
 /// sample within its circle of confusion and 2 px of it.)
 const LIST_MARGIN: f32 = 2.0;
 
-/// Most samples one tile lists: tiles whose blur holds more are left to the locations.
+/// Most samples one tile lists (4096 per pixel of a whole tile): tiles whose blur holds
+/// more are left to the locations.
 const MAX_LISTED: usize = 1 << 18;
 
 /// Points per axis at which a cell's coverage of the pixel is tested.
@@ -102,12 +111,17 @@ struct Seen {
 }
 
 impl Seen {
-    /// The bits of every field, for a total order that does not depend on where the sample
-    /// came from.
-    fn key(&self) -> [u32; 7] {
-        let [x, y] = self.pin;
-        let [r, g, b] = self.rgb;
-        [x, y, self.depth, self.radius, r, g, b].map(f32::to_bits)
+    /// A total order of the bits of every field, which does not depend on where the
+    /// samples came from: by pinhole position first (which rarely ties).
+    fn order(a: &Seen, b: &Seen) -> std::cmp::Ordering {
+        let bits = |s: &Seen| {
+            let [r, g, b] = s.rgb;
+            [s.depth, s.radius, r, g, b].map(f32::to_bits)
+        };
+        let position = |s: &Seen| (s.pin[0].to_bits() as u64) << 32 | s.pin[1].to_bits() as u64;
+        position(a)
+            .cmp(&position(b))
+            .then_with(|| bits(a).cmp(&bits(b)))
     }
 }
 
@@ -230,10 +244,10 @@ pub fn tile_integrals(
     find_layers(tile, &listed, &scratch.taints, &mut layers);
     if !layers.is_empty() {
         // The sums then run in an order of the samples alone.
-        listed.sort_unstable_by_key(Seen::key);
+        listed.sort_unstable_by(Seen::order);
     }
     for (region, seen) in &mut layers {
-        seen.sort_unstable_by_key(Seen::key);
+        seen.sort_unstable_by(Seen::order);
         integrate_layer(coc, *region, seen, &listed, scratch, &mut |x, y, value| {
             out[((x - tile.x) + tile.width * (y - tile.y)) as usize] = value;
         });
@@ -244,7 +258,8 @@ pub fn tile_integrals(
 
 /// Lists in `scratch` the still samples within their circle of confusion and
 /// [`LIST_MARGIN`] of the pixel centres of `tile`, and where moving samples may land;
-/// `false` when the tile lists more than [`MAX_LISTED`].
+/// `false` when the tile would list more than [`MAX_LISTED`] or a moving sample may reach
+/// all of it.
 fn list_samples(
     hierarchy: &Hierarchy,
     coc: (f32, f32),
@@ -263,23 +278,30 @@ fn list_samples(
     scratch.listed.clear();
     scratch.taints.clear();
     let samples = hierarchy.samples();
-    hierarchy.for_each_candidate(&query, |i| {
+    // Stopping early leaves every pixel of the tile to the locations, whatever the order of
+    // the walk: a moving sample may reach all of them, or the tile lists too many samples.
+    let flow = hierarchy.try_for_each_candidate(&query, |i| {
         let p = &samples[i as usize];
         if p.motion != [0.0; 3] {
-            match moving_reach(p, coc) {
-                Some(area) if !area.overlaps(&centres) => {}
-                Some(area) => scratch.taints.push(area),
-                None => scratch.taints.push(Rect::EVERYWHERE),
+            let area = moving_reach(p, coc).unwrap_or(Rect::EVERYWHERE);
+            if area.holds(&centres) {
+                return ControlFlow::Break(());
             }
-            return;
+            if area.overlaps(&centres) {
+                scratch.taints.push(area);
+            }
+            return ControlFlow::Continue(());
         }
-        if p.hw <= 0.0 || scratch.listed.len() > MAX_LISTED {
-            return;
+        if p.hw <= 0.0 {
+            return ControlFlow::Continue(());
         }
         let pin = [p.hx / p.hw, p.hy / p.hw];
         let radius = coc_radius(coc, p.hw);
         let within = radius + LIST_MARGIN;
         if centres.distance_squared(pin) <= within * within {
+            if scratch.listed.len() == MAX_LISTED {
+                return ControlFlow::Break(());
+            }
             scratch.listed.push(Seen {
                 pin,
                 radius,
@@ -287,8 +309,9 @@ fn list_samples(
                 rgb: p.rgb,
             });
         }
+        ControlFlow::Continue(())
     });
-    scratch.listed.len() <= MAX_LISTED
+    flow.is_continue()
 }
 
 /// The pixel-centre positions of the pixels a moving sample may reach (its circle of
@@ -505,29 +528,33 @@ fn integrate_layer(
     }
 }
 
-/// A grid of [`CELL`]-sized cells of pinhole positions.
+/// A grid of square cells of pinhole positions.
 struct Grid {
     origin: [f32; 2],
     side: [usize; 2],
+    /// Side of a cell, in pixels.
+    cell: f32,
 }
 
 impl Grid {
     /// The grid holding every cell whose window a pixel of `centres` with a circle of
     /// confusion up to `radius` reads.
     fn around(centres: Rect, radius: f32) -> Grid {
-        let reach = radius + 1.0 + (WINDOW + 1) as f32 * CELL;
+        let cell = CELL.max(radius / CELLS_PER_RADIUS);
+        let reach = radius + 1.0 + (WINDOW + 1) as f32 * cell;
         let side =
-            [0, 1].map(|a| ((centres.hi[a] - centres.lo[a] + 2.0 * reach) / CELL) as usize + 1);
+            [0, 1].map(|a| ((centres.hi[a] - centres.lo[a] + 2.0 * reach) / cell) as usize + 1);
         Grid {
             origin: centres.lo.map(|c| c - reach),
             side,
+            cell,
         }
     }
 
     /// The cell holding `p`, if any.
-    fn cell(&self, p: [f32; 2]) -> Option<usize> {
-        let cx = (p[0] - self.origin[0]) / CELL;
-        let cy = (p[1] - self.origin[1]) / CELL;
+    fn cell_of(&self, p: [f32; 2]) -> Option<usize> {
+        let cx = (p[0] - self.origin[0]) / self.cell;
+        let cy = (p[1] - self.origin[1]) / self.cell;
         (cx >= 0.0 && cy >= 0.0 && cx < self.side[0] as f32 && cy < self.side[1] as f32)
             .then(|| cx as usize + self.side[0] * cy as usize)
     }
@@ -535,8 +562,8 @@ impl Grid {
     /// The centre of cell `(x, y)`.
     fn centre(&self, x: usize, y: usize) -> [f32; 2] {
         [
-            self.origin[0] + (x as f32 + 0.5) * CELL,
-            self.origin[1] + (y as f32 + 0.5) * CELL,
+            self.origin[0] + (x as f32 + 0.5) * self.cell,
+            self.origin[1] + (y as f32 + 0.5) * self.cell,
         ]
     }
 }
@@ -551,7 +578,7 @@ fn bin_layer(grid: &Grid, band: [f32; 2], listed: &[Seen], scratch: &mut LensScr
         if !(band[0]..=band[1]).contains(&s.depth) {
             continue;
         }
-        let Some(cell) = grid.cell(s.pin) else {
+        let Some(cell) = grid.cell_of(s.pin) else {
             continue;
         };
         let rgb = s.rgb.map(|c| c as f64);
@@ -596,8 +623,11 @@ fn integrate(
     let window_cells = ((2 * WINDOW + 1) * (2 * WINDOW + 1)) as f64;
     let far = radius + std::f32::consts::FRAC_1_SQRT_2;
     let span = |a: usize| {
-        let first = ((centre[a] - far - grid.origin[a]) / CELL).floor().max(0.0) as usize;
-        let last = (((centre[a] + far - grid.origin[a]) / CELL).ceil() as usize).min(grid.side[a]);
+        let first = ((centre[a] - far - grid.origin[a]) / grid.cell)
+            .floor()
+            .max(0.0) as usize;
+        let last =
+            (((centre[a] + far - grid.origin[a]) / grid.cell).ceil() as usize).min(grid.side[a]);
         first..last
     };
     for y in span(1) {

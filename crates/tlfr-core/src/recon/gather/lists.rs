@@ -92,8 +92,9 @@ impl ModelList {
     /// Replaces the list with the hierarchy's bounded candidates for `query`, in leaf order.
     pub fn fill(&mut self, hierarchy: &Hierarchy, query: &QueryBox) {
         self.clear();
-        hierarchy.for_each_leaf(query, |first, mask, models| {
+        let _ = hierarchy.for_each_leaf(query, |first, mask, models| {
             for_each_bit(mask, |j| self.push(models, j as usize, first + j));
+            std::ops::ControlFlow::Continue(())
         });
         self.pad();
     }
