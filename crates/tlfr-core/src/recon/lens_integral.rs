@@ -20,9 +20,10 @@
 //!   coverage by the circle of confusion centred on each grid point;
 //! * its variance follows from the spread of the samples in each window.
 //!
-//! Every test reads the samples alone and every sum runs over them in one sorted order, so a
-//! pixel's integral does not depend on which other samples a hierarchy holds: the part of a
-//! buffer read for one tile gives the whole buffer's integral there.
+//! Every test reads the samples alone, and every sum is exact or runs over them in one order
+//! of the samples alone, so a pixel's integral does not depend on which other samples a
+//! hierarchy holds or the order of its walk: the part of a buffer read for one tile gives
+//! the whole buffer's integral there.
 //!
 //! [`combine`] then weighs it against the locations' value by the two estimates' errors.
 
@@ -89,16 +90,26 @@ pub struct LensEstimate {
 
 /// Per-thread working memory of [`tile_integrals`].
 #[derive(Default)]
-pub struct LensScratch {
+struct LensScratch {
     /// The tile's still samples.
     listed: Vec<Seen>,
+    /// Them by pinhole position.
+    index: PinIndex,
     /// Where moving samples may land.
     taints: Vec<Rect>,
     /// Per cell of a layer's grid: samples, radiance sums, sums of the channel-mean squares.
     cells: Vec<CellSums>,
+    /// Where each cell's samples start in `cell_members`, and the end of the last.
+    cell_starts: Vec<u32>,
+    /// Indices of the listed samples binned, cell by cell.
+    cell_members: Vec<u32>,
+    /// The listed samples in a layer's grid: cell and index.
+    nearby: Vec<(u32, u32)>,
     /// Per cell: the window's mean radiance and the variance of that mean, when the window
     /// holds a sample.
     means: Vec<Option<([f64; 3], f64)>>,
+    /// Per row of `means`, its prefix sums ([`row_prefixes`]).
+    rows: Vec<[f64; 5]>,
 }
 
 /// A still sample as the integral reads it.
@@ -229,7 +240,7 @@ pub fn lens_integrals(
 }
 
 /// The lens integral of every pixel of `tile` (row-major).
-pub fn tile_integrals(
+fn tile_integrals(
     hierarchy: &Hierarchy,
     coc: (f32, f32),
     tile: PixelWindow,
@@ -239,20 +250,21 @@ pub fn tile_integrals(
     if !list_samples(hierarchy, coc, tile, scratch) {
         return out;
     }
-    let mut listed = std::mem::take(&mut scratch.listed);
+    let listed = std::mem::take(&mut scratch.listed);
     let mut layers = Vec::new();
     find_layers(tile, &listed, &scratch.taints, &mut layers);
+    let mut index = std::mem::take(&mut scratch.index);
     if !layers.is_empty() {
-        // The sums then run in an order of the samples alone.
-        listed.sort_unstable_by(Seen::order);
+        index.build(&listed);
     }
-    for (region, seen) in &mut layers {
-        seen.sort_unstable_by(Seen::order);
-        integrate_layer(coc, *region, seen, &listed, scratch, &mut |x, y, value| {
+    for (region, seen) in &layers {
+        let near = (&listed[..], &index);
+        integrate_layer(coc, *region, seen, near, scratch, &mut |x, y, value| {
             out[((x - tile.x) + tile.width * (y - tile.y)) as usize] = value;
         });
     }
     scratch.listed = listed;
+    scratch.index = index;
     out
 }
 
@@ -432,38 +444,31 @@ struct DepthPlane {
 }
 
 impl DepthPlane {
-    fn fit(seen: &[Seen], region: PixelWindow) -> DepthPlane {
+    fn fit(seen: &[Seen], region: PixelWindow, lowest: f32) -> DepthPlane {
         let centres = Rect::centres(region);
         let origin = [0, 1].map(|a| 0.5 * (centres.lo[a] + centres.hi[a]) as f64);
-        let n = seen.len() as f64;
-        let mean = seen.iter().map(|s| s.depth as f64).sum::<f64>() / n;
+        // Depths relative to the layer's least and positions relative to the region's
+        // centre keep every term small enough for the fixed point.
+        let sums = FixedSums::of(seen.iter().map(|s| {
+            let (dx, dy) = (s.pin[0] as f64 - origin[0], s.pin[1] as f64 - origin[1]);
+            let d = s.depth as f64 / lowest as f64;
+            [1.0, dx, dy, dx * dx, dx * dy, dy * dy, d, d * dx, d * dy]
+        }));
+        let [n, x, y, xx, xy, yy, d, dx, dy] = sums;
+        let scale = lowest as f64;
         let flat = DepthPlane {
             origin,
-            coefficients: [mean, 0.0, 0.0],
+            coefficients: [scale * d / n, 0.0, 0.0],
         };
         if region.width * region.height == 1 {
             return flat;
         }
         // Normal equations of depth = a + b dx + c dy.
-        let mut m = [[0.0f64; 3]; 3];
-        let mut rhs = [0.0f64; 3];
-        for s in seen {
-            let row = [
-                1.0,
-                s.pin[0] as f64 - origin[0],
-                s.pin[1] as f64 - origin[1],
-            ];
-            for i in 0..3 {
-                for j in 0..3 {
-                    m[i][j] += row[i] * row[j];
-                }
-                rhs[i] += row[i] * s.depth as f64;
-            }
-        }
-        match solve3(m, rhs) {
-            Some(coefficients) if coefficients.iter().all(|c| c.is_finite()) => DepthPlane {
+        let m = [[n, x, y], [x, xx, xy], [y, xy, yy]];
+        match solve3(m, [d, dx, dy]) {
+            Some(c) if c.iter().all(|c| c.is_finite()) => DepthPlane {
                 origin,
-                coefficients,
+                coefficients: c.map(|c| c * scale),
             },
             _ => flat,
         }
@@ -472,6 +477,25 @@ impl DepthPlane {
     fn at(&self, p: [f32; 2]) -> f32 {
         let [a, b, c] = self.coefficients;
         (a + b * (p[0] as f64 - self.origin[0]) + c * (p[1] as f64 - self.origin[1])) as f32
+    }
+}
+
+/// Sums of `f64` terms in fixed point (2^-24), exact and so the same in any order of the
+/// terms; a sum beyond about ±5e11 saturates.
+struct FixedSums;
+
+impl FixedSums {
+    const SCALE: f64 = (1u64 << 24) as f64;
+
+    /// The sums of each of the `K` quantities over `terms`.
+    fn of<const K: usize>(terms: impl Iterator<Item = [f64; K]>) -> [f64; K] {
+        let sums = terms.fold([0i64; K], |mut sums, t| {
+            for (sum, value) in sums.iter_mut().zip(t) {
+                *sum = sum.saturating_add((value * Self::SCALE) as i64);
+            }
+            sums
+        });
+        sums.map(|s| s as f64 / Self::SCALE)
     }
 }
 
@@ -496,34 +520,114 @@ fn solve3(m: [[f64; 3]; 3], rhs: [f64; 3]) -> Option<[f64; 3]> {
     }))
 }
 
-/// Integrates the layer of `region` (its reaching samples `seen`; the tile's `listed` ones
-/// binned) over each of its pixels, calling `found(x, y, value)` for every pixel whose
+/// Integrates the layer of `region` (its reaching samples `seen`; the tile's listed ones and
+/// their index, `near`, binned) over each of its pixels, calling `found(x, y, value)` for every pixel whose
 /// circle of confusion is wide enough.
 fn integrate_layer(
     coc: (f32, f32),
     region: PixelWindow,
     seen: &[Seen],
-    listed: &[Seen],
+    near: (&[Seen], &PinIndex),
     scratch: &mut LensScratch,
     found: &mut impl FnMut(u32, u32, Option<LensEstimate>),
 ) {
-    let plane = DepthPlane::fit(seen, region);
+    let (lo, hi) = depth_range(seen.iter());
+    let plane = DepthPlane::fit(seen, region, lo);
     let centre = |x: u32, y: u32| [x as f32 + 0.5, y as f32 + 0.5];
+    // Within the region the plane stays inside its samples' depths, unless it extrapolates.
+    let depth = |x: u32, y: u32| plane.at(centre(x, y)).clamp(lo, hi);
     let pixels: Vec<(u32, u32, f32)> = (region.y..region.y + region.height)
         .flat_map(|y| (region.x..region.x + region.width).map(move |x| (x, y)))
-        .map(|(x, y)| (x, y, coc_radius(coc, plane.at(centre(x, y)))))
+        .map(|(x, y)| (x, y, coc_radius(coc, depth(x, y))))
         .collect();
     let widest = pixels.iter().fold(0.0f32, |m, p| m.max(p.2));
     if !(widest.is_finite() && widest <= MAX_COC) {
         return;
     }
-    let (lo, hi) = depth_range(seen.iter());
     let band = [lo * (1.0 - LAYER_BAND), hi * (1.0 + LAYER_BAND)];
     let grid = Grid::around(Rect::centres(region), widest);
-    bin_layer(&grid, band, listed, scratch);
+    bin_layer(&grid, band, near, scratch);
     for (x, y, radius) in pixels {
         if radius > MIN_COC {
             found(x, y, integrate(&grid, scratch, centre(x, y), radius));
+        }
+    }
+}
+
+/// The listed samples of a tile bucketed by pinhole position, so that a layer's binning
+/// reads only those near it.
+#[derive(Default)]
+struct PinIndex {
+    origin: [f32; 2],
+    bucket: f32,
+    dims: [usize; 2],
+    /// Where each bucket's samples start in `members`, and the end of the last.
+    starts: Vec<u32>,
+    members: Vec<u32>,
+}
+
+/// Side of a bucket of [`PinIndex`], in pixels, and most buckets per axis.
+const BUCKET: f32 = 2.0;
+const MAX_BUCKETS: usize = 256;
+
+impl PinIndex {
+    fn build(&mut self, listed: &[Seen]) {
+        let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+        for s in listed {
+            for a in 0..2 {
+                lo[a] = lo[a].min(s.pin[a]);
+                hi[a] = hi[a].max(s.pin[a]);
+            }
+        }
+        let extent = (0..2).map(|a| hi[a] - lo[a]).fold(0.0f32, f32::max);
+        self.origin = lo;
+        self.bucket = BUCKET.max(extent / (MAX_BUCKETS - 1) as f32);
+        self.dims = [0, 1].map(|a| ((hi[a] - lo[a]).max(0.0) / self.bucket) as usize + 1);
+        let count = if listed.is_empty() {
+            0
+        } else {
+            self.dims[0] * self.dims[1]
+        };
+        self.starts.clear();
+        self.starts.resize(count + 1, 0);
+        for s in listed {
+            let b = self.bucket_of(s.pin);
+            self.starts[b + 1] += 1;
+        }
+        for b in 0..count {
+            self.starts[b + 1] += self.starts[b];
+        }
+        self.members.clear();
+        self.members.resize(listed.len(), 0);
+        let mut next = self.starts[..count].to_vec();
+        for (i, s) in listed.iter().enumerate() {
+            let b = self.bucket_of(s.pin);
+            self.members[next[b] as usize] = i as u32;
+            next[b] += 1;
+        }
+    }
+
+    fn axis(&self, value: f32, a: usize) -> usize {
+        (((value - self.origin[a]) / self.bucket).max(0.0) as usize).min(self.dims[a] - 1)
+    }
+
+    fn bucket_of(&self, p: [f32; 2]) -> usize {
+        self.axis(p[0], 0) + self.dims[0] * self.axis(p[1], 1)
+    }
+
+    /// Calls `found` with the index of every listed sample in a bucket that overlaps the
+    /// rectangle from `lo` to `hi` (and of some others).
+    fn for_each_in(&self, lo: [f32; 2], hi: [f32; 2], mut found: impl FnMut(u32)) {
+        if self.starts.len() < 2 {
+            return;
+        }
+        for by in self.axis(lo[1], 1)..=self.axis(hi[1], 1) {
+            let row = self.dims[0] * by;
+            let first = self.starts[row + self.axis(lo[0], 0)];
+            let last = self.starts[row + self.axis(hi[0], 0) + 1];
+            self.members[first as usize..last as usize]
+                .iter()
+                .for_each(|&i| found(i));
         }
     }
 }
@@ -551,6 +655,11 @@ impl Grid {
         }
     }
 
+    /// The far corner of the grid.
+    fn end(&self) -> [f32; 2] {
+        [0, 1].map(|a| self.origin[a] + self.side[a] as f32 * self.cell)
+    }
+
     /// The cell holding `p`, if any.
     fn cell_of(&self, p: [f32; 2]) -> Option<usize> {
         let cx = (p[0] - self.origin[0]) / self.cell;
@@ -570,24 +679,58 @@ impl Grid {
 
 /// Bins the listed samples within the depth `band` into the cells of `grid`, then averages
 /// each cell's window into `scratch.means`.
-fn bin_layer(grid: &Grid, band: [f32; 2], listed: &[Seen], scratch: &mut LensScratch) {
+fn bin_layer(
+    grid: &Grid,
+    band: [f32; 2],
+    (listed, index): (&[Seen], &PinIndex),
+    scratch: &mut LensScratch,
+) {
     let [w, h] = grid.side;
+    // Each cell's samples in one order of the samples alone: a counting sort by cell, then
+    // each cell's few samples sorted.
+    let cell_of = |s: &Seen| {
+        (band[0]..=band[1])
+            .contains(&s.depth)
+            .then(|| grid.cell_of(s.pin))
+            .flatten()
+    };
+    let nearby = &mut scratch.nearby;
+    nearby.clear();
+    index.for_each_in(grid.origin, grid.end(), |i| {
+        if let Some(c) = cell_of(&listed[i as usize]) {
+            nearby.push((c as u32, i));
+        }
+    });
+    let starts = &mut scratch.cell_starts;
+    starts.clear();
+    starts.resize(w * h + 1, 0);
+    for &(c, _) in nearby.iter() {
+        starts[c as usize + 1] += 1;
+    }
+    for c in 0..w * h {
+        starts[c + 1] += starts[c];
+    }
+    let members = &mut scratch.cell_members;
+    members.clear();
+    members.resize(starts[w * h] as usize, 0);
+    let mut next = starts[..w * h].to_vec();
+    for &(c, i) in nearby.iter() {
+        members[next[c as usize] as usize] = i;
+        next[c as usize] += 1;
+    }
     scratch.cells.clear();
     scratch.cells.resize(w * h, CellSums::default());
-    for s in listed {
-        if !(band[0]..=band[1]).contains(&s.depth) {
-            continue;
+    for (c, cell) in scratch.cells.iter_mut().enumerate() {
+        let run = &mut members[starts[c] as usize..starts[c + 1] as usize];
+        run.sort_unstable_by(|&a, &b| Seen::order(&listed[a as usize], &listed[b as usize]));
+        for &i in run.iter() {
+            let rgb = listed[i as usize].rgb.map(|c| c as f64);
+            cell.count += 1.0;
+            for (sum, value) in cell.rgb.iter_mut().zip(rgb) {
+                *sum += value;
+            }
+            cell.square += rgb.iter().map(|c| c * c).sum::<f64>() / 3.0;
         }
-        let Some(cell) = grid.cell_of(s.pin) else {
-            continue;
-        };
-        let rgb = s.rgb.map(|c| c as f64);
-        let cell = &mut scratch.cells[cell];
-        cell.count += 1.0;
-        for (sum, value) in cell.rgb.iter_mut().zip(rgb) {
-            *sum += value;
-        }
-        cell.square += rgb.iter().map(|c| c * c).sum::<f64>() / 3.0;
     }
     scratch.means.clear();
     scratch.means.resize(w * h, None);
@@ -606,6 +749,27 @@ fn bin_layer(grid: &Grid, band: [f32; 2], listed: &[Seen], scratch: &mut LensScr
             let grey = (mean[0] + mean[1] + mean[2]) / 3.0;
             let spread = (sums.square / sums.count - grey * grey).max(0.0);
             scratch.means[x + w * y] = Some((mean, spread / sums.count));
+        }
+    }
+    row_prefixes(&scratch.means, w, &mut scratch.rows);
+}
+
+/// Per row of a grid `width` cells wide, the sums of `means` over its first `x` cells for
+/// every `x` from 0 to `width`: how many hold a mean, their means, their variances.
+fn row_prefixes(means: &[Option<([f64; 3], f64)>], width: usize, rows: &mut Vec<[f64; 5]>) {
+    rows.clear();
+    for row in means.chunks_exact(width) {
+        let mut sum = [0.0f64; 5];
+        rows.push(sum);
+        for cell in row {
+            if let Some((mean, variance)) = cell {
+                sum[0] += 1.0;
+                for c in 0..3 {
+                    sum[1 + c] += mean[c];
+                }
+                sum[4] += variance;
+            }
+            rows.push(sum);
         }
     }
 }
@@ -630,8 +794,30 @@ fn integrate(
             (((centre[a] + far - grid.origin[a]) / grid.cell).ceil() as usize).min(grid.side[a]);
         first..last
     };
+    let (xs, stride) = (span(0), grid.side[0] + 1);
     for y in span(1) {
-        for x in span(0) {
+        // The cells of the row whose whole coverage of the pixel is certain, a cell inside
+        // the exact test, come from the row's sums.
+        let dy = (grid.centre(0, y)[1] - centre[1]).abs() + 0.5;
+        let inner = (radius * radius - dy * dy).max(0.0).sqrt() - 0.5 - grid.cell;
+        let cell_at = |p: f32| (p - grid.origin[0]) / grid.cell - 0.5;
+        let (first, last) = match inner > 0.0 {
+            true => (
+                (cell_at(centre[0] - inner).ceil().max(0.0) as usize).max(xs.start),
+                ((cell_at(centre[0] + inner).floor() + 1.0).max(0.0) as usize).min(xs.end),
+            ),
+            false => (xs.start, xs.start),
+        };
+        if first < last {
+            let row = &scratch.rows[stride * y..stride * (y + 1)];
+            let sums: [f64; 5] = std::array::from_fn(|k| row[last][k] - row[first][k]);
+            weight += sums[0];
+            for c in 0..3 {
+                value[c] += sums[1 + c];
+            }
+            variance += sums[4];
+        }
+        for x in xs.clone().filter(|x| !(first..last).contains(x)) {
             let Some((mean, spread)) = scratch.means[x + grid.side[0] * y] else {
                 continue;
             };
