@@ -327,8 +327,9 @@ fn list_samples(
 }
 
 /// The pixel-centre positions of the pixels a moving sample may reach (its circle of
-/// confusion grown by half a pixel's diagonal, along its motion), or `None` when it is behind the camera at either end of
-/// the shutter (a sample on that edge is rare: its pixels are left to the locations).
+/// confusion grown by half a pixel's diagonal, along its motion), or `None` when it is
+/// behind the camera at either end of the shutter (a rare sample: its pixels are left to
+/// the locations).
 fn moving_reach(p: &Prepared, coc: (f32, f32)) -> Option<Rect> {
     let end = |s: f32| {
         let w = p.hw + p.motion[2] * s;
@@ -583,28 +584,11 @@ impl PinIndex {
         self.origin = lo;
         self.bucket = BUCKET.max(extent / (MAX_BUCKETS - 1) as f32);
         self.dims = [0, 1].map(|a| ((hi[a] - lo[a]).max(0.0) / self.bucket) as usize + 1);
-        let count = if listed.is_empty() {
-            0
-        } else {
-            self.dims[0] * self.dims[1]
-        };
-        self.starts.clear();
-        self.starts.resize(count + 1, 0);
-        for s in listed {
-            let b = self.bucket_of(s.pin);
-            self.starts[b + 1] += 1;
-        }
-        for b in 0..count {
-            self.starts[b + 1] += self.starts[b];
-        }
-        self.members.clear();
-        self.members.resize(listed.len(), 0);
-        let mut next = self.starts[..count].to_vec();
-        for (i, s) in listed.iter().enumerate() {
-            let b = self.bucket_of(s.pin);
-            self.members[next[b] as usize] = i as u32;
-            next[b] += 1;
-        }
+        let pairs: Vec<(u32, u32)> = (listed.iter().enumerate())
+            .map(|(i, s)| (self.bucket_of(s.pin) as u32, i as u32))
+            .collect();
+        let buckets = self.dims[0] * self.dims[1];
+        bucket_items(&pairs, buckets, &mut self.starts, &mut self.members);
     }
 
     fn axis(&self, value: f32, a: usize) -> usize {
@@ -629,6 +613,31 @@ impl PinIndex {
                 .iter()
                 .for_each(|&i| found(i));
         }
+    }
+}
+
+/// Counting sort of `(bucket, item)` pairs: `members` gets the items bucket by bucket, each
+/// bucket's in the pairs' order, and `starts[b]..starts[b + 1]` is the run of bucket `b`.
+fn bucket_items(
+    pairs: &[(u32, u32)],
+    buckets: usize,
+    starts: &mut Vec<u32>,
+    members: &mut Vec<u32>,
+) {
+    starts.clear();
+    starts.resize(buckets + 1, 0);
+    for &(b, _) in pairs {
+        starts[b as usize + 1] += 1;
+    }
+    for b in 0..buckets {
+        starts[b + 1] += starts[b];
+    }
+    members.clear();
+    members.resize(pairs.len(), 0);
+    let mut next = starts[..buckets].to_vec();
+    for &(b, item) in pairs {
+        members[next[b as usize] as usize] = item;
+        next[b as usize] += 1;
     }
 }
 
@@ -701,23 +710,13 @@ fn bin_layer(
             nearby.push((c as u32, i));
         }
     });
-    let starts = &mut scratch.cell_starts;
-    starts.clear();
-    starts.resize(w * h + 1, 0);
-    for &(c, _) in nearby.iter() {
-        starts[c as usize + 1] += 1;
-    }
-    for c in 0..w * h {
-        starts[c + 1] += starts[c];
-    }
-    let members = &mut scratch.cell_members;
-    members.clear();
-    members.resize(starts[w * h] as usize, 0);
-    let mut next = starts[..w * h].to_vec();
-    for &(c, i) in nearby.iter() {
-        members[next[c as usize] as usize] = i;
-        next[c as usize] += 1;
-    }
+    bucket_items(
+        &scratch.nearby,
+        w * h,
+        &mut scratch.cell_starts,
+        &mut scratch.cell_members,
+    );
+    let (starts, members) = (&scratch.cell_starts, &mut scratch.cell_members);
     scratch.cells.clear();
     scratch.cells.resize(w * h, CellSums::default());
     for (c, cell) in scratch.cells.iter_mut().enumerate() {
