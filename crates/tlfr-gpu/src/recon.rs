@@ -214,7 +214,7 @@ impl Source {
             f(c.map(|c| c.neighbourhood.tolerance)),
             f(c.map(|c| c.size.0)),
             f(c.map(|c| c.size.1)),
-            0,
+            f(c.map(|c| c.neighbourhood.sharp_lens)),
         ]);
     }
 }

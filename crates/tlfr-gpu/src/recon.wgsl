@@ -39,7 +39,7 @@ struct Source {
     tolerance: f32,
     width: f32,
     height: f32,
-    pad0: u32,
+    sharp_lens: f32,
 }
 
 struct Params {
@@ -129,6 +129,8 @@ const LEAF_BIT: u32 = 0x80000000u;
 const NO_CHILD: u32 = 0xffffffffu;
 const MIN_DEPTH: f32 = 1e-6;
 const MAX_TRIANGLE_VERTICES: u32 = 12u;
+// `coverage::EDGE_SLACK`.
+const EDGE_SLACK: f32 = 0.5;
 const SHARP_REACH: f32 = 0.3;
 const SHARP_DEPTH_TOLERANCE: f32 = 0.02;
 const SHARP_NEIGHBOURS: u32 = 1u;
@@ -364,6 +366,9 @@ struct SlopeRange {
     coc: vec2<f32>,
     mx: vec2<f32>,
     my: vec2<f32>,
+    // Whether some members are sharp, and whether some are not.
+    sharp: bool,
+    blurred: bool,
 }
 
 fn lesser(a: f32, b: f32) -> f32 {
@@ -375,19 +380,34 @@ fn greater(a: f32, b: f32) -> f32 {
 }
 
 fn slopes_of(h: Hit) -> SlopeRange {
-    return SlopeRange(vec2<f32>(h.coc), vec2<f32>(h.mx), vec2<f32>(h.my));
+    let sharp = is_sharp(h);
+    return SlopeRange(vec2<f32>(h.coc), vec2<f32>(h.mx), vec2<f32>(h.my), sharp, !sharp);
+}
+
+// `sharp::is_sharp`.
+fn is_sharp(h: Hit) -> bool {
+    return reach_of(h) < SHARP_REACH;
+}
+
+// `surfaces::lens_box`: the lens box of a pair, wide when its front sample is sharp and its
+// back one is not.
+fn lens_box(src: Source, front_sharp: bool, back_sharp: bool) -> f32 {
+    return select(src.lens, src.sharp_lens, front_sharp && !back_sharp);
 }
 
 fn include(r: SlopeRange, h: Hit) -> SlopeRange {
+    let sharp = is_sharp(h);
     return SlopeRange(
         vec2<f32>(lesser(h.coc, r.coc.x), greater(h.coc, r.coc.y)),
         vec2<f32>(lesser(h.mx, r.mx.x), greater(h.mx, r.mx.y)),
         vec2<f32>(lesser(h.my, r.my.x), greater(h.my, r.my.y)),
+        r.sharp || sharp,
+        r.blurred || !sharp,
     );
 }
 
 fn may_part(src: Source, r: SlopeRange) -> bool {
-    let lens = (r.coc.y - r.coc.x) * src.lens * SQRT_2;
+    let lens = (r.coc.y - r.coc.x) * select(src.lens, src.sharp_lens, r.sharp && r.blurred) * SQRT_2;
     let mx = r.mx.y - r.mx.x;
     let my = r.my.y - r.my.x;
     let left = src.tolerance - lens;
@@ -401,7 +421,9 @@ fn spread(r: vec2<f32>, v: f32) -> f32 {
 }
 
 fn may_cross(src: Source, r: SlopeRange, h: Hit) -> bool {
-    let lens = spread(r.coc, h.coc) * src.lens * SQRT_2;
+    let sharp = is_sharp(h);
+    let mixed = (sharp && r.blurred) || (!sharp && r.sharp);
+    let lens = spread(r.coc, h.coc) * select(src.lens, src.sharp_lens, mixed) * SQRT_2;
     let mx = spread(r.mx, h.mx);
     let my = spread(r.my, h.my);
     let left = src.tolerance - lens;
@@ -413,11 +435,15 @@ fn crosses(src: Source, a: Hit, b: Hit) -> bool {
     let sy = b.dy - a.dy;
     let length2 = sx * sx + sy * sy;
     let coc = abs(b.coc - a.coc);
-    let lens = coc * src.lens * (abs(sx) + abs(sy));
+    let a_front = a.w <= b.w;
+    let a_sharp = is_sharp(a);
+    let b_sharp = is_sharp(b);
+    let half = lens_box(src, select(b_sharp, a_sharp, a_front), select(a_sharp, b_sharp, a_front));
+    let lens = coc * half * (abs(sx) + abs(sy));
     let time = abs(sx * (b.mx - a.mx) + sy * (b.my - a.my)) * src.time;
     let reach = lens + time;
     let parted = (reach > length2) && (length2 + src.tolerance * sqrt(length2) < reach);
-    let coincident = coc * src.lens + abs(b.mx - a.mx) * src.time > src.tolerance;
+    let coincident = coc * half + abs(b.mx - a.mx) * src.time > src.tolerance;
     let apart = length2 > 1e-12;
     return (apart && parted) || (!apart && coincident);
 }
@@ -528,6 +554,38 @@ fn covering_triangle(start: u32, end: u32, max_edge: f32, anchor: f32) -> bool {
         nearest[j] = i;
         kept = min(kept + 1u, MAX_TRIANGLE_VERTICES);
     }
+    if triangle_around(kept, max_edge, anchor, vec2<f32>(0.0)) {
+        return true;
+    }
+    for (var i = start; i < end; i += 1u) {
+        if !is_sharp(hit(i)) {
+            return false;
+        }
+    }
+    return triangle_around(kept, max_edge, anchor, edge_shift(kept));
+}
+
+// `coverage::edge_shift`: the query moved towards the nearest sample by `EDGE_SLACK` times
+// that sample's distance to the next nearest (at most onto it); none, (0, 0), when undefined.
+fn edge_shift(kept: u32) -> vec2<f32> {
+    let a = hit(nearest[0]);
+    let pa = vec2<f32>(a.dx, a.dy);
+    var spacing2 = 3.4e38;
+    for (var i = 1u; i < kept; i += 1u) {
+        let h = hit(nearest[i]);
+        spacing2 = min(spacing2, dist2(pa, vec2<f32>(h.dx, h.dy)));
+    }
+    let distance = sqrt(a.d2);
+    if !(distance > 0.0 && spacing2 < 3.4e38) {
+        return vec2<f32>(0.0);
+    }
+    let step = min(EDGE_SLACK * sqrt(spacing2), distance) / distance;
+    return pa * step;
+}
+
+// `coverage::triangle_around`: a triangle of the `kept` nearest samples contains the point
+// `at` (an offset from the query).
+fn triangle_around(kept: u32, max_edge: f32, anchor: f32, at: vec2<f32>) -> bool {
     let e2 = max_edge * max_edge;
     let a2 = anchor * anchor;
     for (var i = 0u; i < kept; i += 1u) {
@@ -535,16 +593,16 @@ fn covering_triangle(start: u32, end: u32, max_edge: f32, anchor: f32) -> bool {
         if a.d2 > a2 {
             break;
         }
-        let pa = vec2<f32>(a.dx, a.dy);
+        let pa = vec2<f32>(a.dx, a.dy) - at;
         for (var j = i + 1u; j < kept; j += 1u) {
             let b = hit(nearest[j]);
-            let pb = vec2<f32>(b.dx, b.dy);
+            let pb = vec2<f32>(b.dx, b.dy) - at;
             if dist2(pa, pb) > e2 {
                 continue;
             }
             for (var k = j + 1u; k < kept; k += 1u) {
                 let c = hit(nearest[k]);
-                let pc = vec2<f32>(c.dx, c.dy);
+                let pc = vec2<f32>(c.dx, c.dy) - at;
                 if dist2(pa, pc) <= e2 && dist2(pb, pc) <= e2 && contains_origin(pa, pb, pc) {
                     return true;
                 }

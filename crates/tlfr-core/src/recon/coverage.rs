@@ -5,11 +5,24 @@
 //! the gather radius) and anchored near the query (a vertex within the base radius), so that
 //! a surface seen only beyond a gap does not claim the location. A surface with samples in
 //! all four quadrants around the query covers it at once.
+//!
+//! The triangles of a surface end at its outermost samples, short of its edge by about half
+//! their spacing. A blurred surface's samples, reprojected from many lens positions, lie
+//! densely; a sharp surface's are the pixels' own samples, and the strip its triangles miss
+//! would go to the surface behind. A sharp surface therefore also covers the query when
+//! the query, moved towards its nearest sample by [`EDGE_SLACK`] times that sample's
+//! distance to the next one, lies in one of its triangles.
 
 use super::gather::Hit;
+use super::sharp::is_sharp;
 
 /// At most this many of a surface's samples nearest the query take part in triangle tests.
 pub const MAX_TRIANGLE_VERTICES: usize = 12;
+
+/// How far a sharp surface's triangle test moves the query towards the nearest sample, in
+/// units of that sample's distance to the next nearest of the tested samples. Chosen on
+/// `defocus_spheres` and `defocus_pebbles` among 0.25, 0.5, 0.75 and 1.
+pub const EDGE_SLACK: f32 = 0.5;
 
 /// Bit of the quadrant `(dx >= 0) | (dy >= 0) << 1` of an offset from the query.
 #[inline]
@@ -66,6 +79,8 @@ pub fn contains_origin(a: (f32, f32), b: (f32, f32), c: (f32, f32)) -> bool {
 /// The vertices (indices into `surface`) of a triangle that covers the query, if any: every
 /// edge at most `max_edge`, a vertex within `anchor` of the query. Only the
 /// [`MAX_TRIANGLE_VERTICES`] samples nearest the query are tried; `nearest` is scratch space.
+/// For a sharp surface (every sample sharp), a triangle that holds the query moved by the
+/// [`EDGE_SLACK`] covers too.
 #[inline(always)]
 pub fn covering_triangle(
     surface: &[Hit],
@@ -86,9 +101,49 @@ pub fn covering_triangle(
         nearest.truncate(keep);
     }
     nearest.sort_unstable_by(|&a, &b| surface[a as usize].d2.total_cmp(&surface[b as usize].d2));
+    let found = triangle_around(surface, nearest, max_edge, anchor, (0.0, 0.0));
+    if found.is_some() || !surface.iter().all(is_sharp) {
+        return found;
+    }
+    let shift = edge_shift(surface, nearest)?;
+    triangle_around(surface, nearest, max_edge, anchor, shift)
+}
+
+/// The query moved towards the nearest of the `nearest` samples (sorted by distance) by
+/// [`EDGE_SLACK`] times that sample's distance to the next nearest of them, at most onto it.
+#[inline(always)]
+fn edge_shift(surface: &[Hit], nearest: &[u16]) -> Option<(f32, f32)> {
+    let (&first, rest) = nearest.split_first()?;
+    let a = &surface[first as usize];
+    let spacing2 = rest
+        .iter()
+        .map(|&i| {
+            let h = &surface[i as usize];
+            (h.dx - a.dx).powi(2) + (h.dy - a.dy).powi(2)
+        })
+        .fold(f32::INFINITY, f32::min);
+    let distance = a.d2.sqrt();
+    if !(distance > 0.0 && spacing2.is_finite()) {
+        return None;
+    }
+    let step = (EDGE_SLACK * spacing2.sqrt()).min(distance) / distance;
+    Some((a.dx * step, a.dy * step))
+}
+
+/// The first triangle of the `nearest` samples (sorted by distance from the query) that
+/// contains the point `at` (an offset from the query), every edge at most `max_edge` and
+/// its nearest vertex within `anchor` of the query.
+#[inline(always)]
+fn triangle_around(
+    surface: &[Hit],
+    nearest: &[u16],
+    max_edge: f32,
+    anchor: f32,
+    at: (f32, f32),
+) -> Option<[usize; 3]> {
     let e2 = max_edge * max_edge;
     let a2 = anchor * anchor;
-    let point = |i: u16| (surface[i as usize].dx, surface[i as usize].dy);
+    let point = |i: u16| (surface[i as usize].dx - at.0, surface[i as usize].dy - at.1);
     let dist2 = |p: (f32, f32), q: (f32, f32)| (p.0 - q.0).powi(2) + (p.1 - q.1).powi(2);
     // Sorted by distance, so the first vertex of a triangle is its nearest: the anchor test
     // needs only it.
@@ -179,5 +234,34 @@ mod tests {
         // A surface entirely on one side never covers.
         let side = [hit(0.4, 0.0), hit(0.5, 0.4), hit(0.3, -0.4)];
         assert_eq!(covering_triangle(&side, 2.0, 1.0, &mut scratch), None);
+    }
+
+    #[test]
+    fn a_sharp_surface_covers_the_strip_along_its_edge() {
+        let mut scratch = Vec::new();
+        // Samples 0.5 px apart from x = 0.25 on: the query at x = 0 lies in the strip their
+        // triangles miss, the query at x = -0.3 beyond it.
+        let grid = |offset: f32, coc: f32| -> Vec<Hit> {
+            let mut hits = Vec::new();
+            for x in [0.25, 0.75] {
+                for y in [-0.5, 0.0, 0.5] {
+                    hits.push(Hit {
+                        coc,
+                        ..hit(x + offset, y)
+                    });
+                }
+            }
+            hits
+        };
+        assert!(covering_triangle(&grid(0.0, 0.0), 1.0, 1.0, &mut scratch).is_some());
+        assert_eq!(
+            covering_triangle(&grid(0.3, 0.0), 1.0, 1.0, &mut scratch),
+            None
+        );
+        // A blurred surface's samples are dense: its triangles end where it does.
+        assert_eq!(
+            covering_triangle(&grid(0.0, 1.0), 1.0, 1.0, &mut scratch),
+            None
+        );
     }
 }

@@ -52,6 +52,13 @@ fn reach(h: &Hit) -> f32 {
     h.coc.abs() + 0.5 * (h.mx.abs() + h.my.abs())
 }
 
+/// Whether a gathered sample is sharp: it moves less than [`SHARP_REACH`] over all lens
+/// positions and times.
+#[inline(always)]
+pub fn is_sharp(h: &Hit) -> bool {
+    reach(h) < SHARP_REACH
+}
+
 /// A sharp surface's footprint-filtered colour and the weight it takes against the tent.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Footprint {

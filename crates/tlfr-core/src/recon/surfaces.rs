@@ -8,6 +8,7 @@
 //! and times around the query.
 
 use super::gather::Hit;
+use super::sharp::is_sharp;
 use super::{greater, lesser};
 
 /// Size of the neighbourhood in which trajectories must not cross, and the tolerance.
@@ -19,6 +20,8 @@ pub struct Neighbourhood {
     pub time: f32,
     /// Crossings by less than this many pixels are ignored.
     pub tolerance: f32,
+    /// Half-width of the lens box for a pair whose front sample is sharp and the other not.
+    pub sharp_lens: f32,
 }
 
 /// The crossing tolerance of the original method, in pixels.
@@ -27,10 +30,16 @@ const PUBLISHED_TOLERANCE: f32 = 0.1;
 /// The gather radius (4 spp) at which the original method's tolerance applies.
 const PUBLISHED_RADIUS: f32 = 1.1;
 
+/// Half-width of the lens box of a sharp sample in front of a blurred one: the lens's radius.
+/// On `defocus_spheres` and `defocus_pebbles` at 1, 4 and 16 spp, 8 and 16 times the
+/// original box gave the same images within 0.02 dB, 4 times lost 2 dB at 1 spp.
+const SHARP_LENS: f32 = 1.0;
+
 impl Neighbourhood {
     /// The neighbourhood of gathers at `radius` pixels: the original lens box and time
     /// interval, and a crossing tolerance of 0.1 px at the 1.1 px of 4 spp that shrinks in
-    /// proportion to smaller radii. The gathered samples of two layers lie closer together
+    /// proportion to smaller radii (a sharp sample in front of a blurred one: the lens box of
+    /// [`SHARP_LENS`]). The gathered samples of two layers lie closer together
     /// as the input rate grows; a fixed tolerance would keep merging layers whose defocus
     /// slopes differ by less than about 1 px per unit of lens offset, at any input rate: a
     /// bias that never falls.
@@ -40,6 +49,7 @@ impl Neighbourhood {
             lens: spacing,
             time: 0.5 * spacing,
             tolerance: PUBLISHED_TOLERANCE * (radius / PUBLISHED_RADIUS).min(1.0),
+            sharp_lens: SHARP_LENS,
         }
     }
 }
@@ -62,16 +72,29 @@ pub fn crosses(a: &Hit, b: &Hit, n: &Neighbourhood) -> bool {
     let (sx, sy) = (b.dx - a.dx, b.dy - a.dy);
     let length2 = sx * sx + sy * sy;
     let coc = (b.coc - a.coc).abs();
+    let (front, back) = if a.w <= b.w { (a, b) } else { (b, a) };
+    let half = lens_box(n, is_sharp(front), is_sharp(back));
     // With the separation's length L and direction s / L, the test
     // L - (lens + time) / L < -tolerance reads L^2 + tolerance L < lens + time.
-    let lens = coc * n.lens * (sx.abs() + sy.abs());
+    let lens = coc * half * (sx.abs() + sy.abs());
     let time = (sx * (b.mx - a.mx) + sy * (b.my - a.my)).abs() * n.time;
     let reach = lens + time;
     let parted = (reach > length2) & (length2 + n.tolerance * length2.sqrt() < reach);
     // Coincident samples: any direction; take x.
-    let coincident = coc * n.lens + (b.mx - a.mx).abs() * n.time > n.tolerance;
+    let coincident = coc * half + (b.mx - a.mx).abs() * n.time > n.tolerance;
     let apart = length2 > 1e-12;
     (apart & parted) | (!apart & coincident)
+}
+
+/// Half-width of the lens box of a pair: [`Neighbourhood::sharp_lens`] when its front sample
+/// is sharp and its back one is not.
+#[inline(always)]
+fn lens_box(n: &Neighbourhood, front_sharp: bool, back_sharp: bool) -> f32 {
+    if front_sharp && !back_sharp {
+        n.sharp_lens
+    } else {
+        n.lens
+    }
 }
 
 /// Whether `b` crosses any of `members` (see [`crosses`]), every pair tested.
@@ -309,19 +332,24 @@ impl MemberGrid {
     }
 }
 
-/// Ranges of the slopes of a surface's samples.
+/// Ranges of the slopes of a surface's samples, and whether some are sharp and some not.
 struct SlopeRange {
     coc: [f32; 2],
     mx: [f32; 2],
     my: [f32; 2],
+    sharp: bool,
+    blurred: bool,
 }
 
 impl SlopeRange {
     fn of(h: &Hit) -> SlopeRange {
+        let sharp = is_sharp(h);
         SlopeRange {
             coc: [h.coc; 2],
             mx: [h.mx; 2],
             my: [h.my; 2],
+            sharp,
+            blurred: !sharp,
         }
     }
 
@@ -348,10 +376,13 @@ impl SlopeRange {
             even = grow(even, slopes(h));
         }
         let (lo, hi) = grow(grow(even, odd.0), odd.1);
+        let sharp = hits.iter().fold(0usize, |n, h| n + is_sharp(h) as usize);
         SlopeRange {
             coc: [lo[0], hi[0]],
             mx: [lo[1], hi[1]],
             my: [lo[2], hi[2]],
+            sharp: sharp > 0,
+            blurred: sharp < hits.len(),
         }
     }
 
@@ -360,6 +391,29 @@ impl SlopeRange {
         grow(&mut self.coc, h.coc);
         grow(&mut self.mx, h.mx);
         grow(&mut self.my, h.my);
+        let sharp = is_sharp(h);
+        self.sharp |= sharp;
+        self.blurred |= !sharp;
+    }
+
+    /// The widest lens box of a pair of members ([`lens_box`]): the wide one when some are
+    /// sharp and some not.
+    fn members_lens(&self, n: &Neighbourhood) -> f32 {
+        if self.sharp && self.blurred {
+            n.sharp_lens
+        } else {
+            n.lens
+        }
+    }
+
+    /// The widest lens box of `h` paired with a member, whichever is in front.
+    fn lens_with(&self, h: &Hit, n: &Neighbourhood) -> f32 {
+        let sharp = is_sharp(h);
+        if (sharp && self.blurred) || (!sharp && self.sharp) {
+            n.sharp_lens
+        } else {
+            n.lens
+        }
     }
 
     /// Whether any member may move by more than the crossing tolerance relative to another
@@ -368,7 +422,7 @@ impl SlopeRange {
     /// false for every member against any part of the range.
     fn may_part(&self, n: &Neighbourhood) -> bool {
         let width = |r: &[f32; 2]| r[1] - r[0];
-        let lens = width(&self.coc) * n.lens * std::f32::consts::SQRT_2;
+        let lens = width(&self.coc) * self.members_lens(n) * std::f32::consts::SQRT_2;
         let (mx, my) = (width(&self.mx), width(&self.my));
         let left = n.tolerance - lens;
         (left < 0.0) | ((mx * mx + my * my) * (n.time * n.time) > left * left)
@@ -380,7 +434,7 @@ impl SlopeRange {
     /// With a margin for the rounding of both computations.
     fn crossing_reach(&self, h: &Hit, n: &Neighbourhood) -> f32 {
         let spread = |r: &[f32; 2], v: f32| (v - r[0]).abs().max((v - r[1]).abs());
-        let lens = spread(&self.coc, h.coc) * n.lens * std::f32::consts::SQRT_2;
+        let lens = spread(&self.coc, h.coc) * self.lens_with(h, n) * std::f32::consts::SQRT_2;
         // |m| <= |mx| + |my|, without the library's careful hypotenuse.
         let motion = (spread(&self.mx, h.mx) + spread(&self.my, h.my)) * n.time;
         (lens + motion) * (1.0 + 1e-3) + 1e-4
@@ -398,7 +452,7 @@ impl SlopeRange {
                 b
             }
         };
-        let lens = spread(&self.coc, h.coc) * n.lens * std::f32::consts::SQRT_2;
+        let lens = spread(&self.coc, h.coc) * self.lens_with(h, n) * std::f32::consts::SQRT_2;
         let mx = spread(&self.mx, h.mx);
         let my = spread(&self.my, h.my);
         let left = n.tolerance - lens;
@@ -730,6 +784,28 @@ mod tests {
         let mut merged = Surfaces::new(&mut hits, &n);
         assert_eq!(merged.next_merged(4), Some(0..4));
         assert_eq!(merged.next_merged(4), None);
+    }
+
+    #[test]
+    fn a_sharp_sample_parts_from_a_blurred_one_behind_it_over_the_whole_lens() {
+        let n = Neighbourhood::default();
+        // An in-focus sphere's sample and a wall's 1.5 px beyond it, 10 px out of focus:
+        // their trajectories cross 0.15 lens radii away, outside the original box.
+        let sphere = hit(0, 0.0, 1.0, 0.0);
+        let wall = hit(1, 1.5, 5.0, 10.0);
+        assert!(crosses(&sphere, &wall, &n));
+        assert!(crosses(&wall, &sphere, &n));
+        let mut hits = vec![wall, sphere];
+        assert_eq!(Surfaces::new(&mut hits, &n).count(), 2);
+        // Blurred in front of sharp (a wall in focus seen past defocused leaves), or both
+        // blurred: the original box.
+        let leaf = hit(0, 0.0, 1.0, 10.0);
+        let focused_wall = hit(1, 1.5, 5.0, 0.0);
+        assert!(!crosses(&leaf, &focused_wall, &n));
+        let far = hit(1, 1.5, 5.0, 20.0);
+        assert!(!crosses(&leaf, &far, &n));
+        let mut hits = vec![leaf, focused_wall];
+        assert_eq!(Surfaces::new(&mut hits, &n).count(), 1);
     }
 
     #[test]
