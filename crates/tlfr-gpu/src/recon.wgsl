@@ -536,7 +536,8 @@ fn nearer(a: u32, b: u32) -> bool {
 }
 
 // `covering_triangle(..).is_some()`: a triangle of the surface's samples nearest the query
-// contains it, every edge at most `max_edge`, its nearest vertex within `anchor`.
+// contains it (or, where the nearest sample is sharp, the query moved by `EDGE_SLACK`), every
+// edge at most `max_edge`, its nearest vertex within `anchor`.
 fn covering_triangle(start: u32, end: u32, max_edge: f32, anchor: f32) -> bool {
     if end - start < 3u {
         return false;
@@ -557,12 +558,7 @@ fn covering_triangle(start: u32, end: u32, max_edge: f32, anchor: f32) -> bool {
     if triangle_around(kept, max_edge, anchor, vec2<f32>(0.0)) {
         return true;
     }
-    for (var i = start; i < end; i += 1u) {
-        if !is_sharp(hit(i)) {
-            return false;
-        }
-    }
-    return triangle_around(kept, max_edge, anchor, edge_shift(kept));
+    return is_sharp(hit(nearest[0])) && triangle_around(kept, max_edge, anchor, edge_shift(kept));
 }
 
 // `coverage::edge_shift`: the query moved towards the nearest sample by `EDGE_SLACK` times

@@ -125,3 +125,16 @@ fn samples_rendered_with_the_reconstructions_seed_still_gain_from_box() {
     eprintln!("chairs 4 spp, 8 locations: combined {combined:.3e}, alone {alone:.3e}");
     assert!(combined < 0.95 * alone, "{combined:.3e} vs {alone:.3e}");
 }
+
+/// The small in-focus spheres of `defocus_spheres` before their defocused wall keep sharp
+/// silhouettes: from 4 spp the reconstruction beats box filtering at 16 spp (with the
+/// published surface separation it did not: 1.2 times box's error; now 0.55).
+#[test]
+fn in_focus_silhouettes_over_defocus_beat_box_at_four_times_the_samples() {
+    let scene = load_scene("defocus_spheres").unwrap();
+    let reference = render_image(&scene, &options(256, 1000), &|_| {}).unwrap();
+    let tlfr = measure(&scene, &reference, 4).tlfr_mse;
+    let box_16 = measure(&scene, &reference, 16).box_mse;
+    eprintln!("defocus_spheres: tlfr at 4 spp {tlfr:.3e}, box at 16 spp {box_16:.3e}");
+    assert!(tlfr < 0.85 * box_16, "{tlfr:.3e} vs {box_16:.3e}");
+}

@@ -9,9 +9,9 @@
 //! The triangles of a surface end at its outermost samples, short of its edge by about half
 //! their spacing. A blurred surface's samples, reprojected from many lens positions, lie
 //! densely; a sharp surface's are the pixels' own samples, and the strip its triangles miss
-//! would go to the surface behind. A sharp surface therefore also covers the query when
-//! the query, moved towards its nearest sample by [`EDGE_SLACK`] times that sample's
-//! distance to the next one, lies in one of its triangles.
+//! would go to the surface behind. A surface whose sample nearest the query is sharp
+//! therefore also covers the query when the query, moved towards that sample by
+//! [`EDGE_SLACK`] times the sample's distance to the next one, lies in one of its triangles.
 
 use super::gather::Hit;
 use super::sharp::is_sharp;
@@ -79,7 +79,7 @@ pub fn contains_origin(a: (f32, f32), b: (f32, f32), c: (f32, f32)) -> bool {
 /// The vertices (indices into `surface`) of a triangle that covers the query, if any: every
 /// edge at most `max_edge`, a vertex within `anchor` of the query. Only the
 /// [`MAX_TRIANGLE_VERTICES`] samples nearest the query are tried; `nearest` is scratch space.
-/// For a sharp surface (every sample sharp), a triangle that holds the query moved by the
+/// Where the sample nearest the query is sharp, a triangle that holds the query moved by the
 /// [`EDGE_SLACK`] covers too.
 #[inline(always)]
 pub fn covering_triangle(
@@ -102,7 +102,7 @@ pub fn covering_triangle(
     }
     nearest.sort_unstable_by(|&a, &b| surface[a as usize].d2.total_cmp(&surface[b as usize].d2));
     let found = triangle_around(surface, nearest, max_edge, anchor, (0.0, 0.0));
-    if found.is_some() || !surface.iter().all(is_sharp) {
+    if found.is_some() || !is_sharp(&surface[nearest[0] as usize]) {
         return found;
     }
     let shift = edge_shift(surface, nearest)?;
