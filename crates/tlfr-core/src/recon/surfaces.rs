@@ -32,7 +32,7 @@ const PUBLISHED_RADIUS: f32 = 1.1;
 
 /// Half-width of the lens box of a sharp sample in front of a blurred one: the lens's radius.
 /// On `defocus_spheres` and `defocus_pebbles` at 1, 4 and 16 spp, 8 and 16 times the
-/// original box gave the same images within 0.02 dB, 4 times lost 2 dB at 1 spp.
+/// original box gave the same images within 0.02 dB, 4 times lost 2.9 dB at 1 spp.
 const SHARP_LENS: f32 = 1.0;
 
 impl Neighbourhood {
