@@ -7,7 +7,7 @@ import pytest
 
 import tlfr
 from tlfr import metrics
-from tlfr.denoise import oidn
+from tlfr.denoise import NOISE_LIMIT, oidn, shading_share, within_noise
 
 SIZE = (96, 54)
 
@@ -46,7 +46,7 @@ def test_reconstructed_albedo_is_closer_to_the_reference_than_its_box_average(sp
 
 def test_features_without_the_channels_are_the_depth_alone(columns):
     buffer = tlfr.SampleBuffer.from_arrays(8, 4, coc=(-2.0, 0.5), **columns)
-    features = tlfr.reconstruct_features(buffer, rps=8)
+    features = tlfr.reconstruct_features(buffer, rps=8, shading_noise=True)
     assert set(features) == {"depth"}
     assert (features["depth"] >= columns["w"].min() - 1e-4).all()
 
@@ -57,11 +57,46 @@ pyoidn = pytest.importorskip("pyoidn")
 def test_denoise_runs_oidn_on_the_image_with_the_reconstructed_features(spheres):
     image, stats = tlfr.reconstruct(spheres, 32, seed=3, stats=True, denoise="oidn")
     assert stats["queries"] == SIZE[0] * SIZE[1] * 32
-    features = tlfr.reconstruct_features(spheres, rps=32, seed=3)
+    features = tlfr.reconstruct_features(spheres, rps=32, seed=3, shading_noise=True)
+    for name in ("shading_noise", "sample_noise", "location_noise"):
+        assert features[name].shape == (SIZE[1], SIZE[0], 3) and (features[name] >= 0).all()
     plain = tlfr.reconstruct(spheres, 32, seed=3)
-    expected = oidn(plain, features["albedo"], features["normal"], clean_aux=True)
-    np.testing.assert_allclose(image, expected, atol=1e-5)
-    assert not np.allclose(image, plain, atol=1e-3)
+    limit = NOISE_LIMIT * np.sqrt(features["shading_noise"] + features["location_noise"])
+    assert (np.abs(image - plain) <= limit + 1e-6).all()
+    assert not np.allclose(image, plain, atol=1e-4)
+
+
+def test_within_noise_moves_each_pixel_at_most_the_limit():
+    image = np.zeros((1, 3, 3), np.float32)
+    denoised = np.array([[[0.5] * 3, [-0.5] * 3, [0.01] * 3]], np.float32)
+    variance = np.full((1, 3, 3), 0.01, np.float32)
+    limit = tlfr.denoise.NOISE_LIMIT * 0.1
+    np.testing.assert_allclose(within_noise(image, denoised, variance)[0, :, 0],
+                               [limit, -limit, 0.01], rtol=1e-6)
+    np.testing.assert_array_equal(within_noise(image, denoised, 0 * variance), image)
+
+
+def test_shading_share_is_the_share_of_box_noise_that_shading_explains():
+    rng = np.random.default_rng(4)
+    image = np.zeros((40, 40, 3))
+    box = image + rng.normal(0.0, 0.1, image.shape)
+    for sample_noise, expected in ((0.04, 1.0), (0.02, 0.5), (0.0, 0.0)):
+        share = shading_share(image, box, np.full(image.shape, sample_noise), spp=4)
+        assert share.shape == (40, 40) and (0 <= share).all() and (share <= 1).all()
+        assert abs(share.mean() - expected) < 0.05, (sample_noise, share.mean())
+    assert (shading_share(image, image, np.full(image.shape, 0.01), spp=4) == 1).all()
+
+
+def test_denoising_keeps_what_noise_free_shading_reconstructs():
+    reference = tlfr.render_reference("texture_waves", 256, *SIZE, seed=5)
+    buffer = tlfr.render("texture_waves", 16, *SIZE, seed=1, extra_channels=True)
+    plain = tlfr.reconstruct(buffer, rps=32)
+    features = tlfr.reconstruct_features(buffer, rps=32)
+    unlimited = oidn(plain, features["albedo"], features["normal"], clean_aux=True)
+    denoised = tlfr.reconstruct(buffer, rps=32, denoise="oidn")
+    scores = [metrics.psnr(image, reference) for image in (plain, unlimited, denoised)]
+    # Measured: tlfr 31.83 dB, OIDN on it 31.27, kept within the noise 31.83.
+    assert scores[2] > scores[0] - 0.05 and scores[2] > scores[1] + 0.3, scores
 
 
 def test_denoising_removes_the_shading_noise_of_soft_shadows():
@@ -69,7 +104,7 @@ def test_denoising_removes_the_shading_noise_of_soft_shadows():
     buffer = tlfr.render("shadows", 4, *SIZE, seed=1, extra_channels=True)
     plain = metrics.psnr(tlfr.reconstruct(buffer, rps=32), reference)
     denoised = metrics.psnr(tlfr.reconstruct(buffer, rps=32, denoise="oidn"), reference)
-    # Measured 31.4 dB against 29.8 for tlfr alone.
+    # Measured 32.6 dB against 30.2 for tlfr alone.
     assert denoised > plain + 1.0, (plain, denoised)
 
 
@@ -84,3 +119,20 @@ def test_denoise_refuses_what_it_cannot_do(columns, spheres, monkeypatch):
     monkeypatch.setitem(sys.modules, "pyoidn", None)
     with pytest.raises(ImportError, match=r"pip install tlfr\[oidn\]"):
         tlfr.reconstruct(spheres, rps=4, denoise="oidn")
+
+
+def test_denoising_path_traced_samples_beats_oidn_on_either_image():
+    tm = pytest.importorskip("tlfr.mitsuba")
+    scene = tm.load(tm.cornell_box(128, 128))
+    reference = tm.render_reference(scene, 512, seed=2)
+    buffer = tm.sample_scene(scene, 4, seed=1)
+    box = tlfr.reconstruct(buffer, method="box")
+    averaged = oidn(box, box_channel(buffer, "albedo"), box_channel(buffer, "normal"))
+    features = tlfr.reconstruct_features(buffer, rps=64)
+    plain = tlfr.reconstruct(buffer, rps=64)
+    on_tlfr = oidn(plain, features["albedo"], features["normal"], clean_aux=True)
+    denoised = tlfr.reconstruct(buffer, rps=64, denoise="oidn")
+    scores = [metrics.psnr(image, reference) for image in (averaged, on_tlfr, denoised)]
+    # Measured: OIDN +averaged albedo/normal 36.08 dB, OIDN on tlfr's image 35.02,
+    # denoise="oidn" 36.74 (the reference's own noise caps all three).
+    assert scores[2] > scores[0] + 0.3 and scores[2] > scores[1] + 1.0, scores

@@ -147,11 +147,17 @@ def reconstruct(
 ) -> Tuple[_Image, Dict[str, Union[float, str]]]: ...
 class Features(TypedDict, total=False):
     """Reconstructed features: ``depth`` always, ``albedo`` and ``normal`` when the samples
-    carry those channels."""
+    carry those channels; with ``shading_noise=True`` and albedo, the variances
+    ``shading_noise`` (what the colour keeps of the samples' shading noise), ``sample_noise``
+    (one sample's) and ``location_noise`` (what it keeps of the locations' integration of
+    shading)."""
 
     albedo: _Image
     normal: _Image
     depth: _Image
+    shading_noise: _Image
+    sample_noise: _Image
+    location_noise: _Image
 
 def reconstruct_features(
     buffer: SampleBuffer,
@@ -160,6 +166,7 @@ def reconstruct_features(
     focus_distance: Optional[float] = None,
     aperture: Optional[float] = None,
     seed: int = 0,
+    shading_noise: bool = False,
 ) -> Features: ...
 def render(
     scene: str,

@@ -4,7 +4,21 @@ tlfr removes the noise of the distribution effects (defocus, motion blur), not t
 each sample's own shading; OIDN removes shading noise, and does best with albedo and normal
 images that show what the colour shows. ``reconstruct(buffer, denoise="oidn")`` runs OIDN on
 tlfr's colour with tlfr's own reconstructed albedo and normal
-(:func:`tlfr.reconstruct_features`), which carry the same defocus and motion blur.
+(:func:`tlfr.reconstruct_features`), which carry the same defocus and motion blur:
+
+- where box integration's noise is shading noise (the noise OIDN is made for, white from
+  pixel to pixel), OIDN of box's image with the same features is an estimate whose errors
+  are nearly independent of those of OIDN of tlfr's image, whose noise is spread over a few
+  pixels; up to :data:`BOX_SHARE` of it is averaged in, in proportion to the share of
+  shading noise in box's noise, and less where the two denoised images disagree by more than
+  tlfr's noise allows (:func:`agreement`); not for soft shadows from a shadow light field,
+  whose samples have no shadowed colour of their own;
+- OIDN cannot tell fine texture, or the aliasing left by reconstruction, from noise, and on
+  a clean image it only blurs; so the result moves no pixel further from tlfr's than
+  :data:`NOISE_LIMIT` times the shading noise tlfr's colour keeps there: that of its
+  samples' own shading, and that of its locations' integration of shading (colour over
+  albedo, so that texture does not count), which ``reconstruct_features(...,
+  shading_noise=True)`` measures.
 
 OIDN comes from the optional ``pyoidn`` package: ``pip install tlfr[oidn]``.
 """
@@ -20,6 +34,24 @@ from . import _tlfr
 
 #: What ``pip`` installs to make OIDN available.
 INSTALL_HINT = "pip install tlfr[oidn]"
+
+#: How many standard deviations of the shading noise left in tlfr's colour OIDN may move a
+#: pixel by. Where shading is noise-free and smooth, OIDN can only blur what tlfr
+#: reconstructed (fine texture, aliasing it cannot tell from noise), so it is kept out.
+NOISE_LIMIT = 2.0
+
+#: The largest share of the denoised box image in the result, where all of box's noise is
+#: shading noise: the two denoised images are then about equally good.
+BOX_SHARE = 0.5
+
+#: How many times the variance of tlfr's image the two denoised images may differ by (mean
+#: square over a window) before the denoised box image's share falls: where box is much
+#: noisier than its shading noise (strong defocus at 1 spp), OIDN makes up detail from it.
+AGREEMENT = 2.0
+
+#: Half-width in pixels of the windows over which box's difference from tlfr's image
+#: measures box's noise, and the two denoised images' difference is measured.
+WINDOW_RADIUS = 2
 
 
 def _pyoidn():
@@ -65,9 +97,11 @@ def reconstruct(buffer, *args: Any, denoise: Optional[str] = None, **kwargs: Any
 
     ``denoise="oidn"`` then runs Intel Open Image Denoise on the image with the albedo and
     normal reconstructed at the same locations (method ``tlfr`` only; the samples need
-    ``albedo`` and ``normal`` channels; ``pip install tlfr[oidn]``), and returns the denoised
-    image (with the reconstruction's ``stats`` when asked). ``denoise=None``, the default,
-    returns tlfr's image as it is.
+    ``albedo`` and ``normal`` channels; ``pip install tlfr[oidn]``), averages in OIDN of box
+    integration's image where box's noise is shading noise, keeps every pixel within
+    :data:`NOISE_LIMIT` times the shading noise of tlfr's image (see the module's
+    documentation), and returns the denoised image (with the reconstruction's ``stats`` when
+    asked). ``denoise=None``, the default, returns tlfr's image as it is.
     """
     if denoise is None:
         return _tlfr.reconstruct(buffer, *args, **kwargs)
@@ -86,12 +120,77 @@ def reconstruct(buffer, *args: Any, denoise: Optional[str] = None, **kwargs: Any
     _pyoidn()
     result = _tlfr.reconstruct(buffer, *args, **kwargs)
     image, stats = result if arguments["stats"] else (result, None)
+    denoised = _denoised(buffer, image, arguments)
+    return (denoised, stats) if arguments["stats"] else denoised
+
+
+def _denoised(buffer, image: np.ndarray, arguments: dict) -> np.ndarray:
+    """tlfr's ``image`` of ``buffer`` (reconstructed with ``arguments``) denoised as the
+    module's documentation says."""
     features = _tlfr.reconstruct_features(
         buffer, rps=arguments["rps"], threads=arguments["threads"],
         focus_distance=arguments["focus_distance"], aperture=arguments["aperture"],
-        seed=arguments["seed"])
+        seed=arguments["seed"], shading_noise=True)
     # Reconstructed over many locations per pixel, the features carry no sampling noise
     # (measured: OIDN told so keeps 0.1 to 0.7 dB more of tlfr's detail on butterflies,
     # excavator and dof_motion_toys at 4 and 16 spp).
-    denoised = oidn(image, features["albedo"], features["normal"], clean_aux=True)
-    return (denoised, stats) if arguments["stats"] else denoised
+    albedo, normal = features["albedo"], features["normal"]
+    noise = features["shading_noise"] + features["location_noise"]
+    denoised = oidn(image, albedo, normal, clean_aux=True)
+    if not (buffer.has_shadow_field and arguments["shadows"]):
+        box = _tlfr.reconstruct(
+            buffer, method="box", threads=arguments["threads"],
+            focus_distance=arguments["focus_distance"], aperture=arguments["aperture"],
+            shadows=arguments["shadows"])
+        box_denoised = oidn(box, albedo, normal, clean_aux=True)
+        share = BOX_SHARE * shading_share(image, box, features["sample_noise"],
+                                          len(buffer) / (buffer.width * buffer.height))
+        share *= agreement(denoised, box_denoised, noise)
+        denoised = denoised + share[..., None] * (box_denoised - denoised)
+    return within_noise(image, denoised, noise)
+
+
+def agreement(denoised: np.ndarray, box_denoised: np.ndarray, noise: np.ndarray) -> np.ndarray:
+    """Per pixel, in [0, 1]: 1 where the two denoised images differ by no more than
+    :data:`AGREEMENT` times the variance ``noise`` of tlfr's image over the
+    :data:`WINDOW_RADIUS` window, less where they differ by more (then OIDN of box's image
+    has made up what box's noise hid)."""
+    difference = window_mean(np.mean((box_denoised - denoised) ** 2, axis=2), WINDOW_RADIUS)
+    expected = AGREEMENT * window_mean(np.mean(noise, axis=2), WINDOW_RADIUS)
+    ratio = np.divide(expected, difference, out=np.ones_like(expected), where=difference > 0)
+    return np.minimum(ratio, 1.0)
+
+
+def shading_share(image: np.ndarray, box: np.ndarray, sample_noise: np.ndarray,
+                  spp: float) -> np.ndarray:
+    """Per pixel, the share of box integration's noise that is shading noise: the variance
+    of ``spp`` samples' mean of ``sample_noise`` over box's noise, as box's mean square
+    difference from tlfr's ``image`` over the :data:`WINDOW_RADIUS` window gives it; in
+    [0, 1]."""
+    box_noise = window_mean(np.mean((box - image) ** 2, axis=2), WINDOW_RADIUS)
+    shading = np.mean(sample_noise, axis=2) / max(spp, 1.0)
+    share = np.divide(shading, box_noise, out=np.ones_like(shading), where=box_noise > 0)
+    return np.clip(share, 0.0, 1.0)
+
+
+def window_mean(values: np.ndarray, radius: int) -> np.ndarray:
+    """The mean of a 2-D array over the ``(2 radius + 1)^2`` window around each element,
+    clipped to the array."""
+    height, width = values.shape
+    sums = np.zeros((height + 1, width + 1))
+    sums[1:, 1:] = np.cumsum(np.cumsum(values, axis=0), axis=1)
+    y0 = np.clip(np.arange(height) - radius, 0, height)
+    y1 = np.clip(np.arange(height) + radius + 1, 0, height)
+    x0 = np.clip(np.arange(width) - radius, 0, width)
+    x1 = np.clip(np.arange(width) + radius + 1, 0, width)
+    total = (sums[y1][:, x1] - sums[y0][:, x1] - sums[y1][:, x0] + sums[y0][:, x0])
+    count = np.outer(y1 - y0, x1 - x0)
+    return np.maximum(total / count, 0.0)
+
+
+def within_noise(image: np.ndarray, denoised: np.ndarray, variance: np.ndarray) -> np.ndarray:
+    """``denoised`` where it lies within :data:`NOISE_LIMIT` standard deviations (the square
+    root of ``variance``, per pixel and channel) of ``image``; else ``image`` moved that far
+    towards it."""
+    limit = NOISE_LIMIT * np.sqrt(np.maximum(variance, 0.0))
+    return (image + np.clip(denoised - image, -limit, limit)).astype(np.float32)

@@ -10,6 +10,7 @@ use pyo3::types::PyDict;
 use std::borrow::Cow;
 use std::path::PathBuf;
 use tlfr_core::image::{Image, WriteOptions};
+use tlfr_core::recon::features::FeatureReconstructor;
 use tlfr_core::recon::shadow::ShadowReconstructor;
 use tlfr_core::recon::{ReconstructOptions, ReconstructStats, Reconstructor};
 use tlfr_core::refocus::focus_buffer_at;
@@ -348,9 +349,15 @@ fn reconstruct<'py>(
 ///
 /// Returns a dict: `depth`, a `(height, width)` float32 array of camera-space depth, always;
 /// `albedo` and `normal`, `(height, width, 3)` float32 arrays, when the samples carry those
-/// channels (`tlfr.render(..., extra_channels=True)` stores them). On the CPU.
+/// channels (`tlfr.render(..., extra_channels=True)` stores them). With `shading_noise=True`
+/// and an `albedo` channel, also `(height, width, 3)` float32 arrays of variances:
+/// `shading_noise`, what the colour keeps from the noise of the samples' own shading;
+/// `sample_noise`, one sample's; `location_noise`, what the colour keeps from how its
+/// locations integrate shading. On the CPU.
 #[pyfunction]
-#[pyo3(signature = (buffer, rps=128, threads=None, focus_distance=None, aperture=None, seed=0))]
+#[pyo3(signature = (buffer, rps=128, threads=None, focus_distance=None, aperture=None, seed=0,
+                    shading_noise=false))]
+#[allow(clippy::too_many_arguments)]
 fn reconstruct_features<'py>(
     py: Python<'py>,
     buffer: &PySampleBuffer,
@@ -359,6 +366,7 @@ fn reconstruct_features<'py>(
     focus_distance: Option<f64>,
     aperture: Option<f64>,
     seed: u32,
+    shading_noise: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let source = &buffer.inner;
     let target: Cow<'_, SampleBuffer> = if focus_distance.is_some() || aperture.is_some() {
@@ -376,7 +384,12 @@ fn reconstruct_features<'py>(
     let features = py
         .detach(|| {
             on_pool(threads, || {
-                tlfr_core::recon::features::reconstruct_features(target, &options, &|_, _| {})
+                let features = if shading_noise {
+                    FeatureReconstructor::with_shading_noise(target)
+                } else {
+                    FeatureReconstructor::new(target)
+                };
+                features?.reconstruct(&options, &|_, _| {})
             })
         })?
         .map_err(core_error)?;
@@ -386,6 +399,11 @@ fn reconstruct_features<'py>(
     }
     if let Some(normal) = features.normal {
         d.set_item("normal", image_to_numpy(py, normal)?)?;
+    }
+    if let Some(noise) = features.shading_noise {
+        d.set_item("shading_noise", image_to_numpy(py, noise.colour)?)?;
+        d.set_item("sample_noise", image_to_numpy(py, noise.sample)?)?;
+        d.set_item("location_noise", image_to_numpy(py, noise.locations)?)?;
     }
     let (height, width) = (
         features.depth.height as usize,

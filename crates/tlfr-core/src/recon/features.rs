@@ -8,9 +8,11 @@
 //! ([`Reconstructor::cover_location`]) and filters the samples' albedo, normal and depth over
 //! that surface with the colour's weights ([`Reconstructor::filter_payload`]). A pixel's
 //! feature is the mean over its locations (never combined with box integration); its normal
-//! is that mean made unit length.
+//! is that mean made unit length. On request the same locations also measure the shading
+//! noise the colour keeps ([`super::shading_noise`]).
 
 use super::location::Scratch;
+use super::shading_noise::{shading_noise, NoisePayloads, NoiseSum, ShadingNoise};
 use super::shadow::with_radiance;
 use super::{validate_options, Payload, ReconstructOptions, Reconstructor};
 use crate::error::{Error, Result};
@@ -31,6 +33,9 @@ pub struct Features {
     /// Camera-space depth `w` of the samples, the same in the three channels (0 where no
     /// sample lies within the largest gather radius).
     pub depth: Image,
+    /// The shading noise of the samples and of the colour ([`super::shading_noise`]), when
+    /// asked for and the samples carry an `albedo` channel.
+    pub shading_noise: Option<ShadingNoise>,
 }
 
 /// A sample buffer prepared for the reconstruction of its colour and its features.
@@ -39,14 +44,16 @@ pub struct FeatureReconstructor {
     albedo: Option<Payload>,
     normal: Option<Payload>,
     depth: Payload,
+    noise: Option<NoisePayloads>,
 }
 
-/// What one location or one pixel adds up: albedo, normal, depth.
+/// What one location or one pixel adds up: albedo, normal, depth, shading noise.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct FeatureSum {
     albedo: [f64; 3],
     normal: [f64; 3],
     depth: f64,
+    noise: NoiseSum,
 }
 
 impl FeatureReconstructor {
@@ -54,15 +61,32 @@ impl FeatureReconstructor {
     /// [`Reconstructor::new`], and prepares their `albedo` and `normal` channels (where
     /// present) and depths for filtering over the same surfaces.
     pub fn new(buffer: &SampleBuffer) -> Result<FeatureReconstructor> {
+        FeatureReconstructor::build(buffer, false)
+    }
+
+    /// As [`FeatureReconstructor::new`], and prepares the measure of the colour's shading
+    /// noise too (where the samples carry an `albedo` channel).
+    pub fn with_shading_noise(buffer: &SampleBuffer) -> Result<FeatureReconstructor> {
+        FeatureReconstructor::build(buffer, true)
+    }
+
+    fn build(buffer: &SampleBuffer, shading_noise: bool) -> Result<FeatureReconstructor> {
         let albedo = feature_channel(buffer, ALBEDO)?;
         let normal = feature_channel(buffer, NORMAL)?;
         let (colour, order) = Reconstructor::new_with_order(buffer)?;
         let payload = |values: &[f32]| colour.payload(&order, &with_radiance(buffer, values, None));
         let depths: Vec<f32> = buffer.samples.iter().flat_map(|s| [s.w; 3]).collect();
+        let noise = match albedo {
+            Some(albedo) if shading_noise => {
+                Some(NoisePayloads::new(&colour, &order, buffer, albedo)?)
+            }
+            _ => None,
+        };
         Ok(FeatureReconstructor {
             albedo: albedo.map(payload).transpose()?,
             normal: normal.map(payload).transpose()?,
             depth: payload(&depths)?,
+            noise,
             colour,
         })
     }
@@ -118,10 +142,14 @@ impl FeatureReconstructor {
             let value = self.colour.filter_payload(payload, &covering, q, scratch);
             value.map(f64::from)
         };
+        let albedo = self.albedo.as_ref().map_or([0.0; 3], filter);
         FeatureSum {
-            albedo: self.albedo.as_ref().map_or([0.0; 3], filter),
+            albedo,
             normal: self.normal.as_ref().map_or([0.0; 3], filter),
             depth: filter(&self.depth)[0],
+            noise: self.noise.as_ref().map_or_else(NoiseSum::default, |noise| {
+                noise.location(&self.colour, &covering, q, scratch, albedo)
+            }),
         }
     }
 
@@ -136,13 +164,19 @@ impl FeatureReconstructor {
             super::ensure_finite(&mut image);
             image
         };
+        let albedo = self
+            .albedo
+            .as_ref()
+            .map(|_| image(&|s| s.albedo.map(|c| (c / n) as f32)));
+        let noise_sums: Vec<NoiseSum> = sums.iter().map(|s| s.noise).collect();
+        let shading_noise = (self.noise.as_ref())
+            .zip(albedo.as_ref())
+            .map(|(_, albedo)| shading_noise(&noise_sums, albedo, rps));
         Features {
-            albedo: self
-                .albedo
-                .as_ref()
-                .map(|_| image(&|s| s.albedo.map(|c| (c / n) as f32))),
+            albedo,
             normal: self.normal.as_ref().map(|_| image(&|s| unit(s.normal))),
             depth: image(&|s| [(s.depth / n) as f32; 3]),
+            shading_noise,
         }
     }
 }
@@ -154,6 +188,7 @@ impl FeatureSum {
             self.normal[c] += other.normal[c];
         }
         self.depth += other.depth;
+        self.noise.add(&other.noise);
     }
 }
 
@@ -319,6 +354,24 @@ mod tests {
             let length = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
             assert!((length - 1.0).abs() < 1e-5, "{n:?}");
         }
+    }
+
+    #[test]
+    fn texture_is_not_shading_noise() {
+        let largest = |radiance_is_albedo| {
+            let buffer = disc_over_plane(radiance_is_albedo);
+            let features = FeatureReconstructor::with_shading_noise(&buffer).unwrap();
+            let noise = features.reconstruct(&options(16), &|_, _| {}).unwrap();
+            let noise = noise.shading_noise.unwrap();
+            let pixels = noise.colour.pixels.iter().chain(&noise.locations.pixels);
+            pixels.flatten().fold(0.0f32, |a, &b| a.max(b))
+        };
+        // Colour equal to the albedo: the shading is 1 everywhere, however textured and
+        // defocused. Even colour over the disc's and the plane's albedos: the shading differs
+        // across the disc's defocused edge, and the locations there disagree.
+        let (textured, shaded) = (largest(true), largest(false));
+        assert!(textured < 1e-9, "{textured}");
+        assert!(shaded > 1e-4, "{shaded}");
     }
 
     #[test]

@@ -23,6 +23,7 @@ pub mod lens_integral;
 pub mod location;
 pub mod pattern;
 pub mod preprocess;
+pub mod shading_noise;
 pub mod shadow;
 pub mod sharp;
 pub mod surfaces;
