@@ -66,6 +66,23 @@ def test_denoise_runs_oidn_on_the_image_with_the_reconstructed_features(spheres)
     assert not np.allclose(image, plain, atol=1e-4)
 
 
+def test_box_is_averaged_in_only_where_it_sees_the_samples_own_rays(spheres, monkeypatch):
+    calls = []
+    real = tlfr.denoise._with_denoised_box
+    monkeypatch.setattr(tlfr.denoise, "_with_denoised_box",
+                        lambda *args: calls.append(1) or real(*args))
+    lens = spheres.thin_lens
+    tlfr.reconstruct(spheres, rps=4, denoise="oidn", focus_distance=lens["focus_distance"] * 2)
+    assert len(calls) == 1
+    tlfr.reconstruct(spheres, rps=4, denoise="oidn", aperture=lens["lens_radius"] / 2)
+    assert len(calls) == 1
+    shadowed = tlfr.render("shadows", 1, 24, 16, seed=1, shadow_spp=1)
+    tlfr.reconstruct(shadowed, rps=4, denoise="oidn")
+    assert len(calls) == 1
+    tlfr.reconstruct(shadowed, rps=4, denoise="oidn", shadows=False)
+    assert len(calls) == 2
+
+
 def test_within_noise_moves_each_pixel_at_most_the_limit():
     image = np.zeros((1, 3, 3), np.float32)
     denoised = np.array([[[0.5] * 3, [-0.5] * 3, [0.01] * 3]], np.float32)

@@ -12,13 +12,14 @@ tlfr's colour with tlfr's own reconstructed albedo and normal
   pixels; up to :data:`BOX_SHARE` of it is averaged in, in proportion to the share of
   shading noise in box's noise, and less where the two denoised images disagree by more than
   tlfr's noise allows (:func:`agreement`); not for soft shadows from a shadow light field,
-  whose samples have no shadowed colour of their own;
+  whose samples have no shadowed colour of their own, nor with a new aperture;
 - OIDN cannot tell fine texture, or the aliasing left by reconstruction, from noise, and on
   a clean image it only blurs; so the result moves no pixel further from tlfr's than
   :data:`NOISE_LIMIT` times the shading noise tlfr's colour keeps there: that of its
   samples' own shading, and that of its locations' integration of shading (colour over
   albedo, so that texture does not count), which ``reconstruct_features(...,
-  shading_noise=True)`` measures.
+  shading_noise=True)`` measures (for a shadow light field, on the camera samples'
+  unshadowed colour: the reconstructed shadows' own noise is not in it).
 
 OIDN comes from the optional ``pyoidn`` package: ``pip install tlfr[oidn]``.
 """
@@ -26,6 +27,7 @@ OIDN comes from the optional ``pyoidn`` package: ``pip install tlfr[oidn]``.
 from __future__ import annotations
 
 import inspect
+import math
 from typing import Any, Optional
 
 import numpy as np
@@ -125,8 +127,9 @@ def reconstruct(buffer, *args: Any, denoise: Optional[str] = None, **kwargs: Any
 
 
 def _denoised(buffer, image: np.ndarray, arguments: dict) -> np.ndarray:
-    """tlfr's ``image`` of ``buffer`` (reconstructed with ``arguments``) denoised as the
-    module's documentation says."""
+    """tlfr's ``image`` of ``buffer`` (reconstructed with ``arguments``) denoised: OIDN of
+    it with the reconstructed features, OIDN of box's image averaged in where box sees the
+    samples' own rays, the result kept within :func:`within_noise` of ``image``."""
     features = _tlfr.reconstruct_features(
         buffer, rps=arguments["rps"], threads=arguments["threads"],
         focus_distance=arguments["focus_distance"], aperture=arguments["aperture"],
@@ -134,20 +137,35 @@ def _denoised(buffer, image: np.ndarray, arguments: dict) -> np.ndarray:
     # Reconstructed over many locations per pixel, the features carry no sampling noise
     # (measured: OIDN told so keeps 0.1 to 0.7 dB more of tlfr's detail on butterflies,
     # excavator and dof_motion_toys at 4 and 16 spp).
-    albedo, normal = features["albedo"], features["normal"]
     noise = features["shading_noise"] + features["location_noise"]
-    denoised = oidn(image, albedo, normal, clean_aux=True)
-    if not (buffer.has_shadow_field and arguments["shadows"]):
-        box = _tlfr.reconstruct(
-            buffer, method="box", threads=arguments["threads"],
-            focus_distance=arguments["focus_distance"], aperture=arguments["aperture"],
-            shadows=arguments["shadows"])
-        box_denoised = oidn(box, albedo, normal, clean_aux=True)
-        share = BOX_SHARE * shading_share(image, box, features["sample_noise"],
-                                          len(buffer) / (buffer.width * buffer.height))
-        share *= agreement(denoised, box_denoised, noise)
-        denoised = denoised + share[..., None] * (box_denoised - denoised)
+    denoised = oidn(image, features["albedo"], features["normal"], clean_aux=True)
+    if _box_sees_the_samples_rays(buffer, arguments):
+        denoised = _with_denoised_box(buffer, image, denoised, features, noise, arguments)
     return within_noise(image, denoised, noise)
+
+
+def _box_sees_the_samples_rays(buffer, arguments: dict) -> bool:
+    """Whether box integration of ``buffer`` (with ``arguments``) averages the samples' own
+    shaded rays: not the camera samples of a shadow light field (they have no shadowed
+    colour), nor samples moved to another aperture (box of them is biased at silhouettes)."""
+    if buffer.has_shadow_field and arguments["shadows"]:
+        return False
+    aperture, lens = arguments["aperture"], buffer.thin_lens
+    return aperture is None or (lens is not None and math.isclose(aperture, lens["lens_radius"]))
+
+
+def _with_denoised_box(buffer, image, denoised, features, noise, arguments) -> np.ndarray:
+    """``denoised`` (OIDN of tlfr's ``image``) with OIDN of box's image averaged in, by
+    :data:`BOX_SHARE` times :func:`shading_share` times :func:`agreement`."""
+    box = _tlfr.reconstruct(
+        buffer, method="box", threads=arguments["threads"],
+        focus_distance=arguments["focus_distance"], aperture=arguments["aperture"],
+        shadows=arguments["shadows"])
+    box_denoised = oidn(box, features["albedo"], features["normal"], clean_aux=True)
+    spp = len(buffer) / (buffer.width * buffer.height)
+    share = BOX_SHARE * shading_share(image, box, features["sample_noise"], spp)
+    share *= agreement(denoised, box_denoised, noise)
+    return denoised + share[..., None] * (box_denoised - denoised)
 
 
 def agreement(denoised: np.ndarray, box_denoised: np.ndarray, noise: np.ndarray) -> np.ndarray:
@@ -166,7 +184,8 @@ def shading_share(image: np.ndarray, box: np.ndarray, sample_noise: np.ndarray,
     """Per pixel, the share of box integration's noise that is shading noise: the variance
     of ``spp`` samples' mean of ``sample_noise`` over box's noise, as box's mean square
     difference from tlfr's ``image`` over the :data:`WINDOW_RADIUS` window gives it; in
-    [0, 1]."""
+    [0, 1]. tlfr's image averages some of box's samples, so that difference understates
+    box's shading noise and the share errs high; :func:`agreement` bounds what that costs."""
     box_noise = window_mean(np.mean((box - image) ** 2, axis=2), WINDOW_RADIUS)
     shading = np.mean(sample_noise, axis=2) / max(spp, 1.0)
     share = np.divide(shading, box_noise, out=np.ones_like(shading), where=box_noise > 0)

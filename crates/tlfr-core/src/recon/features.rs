@@ -70,14 +70,14 @@ impl FeatureReconstructor {
         FeatureReconstructor::build(buffer, true)
     }
 
-    fn build(buffer: &SampleBuffer, shading_noise: bool) -> Result<FeatureReconstructor> {
+    fn build(buffer: &SampleBuffer, measure_noise: bool) -> Result<FeatureReconstructor> {
         let albedo = feature_channel(buffer, ALBEDO)?;
         let normal = feature_channel(buffer, NORMAL)?;
         let (colour, order) = Reconstructor::new_with_order(buffer)?;
         let payload = |values: &[f32]| colour.payload(&order, &with_radiance(buffer, values, None));
         let depths: Vec<f32> = buffer.samples.iter().flat_map(|s| [s.w; 3]).collect();
         let noise = match albedo {
-            Some(albedo) if shading_noise => {
+            Some(albedo) if measure_noise => {
                 Some(NoisePayloads::new(&colour, &order, buffer, albedo)?)
             }
             _ => None,

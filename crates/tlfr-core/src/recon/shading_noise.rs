@@ -5,7 +5,9 @@
 //! Reconstruction removes the noise of the distribution effects; a sample's shading noise
 //! reaches the pixel as a weighted mean of the samples its locations filter, `sum a_i c_i`.
 //! For samples of one surface with independent shading noise of variance `s^2`, that mean's
-//! variance is `s^2 sum a_i^2`, and both factors are measured where the colour is filtered:
+//! variance is `s^2 sum a_i^2`, and both factors are measured where the colour is filtered
+//! (the shading's variance is brought back to the colour's units by the pixel's albedo,
+//! which takes the surface's albedo as even around the pixel):
 //!
 //! - `s^2` is the spread of the samples' *shading* (colour over albedo, so that texture does
 //!   not count as noise) over each location's covering surface, with the colour's weights:
@@ -13,7 +15,7 @@
 //!   adds that factor to the count that divides the pixel's sum;
 //! - `sum a_i^2` is the square of the pixel's mean of random signs, one per sample and
 //!   channel, filtered like the colour: its expectation is exactly `sum a_i^2`, and its noise
-//!   is averaged away over the channels and a few pixels ([`WINDOW_RADIUS`]).
+//!   is averaged away over the channels and a few pixels ([`NOISE_WINDOW_RADIUS`]).
 //!
 //! The locations' part is the variance of the mean of the pixel's locations, as the blend
 //! with box estimates it, of the colour over the albedo at each location: where the lens
@@ -24,7 +26,12 @@
 //! than that noise, and one sample's variance `s^2` over the sample count tells how much of
 //! box integration's noise is shading noise (`tlfr.reconstruct(..., denoise="oidn")`). On the
 //! analytic scene of `tests/features.rs` with shading noise of known size, the measured
-//! variance is 1.03 times the colour's variance over 12 draws of the noise.
+//! variance is 1.03 times the variance of the reconstructed colour over 12 draws of the
+//! noise (over the whole image).
+//!
+//! The variances describe the plain mean of the locations, before the blend with box and
+//! the lens integral, and the colour of the camera samples: for a buffer with a shadow light
+//! field, the unshadowed colour, not the noise of the reconstructed shadows.
 
 use super::blend::{local_means, RECON_VARIANCE_SHARE};
 use super::location::Scratch;
@@ -35,14 +42,16 @@ use crate::image::Image;
 use crate::sample::SampleBuffer;
 use crate::sampling::hash_words;
 
-/// Albedo below which a sample's shading is taken as its colour over this value: dark
+/// Albedo below which a sample's shading is taken as its colour over this value, and a
+/// pixel's shading variance is brought back to its colour's units by this value: dark
 /// surfaces (and emitters without a reflectance, of albedo 0) are not divided into huge
-/// shading values.
+/// shading values, nor is their noise multiplied away.
 pub const ALBEDO_FLOOR: f32 = 0.05;
 
 /// Half-width in pixels of the window over which each pixel's variance is averaged: 5x5
-/// pixels, so that the random signs' noise (3 draws per pixel) falls by a factor of 5.
-pub const WINDOW_RADIUS: usize = 2;
+/// pixels, so that the relative spread of the random signs' estimate (3 draws per pixel)
+/// falls 5-fold.
+pub const NOISE_WINDOW_RADIUS: usize = 2;
 
 /// The per-sample quantities the shading noise is filtered from, in the hierarchy's order.
 pub struct NoisePayloads {
@@ -56,8 +65,8 @@ pub struct NoisePayloads {
 pub struct NoiseSum {
     /// Sum over locations of the shading's weighted spread, per channel.
     spread: [f64; 3],
-    /// Sum over locations of `1 - sum b_i^2`: what the spreads expect of `s^2`.
-    degrees: f64,
+    /// Sum over locations of `1 - sum b_i^2`: the multiple of `s^2` the spreads expect.
+    spread_scale: f64,
     /// Sum over locations of the filtered random signs, per channel.
     signs: [f64; 3],
     /// Sum over locations of the location's shading (its colour over its albedo), per
@@ -116,7 +125,7 @@ impl NoisePayloads {
         let shading = [0, 1, 2].map(|c| f64::from(rgb[c]) / albedo[c].max(floor));
         NoiseSum {
             spread: [0, 1, 2].map(|c| f64::from((square[c] - mean[c] * mean[c]).max(0.0))),
-            degrees: f64::from((1.0 - weight_squares).max(0.0)),
+            spread_scale: f64::from((1.0 - weight_squares).max(0.0)),
             signs: signs.map(f64::from),
             location_shading: shading,
             location_shading_squares: shading.map(|v| v * v),
@@ -133,19 +142,19 @@ impl NoiseSum {
             self.location_shading[c] += other.location_shading[c];
             self.location_shading_squares[c] += other.location_shading_squares[c];
         }
-        self.degrees += other.degrees;
+        self.spread_scale += other.spread_scale;
     }
 
     /// The variance per channel of one sample's shading noise around the pixel, in the
     /// units of its colour, given the pixel's `albedo`.
     fn sample_variance(&self, albedo: [f32; 3]) -> [f32; 3] {
         [0, 1, 2].map(|c| {
-            let shading = if self.degrees > 0.0 {
-                self.spread[c] / self.degrees
+            let shading = if self.spread_scale > 0.0 {
+                self.spread[c] / self.spread_scale
             } else {
                 0.0
             };
-            let a = f64::from(albedo[c].max(0.0));
+            let a = f64::from(albedo[c].max(ALBEDO_FLOOR));
             (a * a * shading) as f32
         })
     }
@@ -172,7 +181,7 @@ impl NoiseSum {
 }
 
 /// The shading noise around each pixel of an image, per channel, averaged over the
-/// [`WINDOW_RADIUS`] window.
+/// [`NOISE_WINDOW_RADIUS`] window.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ShadingNoise {
     /// Variance of one sample's shading noise, in the units of the colour.
@@ -180,8 +189,9 @@ pub struct ShadingNoise {
     /// Variance the reconstructed colour keeps from it.
     pub colour: Image,
     /// Variance of each pixel's mean over its locations of the colour's shading (colour over
-    /// albedo, then times the pixel's albedo), in the share
-    /// [`RECON_VARIANCE_SHARE`] the blend with box takes.
+    /// albedo, then times the square of the pixel's albedo), in the share
+    /// [`RECON_VARIANCE_SHARE`] the blend with box takes. It overlaps [`ShadingNoise::colour`]
+    /// a little: locations that filter different samples also differ by their noise.
     pub locations: Image,
 }
 
@@ -203,7 +213,7 @@ pub fn shading_noise(sums: &[NoiseSum], albedo: &Image, rps: u32) -> ShadingNois
         .zip(&albedo.pixels)
         .map(|(sum, a)| {
             let v = sum.locations_variance(rps);
-            [0, 1, 2].map(|c| RECON_VARIANCE_SHARE * v[c] * a[c].max(0.0) * a[c].max(0.0))
+            [0, 1, 2].map(|c| RECON_VARIANCE_SHARE * v[c] * a[c].max(ALBEDO_FLOOR).powi(2))
         })
         .collect();
     ShadingNoise {
@@ -213,12 +223,17 @@ pub fn shading_noise(sums: &[NoiseSum], albedo: &Image, rps: u32) -> ShadingNois
     }
 }
 
-/// The image of `variances` (row-major) averaged over the [`WINDOW_RADIUS`] window.
+/// The image of `variances` (row-major) averaged over the [`NOISE_WINDOW_RADIUS`] window.
 fn window_means(variances: &[[f32; 3]], width: u32, height: u32) -> Image {
     let mut image = Image::new(width, height);
     for c in 0..3 {
         let channel: Vec<f32> = variances.iter().map(|v| v[c]).collect();
-        let means = local_means(&channel, width as usize, height as usize, WINDOW_RADIUS);
+        let means = local_means(
+            &channel,
+            width as usize,
+            height as usize,
+            NOISE_WINDOW_RADIUS,
+        );
         for (pixel, mean) in image.pixels.iter_mut().zip(means) {
             pixel[c] = if mean.is_finite() { mean } else { 0.0 };
         }
@@ -250,24 +265,27 @@ mod tests {
     }
 
     #[test]
-    fn a_pixel_of_one_sample_takes_its_variance_from_its_neighbours() {
-        // Two locations: one filters 4 equally weighted samples (spread 0.04, sum b^2 1/4),
-        // the other a single sample (no spread, nothing to count).
+    fn a_location_of_one_sample_adds_nothing_to_the_spread() {
+        // Two locations: one filters 4 equally weighted samples (s^2 0.04, so a spread of
+        // 0.04 (1 - 1/4) = 0.03), the other a single sample (no spread, nothing to count).
         let mut sum = NoiseSum::default();
         sum.add(&NoiseSum {
             spread: [0.03; 3],
-            degrees: 0.75,
+            spread_scale: 0.75,
             signs: [0.5; 3],
             ..Default::default()
         });
         sum.add(&NoiseSum {
             spread: [0.0; 3],
-            degrees: 0.0,
+            spread_scale: 0.0,
             signs: [1.0; 3],
             ..Default::default()
         });
         // s^2 = 0.03 / 0.75 = 0.04, times albedo^2 0.25; sum a^2 from the signs' mean 0.75.
         assert!((sum.sample_variance([0.5; 3])[0] - 0.01).abs() < 1e-8);
+        // A dark pixel's shading was divided by the floor, and is brought back by it.
+        let floor = ALBEDO_FLOOR * ALBEDO_FLOOR;
+        assert!((sum.sample_variance([0.01; 3])[0] - 0.04 * floor).abs() < 1e-9);
         assert!((sum.weight_squares(2) - 0.5625).abs() < 1e-7);
     }
 
@@ -290,7 +308,7 @@ mod tests {
     fn no_spread_means_no_noise() {
         let sum = NoiseSum {
             spread: [0.0; 3],
-            degrees: 10.0,
+            spread_scale: 10.0,
             signs: [3.0; 3],
             ..Default::default()
         };
