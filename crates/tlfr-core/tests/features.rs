@@ -77,7 +77,7 @@ fn reconstructed_features_beat_the_features_of_box_filtering() {
 
 /// `buffer` with each sample's radiance scaled by `1 + SIGMA z`, `z` of unit variance drawn
 /// from `seed`: shading noise of known size on the same geometry.
-fn with_shading_noise(buffer: &SampleBuffer, seed: u32) -> SampleBuffer {
+fn with_noisy_shading(buffer: &SampleBuffer, seed: u32) -> SampleBuffer {
     const SIGMA: f32 = 0.5;
     let mut noisy = buffer.clone();
     for (i, s) in noisy.samples.iter_mut().enumerate() {
@@ -112,7 +112,7 @@ fn the_measured_shading_noise_is_the_noise_the_colour_keeps() {
     };
     // The colour's variance over draws of the shading noise, the geometry held fixed.
     let draws: Vec<Image> = (0..12)
-        .map(|seed| reconstruct(&with_shading_noise(&clean, seed), &options, &silent))
+        .map(|seed| reconstruct(&with_noisy_shading(&clean, seed), &options, &silent))
         .map(|result| result.unwrap().0)
         .collect();
     let mut variance = Image::new(clean.width, clean.height);
@@ -126,7 +126,7 @@ fn the_measured_shading_noise_is_the_noise_the_colour_keeps() {
     }
     let (actual, predicted) = (
         mean_variance(&variance),
-        measured(&with_shading_noise(&clean, 0)),
+        measured(&with_noisy_shading(&clean, 0)),
     );
     let noise_free = measured(&clean);
     eprintln!("variance {actual:.3e}, measured {predicted:.3e}, noise-free {noise_free:.3e}");

@@ -168,10 +168,12 @@ impl FeatureReconstructor {
             .albedo
             .as_ref()
             .map(|_| image(&|s| s.albedo.map(|c| (c / n) as f32)));
-        let noise_sums: Vec<NoiseSum> = sums.iter().map(|s| s.noise).collect();
-        let shading_noise = (self.noise.as_ref())
-            .zip(albedo.as_ref())
-            .map(|(_, albedo)| shading_noise(&noise_sums, albedo, rps));
+        let shading_noise = (albedo.as_ref())
+            .filter(|_| self.noise.is_some())
+            .map(|albedo| {
+                let noise_sums: Vec<NoiseSum> = sums.iter().map(|s| s.noise).collect();
+                shading_noise(&noise_sums, albedo, rps)
+            });
         Features {
             albedo,
             normal: self.normal.as_ref().map(|_| image(&|s| unit(s.normal))),

@@ -206,7 +206,10 @@ pub fn shading_noise(sums: &[NoiseSum], albedo: &Image, rps: u32) -> ShadingNois
     let colours: Vec<[f32; 3]> = sums
         .iter()
         .zip(&samples)
-        .map(|(sum, sample)| sample.map(|v| v * sum.weight_squares(rps)))
+        .map(|(sum, sample)| {
+            let weight_squares = sum.weight_squares(rps);
+            sample.map(|v| v * weight_squares)
+        })
         .collect();
     let locations: Vec<[f32; 3]> = sums
         .iter()
