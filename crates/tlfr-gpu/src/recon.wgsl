@@ -137,6 +137,7 @@ const SHARP_NEIGHBOURS: u32 = 1u;
 const SHARP_SUPPORT_SCALE: f32 = 2.0;
 const SHARP_MAX_SUPPORT: i32 = 2;
 const SHADOW_DEPTH_TOLERANCE: f32 = 0.02;
+const SHADOW_HIDING_REACH: f32 = 0.25;
 const SQRT_2: f32 = 1.4142135;
 const FRAC_PI_4: f32 = 0.7853982;
 const FRAC_PI_2: f32 = 1.5707964;
@@ -1024,8 +1025,54 @@ fn visibility(p: vec3<f32>, lu: f32, lv: f32, t: f32) -> f32 {
     if !(q.x >= 0.0 && q.x < src.width && q.y >= 0.0 && q.y < src.height) {
         return 1.0;
     }
-    let m = reconstruct(src, q);
+    let m = visible_depth_moments(src, q);
     return lit_fraction(z, m.x, m.y);
+}
+
+// `shadow::hidden_from`: whether hit `h` lies within `sqrt(reach2)` of one of the hits
+// `start..end` before it that is nearer the light by the depth tolerance.
+fn hidden_from(h: Hit, start: u32, end: u32, reach2: f32) -> bool {
+    let depth = h.w * (1.0 - SHADOW_DEPTH_TOLERANCE);
+    for (var i = start; i < end; i += 1u) {
+        let o = hit(i);
+        if !(o.w < depth) {
+            return false;
+        }
+        if dist2(vec2<f32>(o.dx, o.dy), vec2<f32>(h.dx, h.dy)) < reach2 {
+            return true;
+        }
+    }
+    return false;
+}
+
+// `ShadowReconstructor::visible_depth_moments`.
+fn visible_depth_moments(src: Source, q: Location) -> vec2<f32> {
+    let c = cover(src, q);
+    if !c.found {
+        return vec2<f32>(0.0);
+    }
+    let reach = SHADOW_HIDING_REACH * src.radius;
+    let inv = 1.0 / c.radius;
+    var sum = vec2<f32>(0.0);
+    var total = 0.0;
+    var any_hidden = false;
+    for (var k = c.start; k < c.end; k += 1u) {
+        let h = hit(k);
+        let weight = 1.0 - sqrt(h.d2) * inv;
+        if weight <= 0.0 {
+            continue;
+        }
+        if hidden_from(h, c.start, k, reach * reach) {
+            any_hidden = true;
+            continue;
+        }
+        sum += weight * colour(src, 0u, h.index).xy;
+        total += weight;
+    }
+    if any_hidden && total > 0.0 {
+        return sum / total;
+    }
+    return filtered(src, 0u, c, q).xy;
 }
 
 // `ShadowReconstructor::reconstruct_location`.

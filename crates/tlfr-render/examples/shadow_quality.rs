@@ -5,7 +5,9 @@
 //!
 //! `LIGHT_SPP` sets the light-space rays per grid cell (default: SPP, the equal budget) and
 //! `SHADOW_GRID` (`WIDTHxHEIGHT`) the grid of the light field (default: the image size);
-//! `CHECK_VISIBILITY` also compares reconstructed visibility with traced shadow rays. A
+//! `CHECK_VISIBILITY` also compares reconstructed visibility with traced shadow rays and
+//! `EXACT_SHADING=N` reconstructs in 5D the camera samples shaded by N traced shadow rays each
+//! (what the camera side reaches with exact visibility). A
 //! previous run's `OUT_DIR/reference_REFERENCE_SPP.exr` is reused.
 
 use std::path::PathBuf;
@@ -15,7 +17,7 @@ use tlfr_core::image::{self, Image, WriteOptions};
 use tlfr_core::metrics::mse;
 use tlfr_core::recon::shadow::reconstruct_shadowed;
 use tlfr_core::recon::ReconstructOptions;
-use tlfr_render::shadow_field::{render_shadowed, ShadowOptions};
+use tlfr_render::shadow_field::{render_shadowed, visibility_agreement, ShadowOptions};
 use tlfr_render::{load_scene, render_image, render_samples, RenderOptions};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -90,8 +92,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let (tlfr, _) = reconstruct_shadowed(&shadowed, &recon_options, &|_, _| ())?;
     let recon_s = start.elapsed().as_secs_f64();
+    if let Ok(rays) = std::env::var("EXACT_SHADING") {
+        let exact = exactly_shaded(&scene, &shadowed, rays.parse()?)?;
+        let (img, _) = tlfr_core::recon::reconstruct(&exact, &recon_options, &|_, _| ())?;
+        println!(
+            "5D tlfr of the camera samples shaded by {rays} shadow rays each: MSE {:.3e}",
+            mse(&img, &reference)?
+        );
+    }
     if std::env::var("CHECK_VISIBILITY").is_ok() {
-        check_visibility(&scene, &shadowed);
+        let v = visibility_agreement(&scene, &shadowed, 7)?;
+        println!(
+            "visibility: {} tests, {} truly shadowed, {} wrongly lit, {} wrongly shadowed",
+            v.tests, v.shadowed, v.wrongly_lit, v.wrongly_shadowed
+        );
     }
     save(&tlfr, "tlfr")?;
     let pixels = (width * height) as f64;
@@ -122,6 +136,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let box_equal = image::read(&out.join(format!("box_{spp}.exr")))?;
     let box_16 = image::read(&out.join(format!("box_{}.exr", spp * 16)))?;
+    let unshadowed = box_integrate(&shadowed.camera);
+    report_umbra(
+        &reference,
+        &unshadowed,
+        &[("tlfr", &tlfr), ("box at 16x the rays", &box_16)],
+    );
     let strip = side_by_side(&[&reference, &tlfr, &box_equal, &box_16], 2);
     image::write(
         &strip,
@@ -135,6 +155,84 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         &WriteOptions::default(),
     )?;
     Ok(())
+}
+
+/// The camera samples of `shadowed` with their radiance shaded exactly: indirect light plus
+/// the direct light times the light-weighted fraction of `rays` traced shadow rays that
+/// reach the light (the floor the camera side sets under any light-side reconstruction).
+fn exactly_shaded(
+    scene: &tlfr_render::Scene,
+    shadowed: &tlfr_core::shadow::ShadowedBuffer,
+    rays: u32,
+) -> Result<tlfr_core::SampleBuffer, Box<dyn std::error::Error>> {
+    use tlfr_render::math::{Ray, Vec3};
+    let light = scene.light.ok_or("the scene has no area light")?;
+    let camera = &shadowed.camera;
+    let channel = |name: &str| camera.channel(name).ok_or(format!("no `{name}` channel"));
+    let (position, normal) = (channel("position")?, channel("normal")?);
+    let (direct, indirect) = (channel("direct")?, channel("indirect")?);
+    let velocity = camera.channel("velocity");
+    let vec3 = |v: &[f32]| Vec3::new(v[0], v[1], v[2]);
+    let mut exact = camera.clone();
+    for (i, sample) in exact.samples.iter_mut().enumerate() {
+        // The position is the hit point's at mid-shutter; the ray leaves it at the sample's time.
+        let motion = velocity.map_or(Vec3::new(0.0, 0.0, 0.0), |v| vec3(v.get(i)));
+        let p = vec3(position.get(i)) + motion * (sample.t - 0.5);
+        let n = vec3(normal.get(i));
+        let (mut reached, mut total) = (0.0f64, 0.0f64);
+        for k in 0..rays {
+            let a = tlfr_core::sampling::sample(k, 0, i as u32);
+            let b = tlfr_core::sampling::sample(k, 1, i as u32);
+            let q = light.point(a, b);
+            let weight = light.contribution(p, n, q).x as f64;
+            if weight <= 0.0 {
+                continue;
+            }
+            let to_light = q - p;
+            let ray = Ray {
+                origin: p + to_light * 1e-3,
+                dir: to_light,
+                time: sample.t,
+            };
+            total += weight;
+            if !scene.occluded(&ray, 0.0, 1.0 - 1e-3) {
+                reached += weight;
+            }
+        }
+        let lit = if total > 0.0 {
+            (reached / total) as f32
+        } else {
+            0.0
+        };
+        let (d, e) = (direct.get(i), indirect.get(i));
+        sample.radiance = [0, 1, 2].map(|c| e[c] + lit * d[c]);
+    }
+    Ok(exact)
+}
+
+/// How dark the umbrae come out: over the pixels where the reference is under half the
+/// camera samples' unshadowed image (box of their radiance), the mean of each image against
+/// the reference's.
+fn report_umbra(reference: &Image, unshadowed: &Image, images: &[(&str, &Image)]) {
+    let sum = |p: [f32; 3]| p[0] + p[1] + p[2];
+    let umbra: Vec<usize> = (0..reference.pixels.len())
+        .filter(|&i| sum(reference.pixels[i]) < 0.5 * sum(unshadowed.pixels[i]))
+        .collect();
+    let mean = |img: &Image| {
+        umbra
+            .iter()
+            .map(|&i| sum(img.pixels[i]) as f64)
+            .sum::<f64>()
+            / umbra.len().max(1) as f64
+    };
+    let reference_mean = mean(reference);
+    for (name, img) in images {
+        println!(
+            "umbra ({} pixels under half their unshadowed value): {name} / reference = {:.3}",
+            umbra.len(),
+            mean(img) / reference_mean
+        );
+    }
 }
 
 /// Images left to right, each magnified `zoom` times (nearest neighbour).
@@ -162,45 +260,4 @@ fn difference(a: &Image, b: &Image, gain: f32) -> Image {
         }
     }
     out
-}
-
-/// With `CHECK_VISIBILITY` set: compares reconstructed visibility (lit fraction > 0.5) with
-/// traced shadow rays, for every 7th lit camera sample and a light point facing it.
-fn check_visibility(scene: &tlfr_render::Scene, shadowed: &tlfr_core::shadow::ShadowedBuffer) {
-    use tlfr_core::recon::shadow::ShadowReconstructor;
-    let rec = ShadowReconstructor::new(shadowed).unwrap();
-    let pos = shadowed.camera.channel("position").unwrap();
-    let dir = shadowed.camera.channel("direct").unwrap();
-    let light = scene.light.unwrap();
-    let mut scratch = Default::default();
-    let (mut n, mut false_lit, mut false_dark, mut dark) = (0, 0, 0, 0);
-    for i in (0..shadowed.camera.len()).step_by(7) {
-        if dir.get(i).iter().all(|&d| d <= 0.0) {
-            continue;
-        }
-        let p = pos.get(i);
-        let p = [p[0], p[1], p[2]];
-        let a = tlfr_core::sampling::sample(i as u32, 0, 99);
-        let b = tlfr_core::sampling::sample(i as u32, 1, 99);
-        let q = light.point(a, b);
-        let x = tlfr_render::math::Vec3::new(p[0], p[1], p[2]);
-        let d = q - x;
-        let ray = tlfr_render::math::Ray {
-            origin: x + d * 1e-3,
-            dir: d,
-            time: 0.5,
-        };
-        let nrm = shadowed.camera.channel("normal").unwrap().get(i);
-        let nrm = tlfr_render::math::Vec3::new(nrm[0], nrm[1], nrm[2]);
-        if light.contribution(x, nrm, q).x <= 0.0 {
-            continue;
-        }
-        let truth = !scene.occluded(&ray, 0.0, 1.0 - 1e-3);
-        let mine = rec.visibility(p, 2.0 * a - 1.0, 2.0 * b - 1.0, 0.5, &mut scratch) > 0.5;
-        n += 1;
-        dark += (!truth) as u32;
-        false_lit += (mine && !truth) as u32;
-        false_dark += (!mine && truth) as u32;
-    }
-    println!("visibility: {n} tests, {dark} truly shadowed, {false_lit} wrongly lit, {false_dark} wrongly shadowed");
 }

@@ -20,6 +20,7 @@ use crate::math::{Ray, Vec3};
 use crate::render::{check_rendered_buffer, prepare, split_channels, RenderOptions};
 use crate::scene::Scene;
 use rayon::prelude::*;
+use tlfr_core::recon::shadow::ShadowReconstructor;
 use tlfr_core::sample::channel_names::{ALBEDO, DIRECT, INDIRECT, NORMAL};
 use tlfr_core::sampling::{hash_words, pixel_coordinate, sample};
 use tlfr_core::shadow::{
@@ -276,6 +277,79 @@ pub fn render_shadowed(
         ))
     })?;
     Ok((shadowed, rays))
+}
+
+/// How the visibility that a 7D reconstruction finds compares with traced shadow rays (see
+/// [`visibility_agreement`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct VisibilityAgreement {
+    /// Pairs of a camera sample and a light point facing it that were tested.
+    pub tests: u32,
+    /// Of those, the pairs whose shadow ray is blocked.
+    pub shadowed: u32,
+    /// Blocked pairs that the reconstruction finds lit (lit fraction above one half).
+    pub wrongly_lit: u32,
+    /// Unblocked pairs that the reconstruction finds shadowed.
+    pub wrongly_shadowed: u32,
+}
+
+/// Compares the visibility that [`ShadowReconstructor::visibility`] reconstructs from
+/// `shadowed`'s light field with shadow rays traced in `scene` (the scene it was rendered
+/// from): for every `step`-th camera sample that the light reaches, at the sample's own hit
+/// point, mid-shutter, towards one light point facing it. A measurement of the light side
+/// alone, free of the camera side's filtering.
+pub fn visibility_agreement(
+    scene: &Scene,
+    shadowed: &ShadowedBuffer,
+    step: usize,
+) -> Result<VisibilityAgreement, RenderError> {
+    let light = scene
+        .light
+        .ok_or_else(|| RenderError::Invalid("the scene has no area light to shadow".into()))?;
+    let reconstructor = ShadowReconstructor::new(shadowed)?;
+    let camera = &shadowed.camera;
+    let channel = |name| {
+        camera
+            .channel(name)
+            .ok_or_else(|| RenderError::Invalid(format!("the samples have no `{name}` channel")))
+    };
+    let (position, direct, normal) = (
+        channel(POSITION_CHANNEL)?,
+        channel(DIRECT)?,
+        channel(NORMAL)?,
+    );
+    let vec3 = |v: &[f32]| Vec3::new(v[0], v[1], v[2]);
+    let mut scratch = Default::default();
+    let mut agreement = VisibilityAgreement::default();
+    for i in (0..camera.len()).step_by(step.max(1)) {
+        if direct.get(i).iter().all(|&d| d <= 0.0) {
+            continue;
+        }
+        let (a, b) = (sample(i as u32, 0, 99), sample(i as u32, 1, 99));
+        let (p, q) = (vec3(position.get(i)), light.point(a, b));
+        if light.contribution(p, vec3(normal.get(i)), q).x <= 0.0 {
+            continue;
+        }
+        let to_light = q - p;
+        let ray = Ray {
+            origin: p + to_light * 1e-3,
+            dir: to_light,
+            time: 0.5,
+        };
+        let blocked = scene.occluded(&ray, 0.0, 1.0 - 1e-3);
+        let lit = reconstructor.visibility(
+            p.to_array(),
+            2.0 * a - 1.0,
+            2.0 * b - 1.0,
+            0.5,
+            &mut scratch,
+        ) > 0.5;
+        agreement.tests += 1;
+        agreement.shadowed += blocked as u32;
+        agreement.wrongly_lit += (lit && blocked) as u32;
+        agreement.wrongly_shadowed += (!lit && !blocked) as u32;
+    }
+    Ok(agreement)
 }
 
 /// The light projection covering the lit camera hit points.

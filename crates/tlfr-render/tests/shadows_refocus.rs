@@ -12,7 +12,7 @@ use tlfr_core::recon::{reconstruct, ReconstructOptions};
 use tlfr_core::refocus::focus_buffer_at;
 use tlfr_core::shadow::{ShadowedBuffer, SHADOW_SECTION};
 use tlfr_core::SampleBuffer;
-use tlfr_render::shadow_field::{render_shadowed, RayCount, ShadowOptions};
+use tlfr_render::shadow_field::{render_shadowed, visibility_agreement, RayCount, ShadowOptions};
 use tlfr_render::{load_scene, render_image, render_samples, RenderOptions, Scene};
 
 fn options(width: u32, height: u32, spp: u32, seed: u32) -> RenderOptions {
@@ -198,6 +198,18 @@ fn lit_fraction_splits_mixtures_of_receiver_and_occluder() {
     // A quarter of the samples at depth 2, the rest on the receiver at depth 4.
     let (mean, square) = (0.25 * 2.0 + 0.75 * 4.0, 0.25 * 4.0 + 0.75 * 16.0);
     assert!((lit_fraction(4.0, [mean, square]) - 0.75).abs() < 1e-5);
+}
+
+#[test]
+fn reconstructed_visibility_finds_the_shadows_traced_rays_find() {
+    let scene = load_scene("shadows").unwrap();
+    let (buffer, _) = shadowed("shadows", 96, 54, 4);
+    let v = visibility_agreement(&scene, &buffer, 7).unwrap();
+    assert!(v.shadowed > 100, "{v:?}");
+    // Most misses lie where an occluder meets its receiver; without hiding the receiver
+    // samples reprojected from other light points, 54 of these 147 come out lit.
+    assert!(3 * v.wrongly_lit < v.shadowed, "{v:?}");
+    assert!(100 * v.wrongly_shadowed < v.tests - v.shadowed, "{v:?}");
 }
 
 /// MSE of the 7D reconstruction and of box integration of brute-force samples (one shadow

@@ -16,7 +16,7 @@
 //! relative to its mean over the light (so light points below the surface's horizon count
 //! for nothing and the estimate stays unbiased where the light is partly below it).
 
-use super::gather::Location;
+use super::gather::{Hit, Location};
 use super::location::Scratch;
 use super::{Payload, ReconstructOptions, ReconstructStats, Reconstructor};
 use crate::camera::PixelWindow;
@@ -33,6 +33,13 @@ use std::time::Instant;
 /// Relative depth tolerance of the visibility test: an occluder must be this much nearer
 /// the light than the receiver (reconstructed receiver depths average a small neighbourhood).
 pub const DEPTH_TOLERANCE: f32 = 0.02;
+
+/// Reach, in units of the light field's base gather radius, within which a light-space
+/// sample hides one behind it (see [`hidden_from`]): short of the spacing of the light
+/// field's samples, so that a surface hides what lies behind it and not what lies beside it.
+/// Chosen on `shadows` and `chairs` among 0.25, 0.35, 0.5 and 1 (from 0.35 the lit side of
+/// silhouettes darkens, in `foliage` and `chairs`).
+pub const HIDING_REACH: f32 = 0.25;
 
 /// A camera sample buffer and its shadow light field, prepared for reconstruction.
 pub struct ShadowReconstructor {
@@ -169,10 +176,41 @@ impl ShadowReconstructor {
         };
         let inside = (0.0..self.light_size.0).contains(&query.x)
             && (0.0..self.light_size.1).contains(&query.y);
-        inside.then(|| {
-            let m = self.light.reconstruct_location(&query, scratch);
-            (lp.z as f32, [m[0], m[1]])
-        })
+        inside.then(|| (lp.z as f32, self.visible_depth_moments(&query, scratch)))
+    }
+
+    /// The depth moments `(E[z], E[z^2])` of the surface covering light-space location `q`,
+    /// over its samples that no other of its samples hides ([`hidden_from`]); the plain
+    /// reconstruction where none is hidden, zero where no sample lies within the largest
+    /// gather radius.
+    fn visible_depth_moments(&self, q: &Location, scratch: &mut Scratch) -> [f32; 2] {
+        let Some(covering) = self.light.cover_location(q, scratch) else {
+            return [0.0; 2];
+        };
+        let surface = &scratch.hits[covering.start..covering.end];
+        let samples = self.light.hierarchy().samples();
+        let reach = HIDING_REACH * self.light.radius();
+        let inv = 1.0 / covering.radius;
+        let (mut sum, mut total, mut any_hidden) = ([0.0f32; 2], 0.0f32, false);
+        for (k, h) in surface.iter().enumerate() {
+            let weight = 1.0 - h.d2.sqrt() * inv;
+            if weight <= 0.0 {
+                continue;
+            }
+            if hidden_from(h, &surface[..k], reach) {
+                any_hidden = true;
+                continue;
+            }
+            let rgb = samples[h.index as usize].rgb;
+            sum[0] += weight * rgb[0];
+            sum[1] += weight * rgb[1];
+            total += weight;
+        }
+        if any_hidden && total > 0.0 {
+            return sum.map(|s| s / total);
+        }
+        let m = self.light.filter(&covering, q, scratch);
+        [m[0], m[1]]
     }
 
     /// The fraction of light from light point `(lu, lv)` in [-1, 1]^2 that reaches the world
@@ -183,6 +221,9 @@ impl ShadowReconstructor {
     /// mixes occluder and receiver samples; with the receiver's own depth Z known, the two
     /// depth moments split the mixture into a receiver part at Z and an occluder part at
     /// `z_o = (E[z^2] - Z^2) / (E[z] - Z) - Z`, whose weight is the occluded fraction.
+    /// Where an occluder meets its receiver (a contact shadow) the two are one surface, and
+    /// receiver samples seen from other light points reproject among the occluder's: those
+    /// the occluder hides from this light point are left out of the mixture.
     pub fn visibility(&self, p: [f32; 3], lu: f32, lv: f32, t: f32, scratch: &mut Scratch) -> f32 {
         let lp = self.projection.to_light(p.map(|c| c as f64));
         if lp.z.is_nan() || lp.z <= 0.0 {
@@ -374,6 +415,19 @@ pub fn location(x: u32, y: u32, k: u32, options: &ReconstructOptions) -> (Locati
     (q, (2.0 * d(5) - 1.0, 2.0 * d(6) - 1.0))
 }
 
+/// Whether light-space sample `h`, reprojected to the query's light point, lies within
+/// `reach` of one of `in_front` (the samples before it in the front-to-back order of its
+/// surface) at least [`DEPTH_TOLERANCE`] nearer the light: that surface then hides it from
+/// the light point, although the light point it was traced from saw it.
+#[inline]
+pub fn hidden_from(h: &Hit, in_front: &[Hit], reach: f32) -> bool {
+    let depth = h.w * (1.0 - DEPTH_TOLERANCE);
+    in_front
+        .iter()
+        .take_while(|o| o.w < depth)
+        .any(|o| (o.dx - h.dx).powi(2) + (o.dy - h.dy).powi(2) < reach * reach)
+}
+
 /// The unoccluded fraction of a receiver at depth `receiver` given the depth moments of the
 /// surface in front of it (see [`ShadowReconstructor::visibility`]).
 pub fn lit_fraction(receiver: f32, [mean, square]: [f32; 2]) -> f32 {
@@ -400,4 +454,39 @@ pub fn reconstruct_shadowed(
 ) -> Result<(Image, ReconstructStats)> {
     super::validate_options(options)?;
     ShadowReconstructor::new(shadowed)?.reconstruct(options, progress)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn hit(dx: f32, w: f32) -> Hit {
+        Hit {
+            index: 0,
+            dx,
+            dy: 0.0,
+            d2: dx * dx,
+            w,
+            coc: 0.0,
+            mx: 0.0,
+            my: 0.0,
+        }
+    }
+
+    #[test]
+    fn a_sample_is_hidden_only_by_a_nearer_one_within_reach() {
+        let receiver = hit(0.0, 4.0);
+        // Nearer the light and within reach: hidden.
+        assert!(hidden_from(&receiver, &[hit(0.2, 3.0)], 0.25));
+        // Beside it, beyond reach: not hidden.
+        assert!(!hidden_from(&receiver, &[hit(0.3, 3.0)], 0.25));
+        // At the receiver's depth, within the depth tolerance: the same surface.
+        assert!(!hidden_from(&receiver, &[hit(0.1, 3.95)], 0.25));
+        // Samples are in front-to-back order: the first one behind ends the search.
+        assert!(!hidden_from(
+            &receiver,
+            &[hit(0.3, 3.0), hit(0.1, 4.0), hit(0.0, 3.0)],
+            0.25
+        ));
+    }
 }
