@@ -295,7 +295,7 @@ pub struct VisibilityAgreement {
 
 /// Compares the visibility that [`ShadowReconstructor::visibility`] reconstructs from
 /// `shadowed`'s light field with shadow rays traced in `scene` (the scene it was rendered
-/// from): for every `step`-th camera sample that the light reaches, at the sample's own hit
+/// from): for every `step`-th camera sample with unoccluded direct light, at the sample's own hit
 /// point, mid-shutter, towards one light point facing it. A measurement of the light side
 /// alone, free of the camera side's filtering.
 pub fn visibility_agreement(

@@ -206,8 +206,7 @@ fn reconstructed_visibility_finds_the_shadows_traced_rays_find() {
     let (buffer, _) = shadowed("shadows", 96, 54, 4);
     let v = visibility_agreement(&scene, &buffer, 7).unwrap();
     assert!(v.shadowed > 100, "{v:?}");
-    // Most misses lie where an occluder meets its receiver; without hiding the receiver
-    // samples reprojected from other light points, 54 of these 147 come out lit.
+    // Most misses lie where an occluder meets its receiver.
     assert!(3 * v.wrongly_lit < v.shadowed, "{v:?}");
     assert!(100 * v.wrongly_shadowed < v.tests - v.shadowed, "{v:?}");
 }

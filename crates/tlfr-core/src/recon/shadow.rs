@@ -37,9 +37,14 @@ pub const DEPTH_TOLERANCE: f32 = 0.02;
 /// Reach, in units of the light field's base gather radius, within which a light-space
 /// sample hides one behind it (see [`hidden_from`]): short of the spacing of the light
 /// field's samples, so that a surface hides what lies behind it and not what lies beside it.
-/// Chosen on `shadows` and `chairs` among 0.25, 0.35, 0.5 and 1 (from 0.35 the lit side of
-/// silhouettes darkens, in `foliage` and `chairs`).
+/// Chosen on `shadows` and `chairs` (128x72) among 0.25, 0.35, 0.5 and 1 (from 0.35 the lit
+/// side of silhouettes darkens, in `foliage` and `chairs`).
 pub const HIDING_REACH: f32 = 0.25;
+
+/// Surfaces of more light-space samples than this are filtered whole, without looking for
+/// hidden samples, so that the pairwise search stays bounded (a light-space surface holds
+/// tens of samples; the shader holds at most 96 hits).
+pub const MAX_HIDING_SAMPLES: usize = 256;
 
 /// A camera sample buffer and its shadow light field, prepared for reconstruction.
 pub struct ShadowReconstructor {
@@ -180,14 +185,19 @@ impl ShadowReconstructor {
     }
 
     /// The depth moments `(E[z], E[z^2])` of the surface covering light-space location `q`,
-    /// over its samples that no other of its samples hides ([`hidden_from`]); the plain
-    /// reconstruction where none is hidden, zero where no sample lies within the largest
-    /// gather radius.
+    /// over its samples that no other of its samples hides ([`hidden_from`]), by the tent
+    /// filter alone (without the footprint of sharp samples); the plain reconstruction where
+    /// none is hidden, where all that the tent weighs are, and for surfaces of more than
+    /// [`MAX_HIDING_SAMPLES`]; zero where no sample lies within the largest gather radius.
     fn visible_depth_moments(&self, q: &Location, scratch: &mut Scratch) -> [f32; 2] {
         let Some(covering) = self.light.cover_location(q, scratch) else {
             return [0.0; 2];
         };
         let surface = &scratch.hits[covering.start..covering.end];
+        if surface.len() > MAX_HIDING_SAMPLES {
+            let m = self.light.filter(&covering, q, scratch);
+            return [m[0], m[1]];
+        }
         let samples = self.light.hierarchy().samples();
         let reach = HIDING_REACH * self.light.radius();
         let inv = 1.0 / covering.radius;
@@ -417,8 +427,8 @@ pub fn location(x: u32, y: u32, k: u32, options: &ReconstructOptions) -> (Locati
 
 /// Whether light-space sample `h`, reprojected to the query's light point, lies within
 /// `reach` of one of `in_front` (the samples before it in the front-to-back order of its
-/// surface) at least [`DEPTH_TOLERANCE`] nearer the light: that surface then hides it from
-/// the light point, although the light point it was traced from saw it.
+/// surface) nearer the light by more than [`DEPTH_TOLERANCE`] of `h`'s depth: that surface
+/// then hides it from the light point, although the light point it was traced from saw it.
 #[inline]
 pub fn hidden_from(h: &Hit, in_front: &[Hit], reach: f32) -> bool {
     let depth = h.w * (1.0 - DEPTH_TOLERANCE);
@@ -482,10 +492,10 @@ mod tests {
         assert!(!hidden_from(&receiver, &[hit(0.3, 3.0)], 0.25));
         // At the receiver's depth, within the depth tolerance: the same surface.
         assert!(!hidden_from(&receiver, &[hit(0.1, 3.95)], 0.25));
-        // Samples are in front-to-back order: the first one behind ends the search.
-        assert!(!hidden_from(
+        // Any of the samples in front may hide it.
+        assert!(hidden_from(
             &receiver,
-            &[hit(0.3, 3.0), hit(0.1, 4.0), hit(0.0, 3.0)],
+            &[hit(0.3, 2.0), hit(0.1, 3.0), hit(0.0, 4.0)],
             0.25
         ));
     }
