@@ -165,7 +165,7 @@ fn exactly_shaded(
     shadowed: &tlfr_core::shadow::ShadowedBuffer,
     rays: u32,
 ) -> Result<tlfr_core::SampleBuffer, Box<dyn std::error::Error>> {
-    use tlfr_render::math::{Ray, Vec3};
+    use tlfr_render::math::Vec3;
     let light = scene.light.ok_or("the scene has no area light")?;
     let camera = &shadowed.camera;
     let channel = |name: &str| camera.channel(name).ok_or(format!("no `{name}` channel"));
@@ -188,14 +188,8 @@ fn exactly_shaded(
             if weight <= 0.0 {
                 continue;
             }
-            let to_light = q - p;
-            let ray = Ray {
-                origin: p + to_light * 1e-3,
-                dir: to_light,
-                time: sample.t,
-            };
             total += weight;
-            if !scene.occluded(&ray, 0.0, 1.0 - 1e-3) {
+            if !tlfr_render::integrator::shadowed(scene, &p, n, q, sample.t) {
                 reached += weight;
             }
         }

@@ -227,8 +227,8 @@ fn ray_depth_rate(camera: &RenderCamera, ray: &Ray) -> f32 {
 }
 
 /// Whether the segment from the surface point `p` (normal `n`) to the light point `q` is
-/// blocked at time `t`.
-fn shadowed(scene: &Scene, p: &Vec3, n: Vec3, q: Vec3, t: f32) -> bool {
+/// blocked at time `t`: the shadow ray of the built-in renderer.
+pub fn shadowed(scene: &Scene, p: &Vec3, n: Vec3, q: Vec3, t: f32) -> bool {
     let scale = 1.0 + p.x.abs().max(p.y.abs()).max(p.z.abs());
     let origin = *p + n * (1e-4 * scale);
     let ray = Ray {

@@ -326,17 +326,15 @@ pub fn visibility_agreement(
             continue;
         }
         let (a, b) = (sample(i as u32, 0, 99), sample(i as u32, 1, 99));
-        let (p, q) = (vec3(position.get(i)), light.point(a, b));
-        if light.contribution(p, vec3(normal.get(i)), q).x <= 0.0 {
+        let (p, n, q) = (
+            vec3(position.get(i)),
+            vec3(normal.get(i)),
+            light.point(a, b),
+        );
+        if light.contribution(p, n, q).x <= 0.0 {
             continue;
         }
-        let to_light = q - p;
-        let ray = Ray {
-            origin: p + to_light * 1e-3,
-            dir: to_light,
-            time: 0.5,
-        };
-        let blocked = scene.occluded(&ray, 0.0, 1.0 - 1e-3);
+        let blocked = crate::integrator::shadowed(scene, &p, n, q, 0.5);
         let lit = reconstructor.visibility(
             p.to_array(),
             2.0 * a - 1.0,
