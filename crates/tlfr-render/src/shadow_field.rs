@@ -10,7 +10,9 @@
 //! The light-space rays leave low-discrepancy points of the light, cross the virtual plane of
 //! [`LightProjection::covering`] (fitted to the camera samples' hit points) and record the
 //! depth of their first hit, with its motion, as a [`ShadowBuffer`]; their radiance holds the
-//! depth moments `(z, z^2, 0)` that the reconstruction filters.
+//! depth moments `(z, z^2, 0)` that the reconstruction filters. Each cell of the plane's grid
+//! gets its share of the rays by how many of the camera samples' visibility queries land
+//! near it (`rays_per_cell`).
 
 use crate::camera::RenderCamera;
 use crate::error::RenderError;
@@ -20,6 +22,7 @@ use crate::math::{Ray, Vec3};
 use crate::render::{check_rendered_buffer, prepare, split_channels, RenderOptions};
 use crate::scene::Scene;
 use rayon::prelude::*;
+use tlfr_core::recon::light_footprint::query_counts;
 use tlfr_core::recon::shadow::ShadowReconstructor;
 use tlfr_core::sample::channel_names::{ALBEDO, DIRECT, INDIRECT, NORMAL};
 use tlfr_core::sampling::{hash_words, pixel_coordinate, sample};
@@ -61,7 +64,8 @@ pub struct ShadowOptions {
     pub width: u32,
     /// Grid height on the virtual plane.
     pub height: u32,
-    /// Light-space rays per grid pixel.
+    /// Light-space rays per grid pixel on average; each cell gets its share by where the
+    /// camera samples look the light field up (see the module's documentation).
     pub spp: u32,
 }
 
@@ -246,11 +250,13 @@ pub fn render_shadowed(
     buffer.channels = split_channels(&SHADOWED_CHANNELS, extra.as_flattened());
     check_rendered_buffer(&buffer)?;
     let projection = fit_projection(&light, &buffer, shadow)?;
+    let rays = rays_per_cell(&projection, &buffer, shadow);
+    let rays_of = |x: u32, y: u32| rays[(y * shadow.width + x) as usize];
     let light_rows: Vec<Vec<Sample>> = (0..shadow.height)
         .into_par_iter()
         .map(|y| {
             let row: Vec<Sample> = (0..shadow.width)
-                .flat_map(|x| (0..shadow.spp).map(move |i| (x, i)))
+                .flat_map(|x| (0..rays_of(x, y)).map(move |i| (x, i)))
                 .map(|(x, i)| light_sample(scene, &projection, (x, y), i, options.seed))
                 .collect();
             progress(row.len() as u64);
@@ -277,6 +283,90 @@ pub fn render_shadowed(
         ))
     })?;
     Ok((shadowed, rays))
+}
+
+/// How the light-space rays' density follows the density of the camera's queries: as its
+/// square root. Measured at 160x90 with 4 camera and 4 light-space rays per pixel: on
+/// `shadows` exponents of 0.5, 0.75 and 1 gave 7D MSEs of 2.36, 2.38 and 2.41e-4 against
+/// 3.30e-4 for a uniform field (the light-space gather radius of the rate the queries meet).
+const QUERY_DENSITY_EXPONENT: f64 = 0.5;
+
+/// Least ray density of a cell, relative to the mean density of the queries, before the
+/// exponent: cells no query lands in keep some rays, for the occluders beside the queried
+/// cells and for the queries of filtered positions, which stray a little.
+const MIN_RELATIVE_DENSITY: f64 = 0.25;
+
+/// Half-width in cells of the square window over which the query counts are averaged
+/// before the rays follow them.
+const QUERY_SMOOTHING: usize = 1;
+
+/// Light-space rays of each cell of the shadow grid (row-major): `shadow.spp` per cell on
+/// average, spread as [`QUERY_DENSITY_EXPONENT`] of the density of the camera samples'
+/// visibility queries ([`query_counts`]), so that receivers near the camera, which fill
+/// much of the image and few of the light's cells, get most of them. The total is exactly
+/// `shadow.spp` times the cells.
+fn rays_per_cell(
+    projection: &LightProjection,
+    camera: &SampleBuffer,
+    shadow: &ShadowOptions,
+) -> Vec<u32> {
+    let (width, height) = (shadow.width as usize, shadow.height as usize);
+    let queries = query_counts(projection, camera, shadow.width, shadow.height);
+    let density = box_mean(&queries, width, height, QUERY_SMOOTHING);
+    let mean = density.iter().sum::<f64>() / density.len() as f64;
+    let budget = shadow.spp as u64 * density.len() as u64;
+    if mean <= 0.0 {
+        return vec![shadow.spp; density.len()];
+    }
+    let weights: Vec<f64> = density
+        .iter()
+        .map(|&d| {
+            (d / mean)
+                .max(MIN_RELATIVE_DENSITY)
+                .powf(QUERY_DENSITY_EXPONENT)
+        })
+        .collect();
+    apportion(&weights, budget)
+}
+
+/// The mean of each element of a `width` x `height` grid over the square window of
+/// half-width `radius` around it, clipped to the grid.
+fn box_mean(values: &[u32], width: usize, height: usize, radius: usize) -> Vec<f64> {
+    let mut out = vec![0.0; values.len()];
+    for y in 0..height {
+        let rows = y.saturating_sub(radius)..(y + radius + 1).min(height);
+        for x in 0..width {
+            let columns = x.saturating_sub(radius)..(x + radius + 1).min(width);
+            let window = rows
+                .clone()
+                .flat_map(|r| columns.clone().map(move |c| r * width + c));
+            let (sum, n) = window.fold((0u64, 0u64), |(s, n), i| (s + values[i] as u64, n + 1));
+            out[y * width + x] = sum as f64 / n as f64;
+        }
+    }
+    out
+}
+
+/// `total` split in proportion to `weights` (all positive): each share is the difference of
+/// the rounded running sums, so that the shares add up to `total` exactly.
+fn apportion(weights: &[f64], total: u64) -> Vec<u32> {
+    let scale = total as f64 / weights.iter().sum::<f64>();
+    let mut running = 0.0;
+    let mut given = 0u64;
+    let mut shares: Vec<u32> = weights
+        .iter()
+        .map(|w| {
+            running += w * scale;
+            let upto = ((running + 0.5) as u64).min(total);
+            let share = upto - given;
+            given = upto;
+            share as u32
+        })
+        .collect();
+    if let Some(last) = shares.last_mut() {
+        *last += (total - given) as u32;
+    }
+    shares
 }
 
 /// How the visibility that a 7D reconstruction finds compares with traced shadow rays (see
@@ -369,4 +459,27 @@ fn fit_projection(
         .collect();
     LightProjection::covering(&area_light(light), &receivers, shadow.width, shadow.height)
         .ok_or_else(|| RenderError::Invalid("no camera sample is lit by the area light".into()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn apportion_splits_exactly_and_in_proportion() {
+        let shares = apportion(&[1.0, 3.0, 0.5, 0.5], 100);
+        assert_eq!(shares, vec![20, 60, 10, 10]);
+        let uneven = apportion(&[1.0; 7], 10);
+        assert_eq!(uneven.iter().sum::<u32>(), 10);
+        assert!(uneven.iter().all(|&s| s == 1 || s == 2), "{uneven:?}");
+    }
+
+    #[test]
+    fn box_mean_averages_the_window_inside_the_grid() {
+        let values = [0, 0, 0, 0, 9, 0, 0, 0, 0];
+        let mean = box_mean(&values, 3, 3, 1);
+        assert_eq!(mean[4], 1.0);
+        assert_eq!(mean[0], 9.0 / 4.0);
+        assert_eq!(mean[1], 9.0 / 6.0);
+    }
 }

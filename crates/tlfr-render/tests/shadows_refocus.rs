@@ -7,7 +7,9 @@ use tlfr_core::camera::focus_pull;
 use tlfr_core::format::native;
 use tlfr_core::image::Image;
 use tlfr_core::metrics::{mse, psnr};
-use tlfr_core::recon::shadow::{lit_fraction, reconstruct_shadowed};
+use tlfr_core::recon::dispersion::dispersion;
+use tlfr_core::recon::light_footprint::{queried_rate, query_counts, samples_per_cell};
+use tlfr_core::recon::shadow::{lit_fraction, reconstruct_shadowed, ShadowReconstructor};
 use tlfr_core::recon::{reconstruct, ReconstructOptions};
 use tlfr_core::refocus::focus_buffer_at;
 use tlfr_core::shadow::{ShadowedBuffer, SHADOW_SECTION};
@@ -160,6 +162,34 @@ fn shadowed(name: &str, w: u32, h: u32, spp: u32) -> (ShadowedBuffer, RayCount) 
         spp,
     };
     render_shadowed(&scene, &options(w, h, spp, 1), &shadow, &|_| ()).unwrap()
+}
+
+#[test]
+fn light_space_rays_follow_the_camera_queries() {
+    let (w, h, spp) = (64, 36, 4);
+    let (buffer, rays) = shadowed("shadows", w, h, spp);
+    assert_eq!(rays.light, (w * h * spp) as u64);
+    let projection = &buffer.shadow.projection;
+    let queries = query_counts(projection, &buffer.camera, w, h);
+    let rays_per_cell = samples_per_cell(&buffer.shadow.samples);
+    // Rays per cell as the queries meet them, and in the cells no query lands in.
+    let pairs = queries.iter().zip(&rays_per_cell);
+    let met = pairs
+        .clone()
+        .map(|(&q, &r)| q as f64 * r as f64)
+        .sum::<f64>();
+    let met = met / queries.iter().sum::<u32>() as f64;
+    let unqueried: Vec<u32> = pairs.filter(|(&q, _)| q == 0).map(|(_, &r)| r).collect();
+    let unqueried = unqueried.iter().sum::<u32>() as f64 / unqueried.len() as f64;
+    assert!(
+        met > 2.0 * spp as f64 && unqueried < spp as f64,
+        "queries meet {met} rays per cell, the other cells hold {unqueried}"
+    );
+    // The light side gathers with the radius of the rate its queries meet.
+    let rate = queried_rate(projection, &buffer.camera, &buffer.shadow.samples).unwrap();
+    assert!(rate > spp);
+    let reconstructor = ShadowReconstructor::new(&buffer).unwrap();
+    assert_eq!(reconstructor.light().radius(), dispersion(rate));
 }
 
 #[test]

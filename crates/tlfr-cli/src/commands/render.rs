@@ -54,8 +54,10 @@ pub struct Args {
     #[arg(long)]
     pub extra_channels: bool,
     /// Also render the shadow light field of the area light at this many light-space rays
-    /// per grid pixel, for soft-shadow reconstruction (.tlfr only; the camera samples then
-    /// trace no shadow rays and carry direct, indirect, position and normal channels).
+    /// per grid pixel on average, for soft-shadow reconstruction (.tlfr only; the camera
+    /// samples then trace no shadow rays and carry direct, indirect, position and normal
+    /// channels). The rays gather where the camera samples look the light field up, most of
+    /// them on the receivers near the camera.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub shadow_spp: Option<u32>,
     /// Grid of the shadow light field, `WIDTHxHEIGHT` (default: the image size, guard band

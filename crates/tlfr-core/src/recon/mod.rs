@@ -20,6 +20,7 @@ pub mod filter;
 pub mod gather;
 pub mod hierarchy;
 pub mod lens_integral;
+pub mod light_footprint;
 pub mod location;
 pub mod pattern;
 pub mod preprocess;
@@ -198,6 +199,16 @@ impl Reconstructor {
     /// rayon pool).
     pub fn new(buffer: &SampleBuffer) -> Result<Reconstructor> {
         Ok(Preparation::of(buffer, false, None)?.build().0)
+    }
+
+    /// As [`Reconstructor::new`], with the gather radius of `nominal_spp` samples per pixel
+    /// (a power of two) in place of the buffer's mean rate: for a buffer whose samples are
+    /// denser where it is queried than on average.
+    pub fn at_rate(buffer: &SampleBuffer, nominal_spp: u32) -> Result<Reconstructor> {
+        Ok(Preparation::of(buffer, false, None)?
+            .at_rate(nominal_spp)
+            .build()
+            .0)
     }
 
     /// As [`Reconstructor::new`], taking the buffer: its samples are freed once pre-processed,
@@ -606,6 +617,15 @@ impl Preparation {
             nominal_spp,
             boxes,
         })
+    }
+
+    /// The same preparation with the gather radius of `nominal_spp` samples per pixel.
+    fn at_rate(mut self, nominal_spp: u32) -> Preparation {
+        let radius = dispersion::dispersion(nominal_spp);
+        self.nominal_spp = nominal_spp;
+        self.params.radius = radius;
+        self.params.neighbourhood = Neighbourhood::for_radius(radius);
+        self
     }
 
     /// Builds the hierarchy over the pre-processed samples; with the index in the buffer of

@@ -17,6 +17,7 @@
 //! for nothing and the estimate stays unbiased where the light is partly below it).
 
 use super::gather::{Hit, Location};
+use super::light_footprint::queried_rate;
 use super::location::Scratch;
 use super::{Payload, ReconstructOptions, ReconstructStats, Reconstructor};
 use crate::camera::PixelWindow;
@@ -146,7 +147,10 @@ impl ShadowReconstructor {
                 None
             },
             direct: reconstructor,
-            light: Reconstructor::new(light)?,
+            light: match queried_rate(&shadowed.shadow.projection, camera, light) {
+                Some(rate) => Reconstructor::at_rate(light, rate)?,
+                None => Reconstructor::new(light)?,
+            },
             projection: shadowed.shadow.projection,
             light_size: (light.width as f32, light.height as f32),
             window: camera.camera.output_window(camera.width, camera.height)?,
