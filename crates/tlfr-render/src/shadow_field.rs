@@ -251,7 +251,7 @@ pub fn render_shadowed(
     check_rendered_buffer(&buffer)?;
     let projection = fit_projection(&light, &buffer, shadow)?;
     let rays = rays_per_cell(&projection, &buffer, shadow);
-    let rays_of = |x: u32, y: u32| rays[(y * shadow.width + x) as usize];
+    let rays_of = |x: u32, y: u32| rays[y as usize * shadow.width as usize + x as usize];
     let light_rows: Vec<Vec<Sample>> = (0..shadow.height)
         .into_par_iter()
         .map(|y| {

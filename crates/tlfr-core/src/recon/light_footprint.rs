@@ -5,8 +5,8 @@
 //! for a light point `(u', v')`, about location `(x_l + coc_l(Z) u', y_l + coc_l(Z) v')`
 //! ([`ShadowReconstructor::depth_moments`](super::shadow::ShadowReconstructor::depth_moments)).
 //! Seen from the light, receivers near the camera are few cells wide and fill much of the
-//! image: on the presets half of the queries land in 2% of the cells, and two thirds of the
-//! cells are never queried. A renderer can spend its light-space rays where the queries are
+//! image: on the presets at 160x90, half of the queries land in 0.6% to 4.4% of the cells,
+//! and 47% to 59% of the cells are never queried. A renderer can spend its light-space rays where the queries are
 //! ([`query_counts`]); the reconstruction then gathers with the radius of the rate the
 //! queries meet ([`queried_rate`]), and a uniform light field keeps its own rate.
 
@@ -56,10 +56,13 @@ pub fn query_counts(
 }
 
 /// The number of light-space samples of each cell of `light`'s grid (row-major), by the
-/// cell its `(x, y)` falls in.
+/// cell its `(x, y)` falls in (empty for an empty grid).
 pub fn samples_per_cell(light: &SampleBuffer) -> Vec<u32> {
     let (width, height) = (light.width as usize, light.height as usize);
     let mut counts = vec![0u32; width * height];
+    if counts.is_empty() {
+        return counts;
+    }
     for s in &light.samples {
         let x = (s.x.max(0.0) as usize).min(width - 1);
         let y = (s.y.max(0.0) as usize).min(height - 1);
