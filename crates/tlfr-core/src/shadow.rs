@@ -65,6 +65,12 @@ pub struct LightPoint {
     pub z: f64,
 }
 
+/// Whether a camera sample's unoccluded direct light `direct` (its `direct` channel) reaches
+/// it at all: the samples the shadow light field is fitted to and looked up for.
+pub fn is_lit(direct: &[f32]) -> bool {
+    direct.iter().any(|&v| v > 0.0)
+}
+
 /// The polygon `corners` clipped to the half-space `n . x >= 0` (Sutherland-Hodgman).
 fn clip_above(corners: &[[f64; 3]], n: [f64; 3]) -> Vec<[f64; 3]> {
     let mut out = Vec::with_capacity(corners.len() + 1);
@@ -294,6 +300,23 @@ impl LightProjection {
             y: self.pixels_per_unit[1] * (y / z - self.origin[1]),
             z,
         }
+    }
+
+    /// Where a receiver at world point `p` looks the light field up for light point `(u, v)`:
+    /// the grid position of the ray from that light point through `p`, `(x_l + coc_l(z) u,
+    /// y_l + coc_l(z) v)`, and `p`'s depth `z`; `None` where `p` is not in front of the light.
+    pub fn query(&self, p: [f64; 3], u: f64, v: f64) -> Option<LightPoint> {
+        let lp = self.to_light(p);
+        if lp.z.is_nan() || lp.z <= 0.0 {
+            return None;
+        }
+        let coc = self.coc();
+        let slope = coc.c0 / lp.z + coc.c1;
+        Some(LightPoint {
+            x: lp.x + slope * u,
+            y: lp.y + slope * v,
+            z: lp.z,
+        })
     }
 
     /// `(x z, y z, z)` of a world point, linear in the point (so motion stays affine).

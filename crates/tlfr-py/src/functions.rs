@@ -497,9 +497,9 @@ fn render_options(
 /// `shadow_spp=N` renders for soft-shadow (7D) reconstruction, as `tlfr render --shadow-spp`
 /// does: camera samples that trace no shadow rays (with the channels that reconstruction
 /// shades with, albedo and normal among them, whatever `extra_channels` says) and the shadow
-/// light field of the scene's area light, `N` light-space rays per cell on average (gathered
-/// where the camera samples look the light field up) of a grid the size of the rendered film,
-/// or `shadow_grid=(width, height)`.
+/// light field of the scene's area light: a grid the size of the rendered film, or
+/// `shadow_grid=(width, height)`, with `N` light-space rays per cell on average, concentrated
+/// where the camera samples look the light field up.
 #[pyfunction]
 #[pyo3(signature = (
     scene, spp, width=320, height=180, seed=0, extra_channels=false, threads=None, overscan=0,

@@ -12,7 +12,8 @@
 //! depth of their first hit, with its motion, as a [`ShadowBuffer`]; their radiance holds the
 //! depth moments `(z, z^2, 0)` that the reconstruction filters. Each cell of the plane's grid
 //! gets its share of the rays by how many of the camera samples' visibility queries land
-//! near it (`rays_per_cell`).
+//! near it (`rays_per_cell`), and the reconstruction gathers with the radius of the rate
+//! those queries meet ([`tlfr_core::recon::light_footprint`]).
 
 use crate::camera::RenderCamera;
 use crate::error::RenderError;
@@ -27,7 +28,8 @@ use tlfr_core::recon::shadow::ShadowReconstructor;
 use tlfr_core::sample::channel_names::{ALBEDO, DIRECT, INDIRECT, NORMAL};
 use tlfr_core::sampling::{hash_words, pixel_coordinate, sample};
 use tlfr_core::shadow::{
-    AreaLight, LightProjection, ShadowBuffer, ShadowedBuffer, POSITION_CHANNEL, VELOCITY_CHANNEL,
+    is_lit, AreaLight, LightProjection, ShadowBuffer, ShadowedBuffer, POSITION_CHANNEL,
+    VELOCITY_CHANNEL,
 };
 use tlfr_core::{Sample, SampleBuffer};
 
@@ -250,8 +252,8 @@ pub fn render_shadowed(
     buffer.channels = split_channels(&SHADOWED_CHANNELS, extra.as_flattened());
     check_rendered_buffer(&buffer)?;
     let projection = fit_projection(&light, &buffer, shadow)?;
-    let rays = rays_per_cell(&projection, &buffer, shadow);
-    let rays_of = |x: u32, y: u32| rays[y as usize * shadow.width as usize + x as usize];
+    let cell_rays = rays_per_cell(&projection, &buffer, shadow);
+    let rays_of = |x: u32, y: u32| cell_rays[y as usize * shadow.width as usize + x as usize];
     let light_rows: Vec<Vec<Sample>> = (0..shadow.height)
         .into_par_iter()
         .map(|y| {
@@ -285,12 +287,6 @@ pub fn render_shadowed(
     Ok((shadowed, rays))
 }
 
-/// How the light-space rays' density follows the density of the camera's queries: as its
-/// square root. Measured at 160x90 with 4 camera and 4 light-space rays per pixel: on
-/// `shadows` exponents of 0.5, 0.75 and 1 gave 7D MSEs of 2.36, 2.38 and 2.41e-4 against
-/// 3.30e-4 for a uniform field (the light-space gather radius of the rate the queries meet).
-const QUERY_DENSITY_EXPONENT: f64 = 0.5;
-
 /// Least ray density of a cell, relative to the mean density of the queries, before the
 /// exponent: cells no query lands in keep some rays, for the occluders beside the queried
 /// cells and for the queries of filtered positions, which stray a little.
@@ -301,10 +297,13 @@ const MIN_RELATIVE_DENSITY: f64 = 0.25;
 const QUERY_SMOOTHING: usize = 1;
 
 /// Light-space rays of each cell of the shadow grid (row-major): `shadow.spp` per cell on
-/// average, spread as [`QUERY_DENSITY_EXPONENT`] of the density of the camera samples'
-/// visibility queries ([`query_counts`]), so that receivers near the camera, which fill
-/// much of the image and few of the light's cells, get most of them. The total is exactly
-/// `shadow.spp` times the cells.
+/// average, in proportion to the square root of the density of the camera samples'
+/// visibility queries ([`query_counts`], averaged over [`QUERY_SMOOTHING`] cells around),
+/// the density floored at [`MIN_RELATIVE_DENSITY`] of its mean; so that receivers near the
+/// camera, which fill much of the image and few of the light's cells, get more of them. The
+/// square root was chosen on `shadows` among the exponents 0.5, 0.75 and 1 (docs/QUALITY.md,
+/// "Soft shadows"). The total is exactly `shadow.spp` times the cells; a grid no query
+/// lands on gets `shadow.spp` rays per cell.
 fn rays_per_cell(
     projection: &LightProjection,
     camera: &SampleBuffer,
@@ -314,19 +313,14 @@ fn rays_per_cell(
     let queries = query_counts(projection, camera, shadow.width, shadow.height);
     let density = box_mean(&queries, width, height, QUERY_SMOOTHING);
     let mean = density.iter().sum::<f64>() / density.len() as f64;
-    let budget = shadow.spp as u64 * density.len() as u64;
     if mean <= 0.0 {
         return vec![shadow.spp; density.len()];
     }
     let weights: Vec<f64> = density
         .iter()
-        .map(|&d| {
-            (d / mean)
-                .max(MIN_RELATIVE_DENSITY)
-                .powf(QUERY_DENSITY_EXPONENT)
-        })
+        .map(|&d| (d / mean).max(MIN_RELATIVE_DENSITY).sqrt())
         .collect();
-    apportion(&weights, budget)
+    apportion(&weights, shadow.spp as u64 * density.len() as u64)
 }
 
 /// The mean of each element of a `width` x `height` grid over the square window of
@@ -348,7 +342,8 @@ fn box_mean(values: &[u32], width: usize, height: usize, radius: usize) -> Vec<f
 }
 
 /// `total` split in proportion to `weights` (all positive): each share is the difference of
-/// the rounded running sums, so that the shares add up to `total` exactly.
+/// the rounded running sums, so that the shares add up to `total` exactly (shares beyond
+/// `u32::MAX`, a grid of billions of rays in one cell, saturate).
 fn apportion(weights: &[f64], total: u64) -> Vec<u32> {
     let scale = total as f64 / weights.iter().sum::<f64>();
     let mut running = 0.0;
@@ -360,11 +355,11 @@ fn apportion(weights: &[f64], total: u64) -> Vec<u32> {
             let upto = ((running + 0.5) as u64).min(total);
             let share = upto - given;
             given = upto;
-            share as u32
+            u32::try_from(share).unwrap_or(u32::MAX)
         })
         .collect();
     if let Some(last) = shares.last_mut() {
-        *last += (total - given) as u32;
+        *last = last.saturating_add(u32::try_from(total - given).unwrap_or(u32::MAX));
     }
     shares
 }
@@ -454,7 +449,7 @@ fn fit_projection(
     let receivers: Vec<[f64; 3]> = direct
         .chunks_exact(3)
         .zip(position.chunks_exact(3))
-        .filter(|(d, _)| d.iter().any(|&v| v > 0.0))
+        .filter(|(d, _)| is_lit(d))
         .map(|(_, p)| [p[0] as f64, p[1] as f64, p[2] as f64])
         .collect();
     LightProjection::covering(&area_light(light), &receivers, shadow.width, shadow.height)
@@ -472,6 +467,56 @@ mod tests {
         let uneven = apportion(&[1.0; 7], 10);
         assert_eq!(uneven.iter().sum::<u32>(), 10);
         assert!(uneven.iter().all(|&s| s == 1 || s == 2), "{uneven:?}");
+    }
+
+    /// Camera samples at `points`, lit, with the `direct` and `position` channels.
+    fn lit_samples(points: &[[f32; 3]]) -> SampleBuffer {
+        let mut buffer = SampleBuffer::new(8, 8, tlfr_core::camera::Camera::default());
+        buffer.samples = vec![Sample::default(); points.len()];
+        let channel = |name: &str, data: Vec<f32>| tlfr_core::sample::Channel {
+            name: name.into(),
+            components: 3,
+            data,
+        };
+        buffer.channels = vec![
+            channel(DIRECT, vec![1.0; 3 * points.len()]),
+            channel(POSITION_CHANNEL, points.iter().flatten().copied().collect()),
+        ];
+        buffer
+    }
+
+    #[test]
+    fn rays_gather_where_the_queries_land_and_keep_their_total() {
+        let light = AreaLight {
+            corner: [-1.0, 4.0, -0.5],
+            edge_u: [2.0, 0.0, 0.0],
+            edge_v: [0.0, 0.0, 1.0],
+            radiance: [5.0; 3],
+        };
+        let receivers = [[-3.0, 0.0, -3.0], [3.0, 0.0, 3.0]];
+        let projection = LightProjection::covering(&light, &receivers, 32, 32).unwrap();
+        let shadow = ShadowOptions {
+            width: 32,
+            height: 32,
+            spp: 4,
+        };
+        let camera = lit_samples(&[[0.5, 0.0, 0.5]; 16]);
+        let rays = rays_per_cell(&projection, &camera, &shadow);
+        assert_eq!(rays.iter().map(|&r| r as u64).sum::<u64>(), 4 * 32 * 32);
+        let queries = query_counts(&projection, &camera, 32, 32);
+        let (most, _) = queries.iter().enumerate().max_by_key(|(_, &q)| q).unwrap();
+        let far = rays[0].max(rays[32 * 32 - 1]);
+        assert!(
+            rays[most] > 4 * far && far >= 1,
+            "{} against {far}",
+            rays[most]
+        );
+        // Nothing lit: every cell gets the mean.
+        let unlit = SampleBuffer::new(8, 8, tlfr_core::camera::Camera::default());
+        assert_eq!(
+            rays_per_cell(&projection, &unlit, &shadow),
+            vec![4; 32 * 32]
+        );
     }
 
     #[test]

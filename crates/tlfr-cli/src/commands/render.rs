@@ -56,8 +56,8 @@ pub struct Args {
     /// Also render the shadow light field of the area light at this many light-space rays
     /// per grid pixel on average, for soft-shadow reconstruction (.tlfr only; the camera
     /// samples then trace no shadow rays and carry direct, indirect, position and normal
-    /// channels). The rays gather where the camera samples look the light field up, most of
-    /// them on the receivers near the camera.
+    /// channels). The rays are concentrated where the camera samples look the light field up,
+    /// on the receivers near the camera.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub shadow_spp: Option<u32>,
     /// Grid of the shadow light field, `WIDTHxHEIGHT` (default: the image size, guard band

@@ -1,28 +1,36 @@
-//! Where the camera queries the shadow light field: the grid cells that the visibility
-//! queries of the lit camera samples land in, and the rate of light-space samples there.
+//! Where the camera looks the shadow light field up: an estimate of the grid cells that the
+//! visibility queries of the lit camera samples land in, and the rate of light-space samples
+//! there.
 //!
-//! A camera sample at light-space position `(x_l, y_l)` and depth `Z` asks the light field,
-//! for a light point `(u', v')`, about location `(x_l + coc_l(Z) u', y_l + coc_l(Z) v')`
-//! ([`ShadowReconstructor::depth_moments`](super::shadow::ShadowReconstructor::depth_moments)).
-//! Seen from the light, receivers near the camera are few cells wide and fill much of the
-//! image: on the presets at 160x90, half of the queries land in 0.6% to 4.4% of the cells,
-//! and 47% to 59% of the cells are never queried. A renderer can spend its light-space rays where the queries are
-//! ([`query_counts`]); the reconstruction then gathers with the radius of the rate the
-//! queries meet ([`queried_rate`]), and a uniform light field keeps its own rate.
+//! A receiver at light-space position `(x_l, y_l)` and depth `Z` asks the light field, for a
+//! light point `(u', v')`, about location `(x_l + coc_l(Z) u', y_l + coc_l(Z) v')`
+//! ([`LightProjection::query`]). Seen from the light, receivers near the camera are few cells
+//! wide and fill much of the image, so the queries crowd into a small part of the grid
+//! (docs/QUALITY.md, "Soft shadows"). A renderer can spend its light-space rays where the
+//! queries are ([`query_counts`]); the reconstruction then gathers with the radius of the
+//! rate the queries meet ([`queried_rate`]), and a light field whose samples are spread
+//! evenly keeps the radius of its mean rate.
 
+use crate::recon::dispersion::nominal_spp;
 use crate::sample::channel_names::DIRECT;
 use crate::sample::SampleBuffer;
 use crate::sampling::sample;
-use crate::shadow::{LightProjection, POSITION_CHANNEL};
+use crate::shadow::{is_lit, LightProjection, POSITION_CHANNEL};
 
-/// Light points per camera sample whose queries are counted: enough to spread each sample
-/// over its penumbra's cells.
-pub const LIGHT_POINTS: u32 = 8;
+/// How many times denser than on average the light field must be where it is queried for
+/// its reconstruction to take the queried rate (half a doubling of the rate).
+pub const DENSER: f64 = std::f64::consts::SQRT_2;
 
-/// How many visibility queries of `camera`'s lit samples (direct light above 0) land in each
-/// cell of the `width` x `height` grid of `projection` (row-major), [`LIGHT_POINTS`] light
-/// points per sample, each sample at its mid-shutter position (channel `position`). All zero
-/// when the samples have no `direct` or `position` channel.
+/// Light points per lit camera sample whose queries [`query_counts`] counts: enough to
+/// spread each sample over its penumbra's cells.
+pub const QUERIES_PER_SAMPLE: u32 = 8;
+
+/// Estimated visibility queries of `camera`'s lit samples ([`is_lit`]) in each cell of the
+/// `width` x `height` grid of `projection` (row-major): [`QUERIES_PER_SAMPLE`] light points
+/// per sample, from its mid-shutter position (channel `position`). The reconstruction's own
+/// queries start from positions filtered around each location, at other light points; these
+/// land where they do, up to that filtering. All zero when the samples lack a 3-component
+/// `direct` or `position` channel.
 pub fn query_counts(
     projection: &LightProjection,
     camera: &SampleBuffer,
@@ -30,25 +38,26 @@ pub fn query_counts(
     height: u32,
 ) -> Vec<u32> {
     let mut counts = vec![0u32; width as usize * height as usize];
-    let channel = |name| camera.channel(name).map(|c| &c.data[..]).unwrap_or(&[]);
+    let channel = |name| {
+        (camera.channel(name))
+            .filter(|c| c.components == 3)
+            .map_or(&[][..], |c| &c.data[..])
+    };
     let (direct, position) = (channel(DIRECT), channel(POSITION_CHANNEL));
-    let coc = projection.coc();
     let lit = direct.chunks_exact(3).zip(position.chunks_exact(3));
     for (i, (d, p)) in lit.enumerate() {
-        if d.iter().all(|&v| v <= 0.0) {
+        if !is_lit(d) {
             continue;
         }
-        let lp = projection.to_light([p[0] as f64, p[1] as f64, p[2] as f64]);
-        if lp.z.is_nan() || lp.z <= 0.0 {
-            continue;
-        }
-        let slope = coc.c0 / lp.z + coc.c1;
-        for k in 0..LIGHT_POINTS {
+        let p = [p[0] as f64, p[1] as f64, p[2] as f64];
+        for k in 0..QUERIES_PER_SAMPLE {
             let lu = 2.0 * sample(k, 0, i as u32) as f64 - 1.0;
             let lv = 2.0 * sample(k, 1, i as u32) as f64 - 1.0;
-            let (x, y) = (lp.x + slope * lu, lp.y + slope * lv);
-            if (0.0..width as f64).contains(&x) && (0.0..height as f64).contains(&y) {
-                counts[y as usize * width as usize + x as usize] += 1;
+            let Some(q) = projection.query(p, lu, lv) else {
+                break;
+            };
+            if (0.0..width as f64).contains(&q.x) && (0.0..height as f64).contains(&q.y) {
+                counts[q.y as usize * width as usize + q.x as usize] += 1;
             }
         }
     }
@@ -71,13 +80,14 @@ pub fn samples_per_cell(light: &SampleBuffer) -> Vec<u32> {
     counts
 }
 
-/// The samples per cell that the camera's queries meet in the light field `light` (grid of
-/// `projection`), as the input rate of its reconstruction: the mean over the queries of
-/// their cell's sample count, rounded up to a power of two as
-/// [`dispersion::nominal_spp`](super::dispersion::nominal_spp) rounds; `None` where no
+/// The input rate of the light field `light` (grid of `projection`) where the camera looks it
+/// up, for its reconstruction's gather radius: the samples per cell that the queries meet
+/// ([`query_counts`], a mean over the queries), rounded up to a power of two as
+/// [`nominal_spp`] rounds the mean, where that is more than [`DENSER`] times the light
+/// field's mean samples per cell; else the light field's own rate ([`nominal_spp`]), so that
+/// one spread evenly, whatever the jitter of its cells' counts, keeps it. `None` where no
 /// query lands on the grid, or where the grid is larger than its samples allow (the
-/// reconstruction then refuses the light field). A uniform light field of `n` rays per
-/// cell gives `n`'s rate.
+/// reconstruction then refuses the light field).
 pub fn queried_rate(
     projection: &LightProjection,
     camera: &SampleBuffer,
@@ -97,8 +107,12 @@ pub fn queried_rate(
         .zip(&cells)
         .map(|(&q, &c)| q as u64 * c as u64)
         .sum();
-    let mean = met.div_ceil(total).max(1);
-    u32::try_from(mean.next_power_of_two()).ok()
+    let mean = light.len() as f64 / cells.len() as f64;
+    if (met as f64) <= DENSER * mean * total as f64 {
+        return Some(nominal_spp(light));
+    }
+    let rate = met.div_ceil(total).next_power_of_two();
+    Some(u32::try_from(rate).unwrap_or(1 << 31).min(1 << 31))
 }
 
 #[cfg(test)]
@@ -164,7 +178,7 @@ mod tests {
         let points = [[0.5f32, 0.0, 0.5], [0.5, 0.0, 0.5], [-2.0, 0.0, 2.0]];
         let counts = query_counts(&p, &camera(&points, &[true, true, false]), 32, 32);
         // Two lit samples, every query of theirs on the grid; the unlit one asks nothing.
-        assert_eq!(counts.iter().sum::<u32>(), 2 * LIGHT_POINTS);
+        assert_eq!(counts.iter().sum::<u32>(), 2 * QUERIES_PER_SAMPLE);
         let lp = p.to_light([0.5, 0.0, 0.5]);
         let reach = (p.coc().c0 / lp.z + p.coc().c1).abs() + 1.0;
         for (cell, &n) in counts.iter().enumerate() {
@@ -176,26 +190,38 @@ mod tests {
     }
 
     #[test]
-    fn the_queried_rate_is_the_rate_where_the_queries_land() {
+    fn an_evenly_spread_light_field_keeps_its_own_rate() {
+        let p = projection();
+        let camera = camera(&[[0.5f32, 0.0, 0.5]; 4], &[true; 4]);
+        for rays in [1, 3, 4, 8] {
+            let even = light_field(&p, |_, _| rays);
+            assert_eq!(queried_rate(&p, &camera, &even), Some(nominal_spp(&even)));
+        }
+        // 3 to 5 rays per cell, 4 on average: the queried cells may hold 5.
+        let jittered = light_field(&p, |x, y| 3 + (x * 7 + y * 3) % 3);
+        assert_eq!(nominal_spp(&jittered), 4);
+        assert_eq!(queried_rate(&p, &camera, &jittered), Some(4));
+    }
+
+    #[test]
+    fn a_light_field_dense_where_it_is_queried_takes_the_rate_there() {
         let p = projection();
         let points = [[0.5f32, 0.0, 0.5]; 4];
         let camera = camera(&points, &[true; 4]);
-        let uniform = light_field(&p, |_, _| 3);
-        assert_eq!(queried_rate(&p, &camera, &uniform), Some(4));
-        let queried: Vec<usize> = query_counts(&p, &camera, 32, 32)
-            .iter()
-            .enumerate()
-            .filter(|(_, &n)| n > 0)
-            .map(|(cell, _)| cell)
-            .collect();
-        let dense = light_field(&p, |x, y| {
-            if queried.contains(&((y * 32 + x) as usize)) {
-                20
-            } else {
-                1
-            }
-        });
-        assert_eq!(queried_rate(&p, &camera, &dense), Some(32));
+        let queries = query_counts(&p, &camera, 32, 32);
+        let queried = |x: u32, y: u32| queries[(y * 32 + x) as usize] > 0;
+        // 64 rays in each queried cell, 2 elsewhere.
+        let dense = light_field(&p, |x, y| if queried(x, y) { 64 } else { 2 });
+        let cells = queries.iter().filter(|&&q| q > 0).count() as f64;
+        let mean = (64.0 * cells + 2.0 * (1024.0 - cells)) / 1024.0;
+        assert!(64.0 > 4.0 * mean, "{cells} queried cells");
+        assert_eq!(queried_rate(&p, &camera, &dense), Some(64));
+        // Barely denser where queried: the light field's own rate.
+        let slightly = light_field(&p, |x, y| if queried(x, y) { 5 } else { 4 });
+        assert_eq!(
+            queried_rate(&p, &camera, &slightly),
+            Some(nominal_spp(&slightly))
+        );
         let unlit = self::camera(&points, &[false; 4]);
         assert_eq!(queried_rate(&p, &unlit, &dense), None);
     }

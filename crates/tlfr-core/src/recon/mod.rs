@@ -201,9 +201,9 @@ impl Reconstructor {
         Ok(Preparation::of(buffer, false, None)?.build().0)
     }
 
-    /// As [`Reconstructor::new`], with the gather radius of `nominal_spp` samples per pixel
-    /// (a power of two) in place of the buffer's mean rate: for a buffer whose samples are
-    /// denser where it is queried than on average.
+    /// As [`Reconstructor::new`], with the gather radius ([`dispersion::dispersion`]) of
+    /// `nominal_spp` samples per pixel in place of the buffer's mean rate: for a buffer whose
+    /// samples are denser where it is queried than on average.
     pub fn at_rate(buffer: &SampleBuffer, nominal_spp: u32) -> Result<Reconstructor> {
         Ok(Preparation::of(buffer, false, None)?
             .at_rate(nominal_spp)

@@ -170,15 +170,12 @@ impl ShadowReconstructor {
         t: f32,
         scratch: &mut Scratch,
     ) -> Option<(f32, [f32; 2])> {
-        let lp = self.projection.to_light(p.map(|c| c as f64));
-        if lp.z.is_nan() || lp.z <= 0.0 {
-            return None;
-        }
-        let coc = self.projection.coc();
-        let slope = coc.c0 / lp.z + coc.c1;
+        let lp = self
+            .projection
+            .query(p.map(|c| c as f64), lu as f64, lv as f64)?;
         let query = Location {
-            x: (lp.x + slope * lu as f64) as f32,
-            y: (lp.y + slope * lv as f64) as f32,
+            x: lp.x as f32,
+            y: lp.y as f32,
             u: lu,
             v: lv,
             t,
