@@ -23,6 +23,7 @@ use crate::math::{Ray, Vec3};
 use crate::render::{check_rendered_buffer, prepare, split_channels, RenderOptions};
 use crate::scene::Scene;
 use rayon::prelude::*;
+use tlfr_core::recon::blend::local_means;
 use tlfr_core::recon::light_footprint::query_counts;
 use tlfr_core::recon::shadow::ShadowReconstructor;
 use tlfr_core::sample::channel_names::{ALBEDO, DIRECT, INDIRECT, NORMAL};
@@ -310,35 +311,20 @@ fn rays_per_cell(
     shadow: &ShadowOptions,
 ) -> Vec<u32> {
     let (width, height) = (shadow.width as usize, shadow.height as usize);
-    let queries = query_counts(projection, camera, shadow.width, shadow.height);
-    let density = box_mean(&queries, width, height, QUERY_SMOOTHING);
-    let mean = density.iter().sum::<f64>() / density.len() as f64;
+    let queries: Vec<f32> = query_counts(projection, camera, shadow.width, shadow.height)
+        .iter()
+        .map(|&q| q as f32)
+        .collect();
+    let density = local_means(&queries, width, height, QUERY_SMOOTHING);
+    let mean = density.iter().map(|&d| d as f64).sum::<f64>() / density.len() as f64;
     if mean <= 0.0 {
         return vec![shadow.spp; density.len()];
     }
     let weights: Vec<f64> = density
         .iter()
-        .map(|&d| (d / mean).max(MIN_RELATIVE_DENSITY).sqrt())
+        .map(|&d| (d as f64 / mean).max(MIN_RELATIVE_DENSITY).sqrt())
         .collect();
     apportion(&weights, shadow.spp as u64 * density.len() as u64)
-}
-
-/// The mean of each element of a `width` x `height` grid over the square window of
-/// half-width `radius` around it, clipped to the grid.
-fn box_mean(values: &[u32], width: usize, height: usize, radius: usize) -> Vec<f64> {
-    let mut out = vec![0.0; values.len()];
-    for y in 0..height {
-        let rows = y.saturating_sub(radius)..(y + radius + 1).min(height);
-        for x in 0..width {
-            let columns = x.saturating_sub(radius)..(x + radius + 1).min(width);
-            let window = rows
-                .clone()
-                .flat_map(|r| columns.clone().map(move |c| r * width + c));
-            let (sum, n) = window.fold((0u64, 0u64), |(s, n), i| (s + values[i] as u64, n + 1));
-            out[y * width + x] = sum as f64 / n as f64;
-        }
-    }
-    out
 }
 
 /// `total` split in proportion to `weights` (all positive): each share is the difference of
@@ -407,7 +393,7 @@ pub fn visibility_agreement(
     let mut scratch = Default::default();
     let mut agreement = VisibilityAgreement::default();
     for i in (0..camera.len()).step_by(step.max(1)) {
-        if direct.get(i).iter().all(|&d| d <= 0.0) {
+        if !is_lit(direct.get(i)) {
             continue;
         }
         let (a, b) = (sample(i as u32, 0, 99), sample(i as u32, 1, 99));
@@ -517,14 +503,5 @@ mod tests {
             rays_per_cell(&projection, &unlit, &shadow),
             vec![4; 32 * 32]
         );
-    }
-
-    #[test]
-    fn box_mean_averages_the_window_inside_the_grid() {
-        let values = [0, 0, 0, 0, 9, 0, 0, 0, 0];
-        let mean = box_mean(&values, 3, 3, 1);
-        assert_eq!(mean[4], 1.0);
-        assert_eq!(mean[0], 9.0 / 4.0);
-        assert_eq!(mean[1], 9.0 / 6.0);
     }
 }

@@ -8,7 +8,7 @@ use tlfr_core::format::native;
 use tlfr_core::image::Image;
 use tlfr_core::metrics::{mse, psnr};
 use tlfr_core::recon::dispersion::dispersion;
-use tlfr_core::recon::light_footprint::{queried_rate, query_counts, samples_per_cell};
+use tlfr_core::recon::light_footprint::{queried_rate, query_counts};
 use tlfr_core::recon::shadow::{lit_fraction, reconstruct_shadowed, ShadowReconstructor};
 use tlfr_core::recon::{reconstruct, ReconstructOptions};
 use tlfr_core::refocus::focus_buffer_at;
@@ -171,7 +171,7 @@ fn light_space_rays_follow_the_camera_queries() {
     assert_eq!(rays.light, (w * h * spp) as u64);
     let projection = &buffer.shadow.projection;
     let queries = query_counts(projection, &buffer.camera, w, h);
-    let rays_per_cell = samples_per_cell(&buffer.shadow.samples);
+    let rays_per_cell = buffer.shadow.samples.samples_per_pixel();
     // Rays per cell as the queries meet them, and in the cells no query lands in.
     let pairs = queries.iter().zip(&rays_per_cell);
     let met = pairs

@@ -197,7 +197,7 @@ fn box_weight(recon: f32, boxed: f32) -> f32 {
 /// The mean of the finite values of `values` (row-major, `width` x `height`) over the
 /// `(2 radius + 1)^2` window around each pixel, clipped to the image; infinite where the
 /// window holds none.
-pub(super) fn local_means(values: &[f32], width: usize, height: usize, radius: usize) -> Vec<f32> {
+pub fn local_means(values: &[f32], width: usize, height: usize, radius: usize) -> Vec<f32> {
     SummedArea::new(values, width, height).map_windows(radius, window_mean)
 }
 

@@ -64,25 +64,10 @@ pub fn query_counts(
     counts
 }
 
-/// The number of light-space samples of each cell of `light`'s grid (row-major), by the
-/// cell its `(x, y)` falls in (empty for an empty grid).
-pub fn samples_per_cell(light: &SampleBuffer) -> Vec<u32> {
-    let (width, height) = (light.width as usize, light.height as usize);
-    let mut counts = vec![0u32; width * height];
-    if counts.is_empty() {
-        return counts;
-    }
-    for s in &light.samples {
-        let x = (s.x.max(0.0) as usize).min(width - 1);
-        let y = (s.y.max(0.0) as usize).min(height - 1);
-        counts[y * width + x] += 1;
-    }
-    counts
-}
-
 /// The input rate of the light field `light` (grid of `projection`) where the camera looks it
 /// up, for its reconstruction's gather radius: the samples per cell that the queries meet
-/// ([`query_counts`], a mean over the queries), rounded up to a power of two as
+/// ([`query_counts`], a mean over the queries, of [`SampleBuffer::samples_per_pixel`]),
+/// rounded up to a power of two as
 /// [`nominal_spp`] rounds the mean, where that is more than [`DENSER`] times the light
 /// field's mean samples per cell; else the light field's own rate ([`nominal_spp`]), so that
 /// one spread evenly, whatever the jitter of its cells' counts, keeps it. `None` where no
@@ -97,7 +82,7 @@ pub fn queried_rate(
         return None;
     }
     let queries = query_counts(projection, camera, light.width, light.height);
-    let cells = samples_per_cell(light);
+    let cells = light.samples_per_pixel();
     let total: u64 = queries.iter().map(|&q| q as u64).sum();
     if total == 0 {
         return None;

@@ -26,7 +26,9 @@ use crate::image::Image;
 use crate::sample::channel_names::{DIRECT, INDIRECT, NORMAL};
 use crate::sample::SampleBuffer;
 use crate::sampling::{hash_words, pixel_coordinate, sample, square_to_disk};
-use crate::shadow::{LightProjection, ShadowedBuffer, POSITION_CHANNEL, VELOCITY_CHANNEL};
+use crate::shadow::{
+    LightPoint, LightProjection, ShadowedBuffer, POSITION_CHANNEL, VELOCITY_CHANNEL,
+};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
@@ -173,6 +175,13 @@ impl ShadowReconstructor {
         let lp = self
             .projection
             .query(p.map(|c| c as f64), lu as f64, lv as f64)?;
+        let query = self.light_location(&lp, lu, lv, t)?;
+        Some((lp.z as f32, self.visible_depth_moments(&query, scratch)))
+    }
+
+    /// The light-space location of the look-up `lp` for light point `(lu, lv)` at time `t`
+    /// ([`LightProjection::query`]); `None` where it leaves the grid.
+    fn light_location(&self, lp: &LightPoint, lu: f32, lv: f32, t: f32) -> Option<Location> {
         let query = Location {
             x: lp.x as f32,
             y: lp.y as f32,
@@ -182,7 +191,7 @@ impl ShadowReconstructor {
         };
         let inside = (0.0..self.light_size.0).contains(&query.x)
             && (0.0..self.light_size.1).contains(&query.y);
-        inside.then(|| (lp.z as f32, self.visible_depth_moments(&query, scratch)))
+        inside.then_some(query)
     }
 
     /// The depth moments `(E[z], E[z^2])` of the surface covering light-space location `q`,
@@ -236,12 +245,11 @@ impl ShadowReconstructor {
     /// receiver samples seen from other light points reproject among the occluder's: those
     /// the occluder hides from this light point are left out of the mixture.
     pub fn visibility(&self, p: [f32; 3], lu: f32, lv: f32, t: f32, scratch: &mut Scratch) -> f32 {
-        let lp = self.projection.to_light(p.map(|c| c as f64));
-        if lp.z.is_nan() || lp.z <= 0.0 {
+        let Some(lp) = (self.projection).query(p.map(|c| c as f64), lu as f64, lv as f64) else {
             return 0.0;
-        }
-        match self.depth_moments(p, lu, lv, t, scratch) {
-            Some((receiver, moments)) => lit_fraction(receiver, moments),
+        };
+        match self.light_location(&lp, lu, lv, t) {
+            Some(q) => lit_fraction(lp.z as f32, self.visible_depth_moments(&q, scratch)),
             None => 1.0,
         }
     }
