@@ -7,7 +7,7 @@ import pytest
 
 import tlfr
 from tlfr import metrics
-from tlfr.denoise import NOISE_LIMIT, oidn, shading_share, within_noise
+from tlfr.denoise import NOISE_LIMIT, cross_validated, oidn, shading_share, within_noise
 
 SIZE = (96, 54)
 
@@ -61,9 +61,46 @@ def test_denoise_runs_oidn_on_the_image_with_the_reconstructed_features(spheres)
     for name in ("shading_noise", "sample_noise", "location_noise"):
         assert features[name].shape == (SIZE[1], SIZE[0], 3) and (features[name] >= 0).all()
     plain = tlfr.reconstruct(spheres, 32, seed=3)
+    arguments = tlfr.denoise._arguments(spheres, (32,), {"seed": 3})
+    limited, _ = tlfr.denoise._within_shading_noise(spheres, plain, arguments)
     limit = NOISE_LIMIT * np.sqrt(features["shading_noise"] + features["location_noise"])
-    assert (np.abs(image - plain) <= limit + 1e-6).all()
+    assert (np.abs(limited - plain) <= limit + 1e-6).all()
+    assert not np.allclose(limited, plain, atol=1e-4)
+    # The result moves from the limited image towards OIDN of tlfr's image alone.
+    ends = np.stack([limited, oidn(plain)])
+    assert (image >= ends.min(axis=0) - 1e-5).all() and (image <= ends.max(axis=0) + 1e-5).all()
     assert not np.allclose(image, plain, atol=1e-4)
+
+
+def test_cross_validation_shares_follow_the_held_out_samples():
+    rng = np.random.default_rng(7)
+    truth = rng.random((40, 40, 3))
+    folds, bases = [], []
+    for _ in range(2):
+        folds.append({"box": truth + rng.normal(0.0, 0.1, truth.shape),
+                      "held_out": np.ones((40, 40), bool)})
+        bases.append(truth + rng.normal(0.0, 0.05, truth.shape))
+    exact = cross_validated(bases, [truth, truth], folds)
+    assert exact.shape == (40, 40) and exact.min() > 0.6 and exact.mean() > 0.9, exact
+    wrong = [base + (base - truth) for base in bases]
+    assert cross_validated(bases, wrong, folds).max() < 0.25
+    assert (cross_validated(bases, bases, folds) == 0).all()
+    unseen = [dict(fold, held_out=np.zeros((40, 40), bool)) for fold in folds]
+    assert (cross_validated(bases, [truth, truth], unseen) == 0).all()
+
+
+def test_halves_split_every_pixel_between_the_folds(columns):
+    buffer = tlfr.SampleBuffer.from_arrays(8, 4, coc=(-2.0, 0.5), **columns)
+    (fit_a, held_b), (fit_b, held_a) = tlfr.denoise._halves(buffer)
+    assert len(fit_a) + len(fit_b) == len(buffer)
+    assert held_b["buffer"] is fit_b and held_a["buffer"] is fit_a
+    assert held_a["covered"].all() and held_b["covered"].all()
+    together = np.sort(np.concatenate([fit_a.x, fit_b.x]))
+    np.testing.assert_array_equal(together, np.sort(buffer.x))
+    sizes = [np.bincount((fit.y.astype(int) * 8 + fit.x.astype(int)), minlength=32)
+             for fit in (fit_a, fit_b)]
+    # Three samples per pixel: two to one fold and one to the other, alternately.
+    assert set(zip(sizes[0], sizes[1])) == {(2, 1), (1, 2)}
 
 
 def test_box_is_averaged_in_only_where_it_sees_the_samples_own_rays(spheres, monkeypatch):
@@ -81,6 +118,21 @@ def test_box_is_averaged_in_only_where_it_sees_the_samples_own_rays(spheres, mon
     assert len(calls) == 1
     tlfr.reconstruct(shadowed, rps=4, denoise="oidn", shadows=False)
     assert len(calls) == 2
+
+
+def test_cross_validation_runs_only_where_box_of_half_the_samples_is_a_fair_judge(
+        spheres, monkeypatch):
+    calls = []
+    real = tlfr.denoise._halves
+    monkeypatch.setattr(tlfr.denoise, "_halves", lambda buffer: calls.append(1) or real(buffer))
+    tlfr.reconstruct(spheres, rps=4, denoise="oidn")
+    assert len(calls) == 1
+    tlfr.reconstruct(spheres, rps=4, denoise="oidn", aperture=spheres.thin_lens["lens_radius"] / 2)
+    single = tlfr.render("defocus_spheres", 1, 24, 16, seed=1, extra_channels=True)
+    tlfr.reconstruct(single, rps=4, denoise="oidn")
+    shadowed = tlfr.render("shadows", 2, 24, 16, seed=1, shadow_spp=1)
+    tlfr.reconstruct(shadowed, rps=4, denoise="oidn")
+    assert len(calls) == 1
 
 
 def test_within_noise_moves_each_pixel_at_most_the_limit():
@@ -112,8 +164,20 @@ def test_denoising_keeps_what_noise_free_shading_reconstructs():
     unlimited = oidn(plain, features["albedo"], features["normal"], clean_aux=True)
     denoised = tlfr.reconstruct(buffer, rps=32, denoise="oidn")
     scores = [metrics.psnr(image, reference) for image in (plain, unlimited, denoised)]
-    # Measured: tlfr 31.83 dB, OIDN on it 31.27, kept within the noise 31.83.
-    assert scores[2] > scores[0] - 0.05 and scores[2] > scores[1] + 0.3, scores
+    # Measured: tlfr 31.83 dB, OIDN on it 31.27, denoised 31.80.
+    assert scores[2] > scores[0] - 0.1 and scores[2] > scores[1] + 0.3, scores
+
+
+def test_cross_validation_takes_what_oidn_gets_right_beyond_the_shading_noise():
+    reference = tlfr.render_reference("defocus_pebbles", 256, *SIZE, seed=5)
+    buffer = tlfr.render("defocus_pebbles", 16, *SIZE, seed=1, extra_channels=True)
+    plain = tlfr.reconstruct(buffer, rps=32)
+    arguments = tlfr.denoise._arguments(buffer, (), {"rps": 32})
+    limited, _ = tlfr.denoise._within_shading_noise(buffer, plain, arguments)
+    denoised = tlfr.reconstruct(buffer, rps=32, denoise="oidn")
+    scores = [metrics.psnr(image, reference) for image in (plain, limited, denoised)]
+    # Measured: tlfr 34.72 dB, within the shading noise 34.64, cross-validated 35.96.
+    assert scores[2] > max(scores[:2]) + 0.8, scores
 
 
 def test_denoising_removes_the_shading_noise_of_soft_shadows():

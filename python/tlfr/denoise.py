@@ -19,7 +19,17 @@ tlfr's colour with tlfr's own reconstructed albedo and normal
   samples' own shading, and that of its locations' integration of shading (colour over
   albedo, so that texture does not count), which ``reconstruct_features(...,
   shading_noise=True)`` measures (for a shadow light field, on the camera samples'
-  unshadowed colour: the reconstructed shadows' own noise is not in it).
+  unshadowed colour: the reconstructed shadows' own noise is not in it);
+- that limit also keeps out what OIDN gets right where tlfr's image is wrong without being
+  noisy in shading: edges of fine in-focus texture placed from few samples, the integration
+  of strong defocus over the lens. So the samples are split in two halves; tlfr's image of
+  each, denoised as above (without box's image) and by OIDN alone (colour), is compared
+  with box integration of the other half, whose noise is independent of theirs; and each
+  pixel moves from the limited result towards OIDN of tlfr's image by the least-squares
+  share of that step that the comparison finds over the
+  :data:`VALIDATION_RADIUS` window (:func:`cross_validated`), rescaled from half of the
+  samples to all of them; not where OIDN of box's image was averaged in, nor with one
+  sample in a pixel, nor where box does not see the samples' own rays.
 
 OIDN comes from the optional ``pyoidn`` package: ``pip install tlfr[oidn]``.
 """
@@ -50,6 +60,10 @@ BOX_SHARE = 0.5
 #: square over a window) before the denoised box image's share falls: where box is much
 #: noisier than its shading noise (strong defocus at 1 spp), OIDN makes up detail from it.
 AGREEMENT = 2.0
+
+#: Half-width in pixels of the windows over which :func:`cross_validated` weighs a denoised
+#: image against box integration of the other half of the samples.
+VALIDATION_RADIUS = 8
 
 #: Half-width in pixels of the windows over which box's difference from tlfr's image
 #: measures box's noise, and the two denoised images' difference is measured.
@@ -101,9 +115,11 @@ def reconstruct(buffer, *args: Any, denoise: Optional[str] = None, **kwargs: Any
     normal reconstructed at the same locations (method ``tlfr`` only; the samples need
     ``albedo`` and ``normal`` channels; ``pip install tlfr[oidn]``), averages in OIDN of box
     integration's image where box's noise is shading noise, keeps every pixel within
-    :data:`NOISE_LIMIT` times the shading noise of tlfr's image (see the module's
-    documentation), and returns the denoised image (with the reconstruction's ``stats`` when
-    asked). ``denoise=None``, the default, returns tlfr's image as it is.
+    :data:`NOISE_LIMIT` times the shading noise of tlfr's image, moves it from there towards
+    OIDN of tlfr's image alone as far as a cross-validation on the two halves of the samples
+    finds it helps (see the module's documentation; it reconstructs each half once more),
+    and returns the denoised image (with the reconstruction's ``stats`` when asked).
+    ``denoise=None``, the default, returns tlfr's image as it is.
     """
     if denoise is None:
         return _tlfr.reconstruct(buffer, *args, **kwargs)
@@ -127,9 +143,32 @@ def reconstruct(buffer, *args: Any, denoise: Optional[str] = None, **kwargs: Any
 
 
 def _denoised(buffer, image: np.ndarray, arguments: dict) -> np.ndarray:
-    """tlfr's ``image`` of ``buffer`` (reconstructed with ``arguments``) denoised: OIDN of
-    it with the reconstructed features, OIDN of box's image averaged in where box sees the
-    samples' own rays, the result kept within :func:`within_noise` of ``image``."""
+    """tlfr's ``image`` of ``buffer`` (reconstructed with ``arguments``) denoised:
+    :func:`_within_shading_noise`; then, where box sees the samples' own rays and every pixel
+    has two samples or more, moved towards OIDN of ``image`` alone by the share that
+    :func:`cross_validated` finds for that step on the halves of the samples, less where
+    OIDN of box's image was averaged in."""
+    limited, box_share = _within_shading_noise(buffer, image, arguments)
+    # With one sample in a pixel, half of the samples leave it empty, and box integration of
+    # a half, with holes, tells nothing of the whole's denoised image.
+    if not _box_sees_the_samples_rays(buffer, arguments) or buffer.spp_range[0] < 2:
+        return limited
+    folds = [_fold(fit, held_out, arguments) for fit, held_out in _halves(buffer)]
+    share = cross_validated([f["limited"] for f in folds], [f["colour"] for f in folds], folds)
+    # Found on half of the samples, whose images carry twice the noise: with OIDN's own error
+    # the same, the share s that suits them suits the whole at s / (2 - s).
+    share = share / (2.0 - share)
+    # The folds' box images are halves of stratified sets, whose errors are opposite: they
+    # cannot judge a step that box's own noise enters, so the share falls where box's is in.
+    share *= 1.0 - box_share / BOX_SHARE
+    return (limited + share[..., None] * (oidn(image) - limited)).astype(np.float32)
+
+
+def _within_shading_noise(buffer, image: np.ndarray, arguments: dict, with_box: bool = True):
+    """OIDN of tlfr's ``image`` of ``buffer`` with the reconstructed features, OIDN of box's
+    image averaged in where box sees the samples' own rays (and ``with_box``), the result
+    kept within :func:`within_noise` of ``image``; and, per pixel, the share of OIDN of box's
+    image."""
     features = _tlfr.reconstruct_features(
         buffer, rps=arguments["rps"], threads=arguments["threads"],
         focus_distance=arguments["focus_distance"], aperture=arguments["aperture"],
@@ -139,9 +178,78 @@ def _denoised(buffer, image: np.ndarray, arguments: dict) -> np.ndarray:
     # excavator and dof_motion_toys at 4 and 16 spp).
     noise = features["shading_noise"] + features["location_noise"]
     denoised = oidn(image, features["albedo"], features["normal"], clean_aux=True)
-    if _box_sees_the_samples_rays(buffer, arguments):
-        denoised = _with_denoised_box(buffer, image, denoised, features, noise, arguments)
-    return within_noise(image, denoised, noise)
+    share = np.zeros(image.shape[:2])
+    if with_box and _box_sees_the_samples_rays(buffer, arguments):
+        denoised, share = _with_denoised_box(buffer, image, denoised, features, noise, arguments)
+    return within_noise(image, denoised, noise), share
+
+
+def cross_validated(bases: list, candidates: list, folds: list) -> np.ndarray:
+    """Per pixel, in [0, 1], how far to move an image towards a candidate: the least-squares
+    share over the :data:`VALIDATION_RADIUS` window, where each fold's ``bases`` and
+    ``candidates`` (made from one half of the samples) are compared with box integration of
+    the other half, whose noise is independent of theirs (the same comparison on all of the
+    samples favours the image, whose errors box shares)."""
+    numerator, denominator = 0.0, 0.0
+    for base, candidate, fold in zip(bases, candidates, folds):
+        held = fold["held_out"][..., None]
+        step = (candidate - base) * held
+        numerator = numerator + window_sum(np.sum((fold["box"] - base) * step, axis=2))
+        denominator = denominator + window_sum(np.sum(step * step, axis=2))
+    share = np.divide(numerator, denominator, out=np.zeros_like(numerator),
+                      where=denominator > 0)
+    return np.clip(share, 0.0, 1.0)
+
+
+def _fold(fit, held_out, arguments: dict) -> dict:
+    """One fold of :func:`cross_validated`: tlfr's image of the ``fit`` half denoised within
+    its shading noise (without box: see :func:`_denoised`) and by OIDN alone, and box
+    integration of the ``held_out`` half with the pixels where it has samples, all over the
+    image's window."""
+    options = {key: value for key, value in arguments.items()
+               if key not in ("buffer", "stats") and value is not Ellipsis}
+    window = held_out["window"]
+    fitted = _tlfr.reconstruct(fit, **options)[window]
+    box = _tlfr.reconstruct(held_out["buffer"], method="box", threads=arguments["threads"],
+                            focus_distance=arguments["focus_distance"],
+                            aperture=arguments["aperture"], shadows=arguments["shadows"])
+    limited, _ = _within_shading_noise(fit, fitted, arguments, with_box=False)
+    return {"limited": limited, "colour": oidn(fitted), "box": box[window],
+            "held_out": held_out["covered"]}
+
+
+def _halves(buffer) -> list:
+    """The two folds of ``buffer``'s samples, each ``(fit, held_out)``: a buffer of half of
+    them, and the other half with the image's window and the pixels it covers. Each pixel's
+    samples, in their stored order (a stratified prefix and the rest, for a renderer that
+    stores them in sampling order), are cut in two: the first half goes to one fold on pixels
+    of even ``x + y`` and to the other on odd ones, so that an odd count's larger half
+    alternates between the folds."""
+    arrays = buffer.arrays()
+    width, height = buffer.width, buffer.height
+    column = np.clip(np.floor(arrays["x"]), 0, width - 1).astype(np.int64)
+    row = np.clip(np.floor(arrays["y"]), 0, height - 1).astype(np.int64)
+    pixel = row * width + column
+    order = np.argsort(pixel, kind="stable")
+    count = np.bincount(pixel, minlength=width * height)
+    start = np.cumsum(count) - count
+    rank = np.empty(len(pixel), np.int64)
+    rank[order] = np.arange(len(pixel)) - start[pixel[order]]
+    first = 2 * rank < count[pixel]
+    side = first ^ ((column + row) % 2 == 1)
+    x, y, w, h = buffer.display_window or (0, 0, width, height)
+    window = (slice(y, y + h), slice(x, x + w))
+    camera = dict(coc=buffer.coc, thin_lens=buffer.thin_lens, shutter=buffer.shutter)
+    parts = []
+    for keep in (side, ~side):
+        fields = {name: values[keep] for name, values in arrays.items()}
+        channels = {name: fields.pop(name) for name in buffer.channel_names}
+        covered = np.bincount(pixel[keep], minlength=width * height).reshape(height, width) > 0
+        parts.append((_tlfr.SampleBuffer.from_arrays(width, height, **fields, **camera,
+                                                     channels=channels),
+                      covered[window]))
+    return [(parts[k][0], {"buffer": parts[1 - k][0], "covered": parts[1 - k][1],
+                           "window": window}) for k in (0, 1)]
 
 
 def _box_sees_the_samples_rays(buffer, arguments: dict) -> bool:
@@ -154,9 +262,9 @@ def _box_sees_the_samples_rays(buffer, arguments: dict) -> bool:
     return aperture is None or (lens is not None and math.isclose(aperture, lens["lens_radius"]))
 
 
-def _with_denoised_box(buffer, image, denoised, features, noise, arguments) -> np.ndarray:
+def _with_denoised_box(buffer, image, denoised, features, noise, arguments):
     """``denoised`` (OIDN of tlfr's ``image``) with OIDN of box's image averaged in, by
-    :data:`BOX_SHARE` times :func:`shading_share` times :func:`agreement`."""
+    :data:`BOX_SHARE` times :func:`shading_share` times :func:`agreement`; and that share."""
     box = _tlfr.reconstruct(
         buffer, method="box", threads=arguments["threads"],
         focus_distance=arguments["focus_distance"], aperture=arguments["aperture"],
@@ -165,7 +273,7 @@ def _with_denoised_box(buffer, image, denoised, features, noise, arguments) -> n
     spp = len(buffer) / (buffer.width * buffer.height)
     share = BOX_SHARE * shading_share(image, box, features["sample_noise"], spp)
     share *= agreement(denoised, box_denoised, noise)
-    return denoised + share[..., None] * (box_denoised - denoised)
+    return denoised + share[..., None] * (box_denoised - denoised), share
 
 
 def agreement(denoised: np.ndarray, box_denoised: np.ndarray, noise: np.ndarray) -> np.ndarray:
@@ -193,8 +301,20 @@ def shading_share(image: np.ndarray, box: np.ndarray, sample_noise: np.ndarray,
 
 
 def window_mean(values: np.ndarray, radius: int) -> np.ndarray:
-    """The mean of a 2-D array over the ``(2 radius + 1)^2`` window around each element,
-    clipped to the array."""
+    """The mean of a 2-D array of non-negative values over the ``(2 radius + 1)^2`` window
+    around each element, clipped to the array."""
+    total, count = _window_totals(values, radius)
+    return np.maximum(total / count, 0.0)
+
+
+def window_sum(values: np.ndarray, radius: Optional[int] = None) -> np.ndarray:
+    """The sum of a 2-D array over the ``(2 radius + 1)^2`` window around each element
+    (radius :data:`VALIDATION_RADIUS` by default), clipped to the array."""
+    return _window_totals(values, VALIDATION_RADIUS if radius is None else radius)[0]
+
+
+def _window_totals(values: np.ndarray, radius: int):
+    """Each element's window sum of ``values`` and how many elements the window holds."""
     height, width = values.shape
     sums = np.zeros((height + 1, width + 1))
     sums[1:, 1:] = np.cumsum(np.cumsum(values, axis=0), axis=1)
@@ -203,8 +323,7 @@ def window_mean(values: np.ndarray, radius: int) -> np.ndarray:
     x0 = np.clip(np.arange(width) - radius, 0, width)
     x1 = np.clip(np.arange(width) + radius + 1, 0, width)
     total = (sums[y1][:, x1] - sums[y0][:, x1] - sums[y1][:, x0] + sums[y0][:, x0])
-    count = np.outer(y1 - y0, x1 - x0)
-    return np.maximum(total / count, 0.0)
+    return total, np.outer(y1 - y0, x1 - x0)
 
 
 def within_noise(image: np.ndarray, denoised: np.ndarray, variance: np.ndarray) -> np.ndarray:
