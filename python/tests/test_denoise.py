@@ -101,6 +101,11 @@ def test_halves_split_every_pixel_between_the_folds(columns):
              for fit in (fit_a, fit_b)]
     # Three samples per pixel: two to one fold and one to the other, alternately.
     assert set(zip(sizes[0], sizes[1])) == {(2, 1), (1, 2)}
+    single = tlfr.SampleBuffer.from_arrays(
+        8, 4, coc=(-2.0, 0.5), **{name: values[::3] for name, values in columns.items()})
+    (_, held), _ = tlfr.denoise._halves(single)
+    checker = np.add.outer(np.arange(4), np.arange(8)) % 2 == 1
+    assert (held["covered"] == checker).all() or (held["covered"] == ~checker).all()
 
 
 def test_box_is_averaged_in_only_where_it_sees_the_samples_own_rays(spheres, monkeypatch):
@@ -120,17 +125,14 @@ def test_box_is_averaged_in_only_where_it_sees_the_samples_own_rays(spheres, mon
     assert len(calls) == 2
 
 
-def test_cross_validation_runs_only_where_box_of_half_the_samples_is_a_fair_judge(
-        spheres, monkeypatch):
+def test_cross_validation_runs_only_where_box_sees_the_samples_own_rays(spheres, monkeypatch):
     calls = []
     real = tlfr.denoise._halves
     monkeypatch.setattr(tlfr.denoise, "_halves", lambda buffer: calls.append(1) or real(buffer))
     tlfr.reconstruct(spheres, rps=4, denoise="oidn")
     assert len(calls) == 1
     tlfr.reconstruct(spheres, rps=4, denoise="oidn", aperture=spheres.thin_lens["lens_radius"] / 2)
-    single = tlfr.render("defocus_spheres", 1, 24, 16, seed=1, extra_channels=True)
-    tlfr.reconstruct(single, rps=4, denoise="oidn")
-    shadowed = tlfr.render("shadows", 2, 24, 16, seed=1, shadow_spp=1)
+    shadowed = tlfr.render("shadows", 1, 24, 16, seed=1, shadow_spp=1)
     tlfr.reconstruct(shadowed, rps=4, denoise="oidn")
     assert len(calls) == 1
 

@@ -28,8 +28,8 @@ tlfr's colour with tlfr's own reconstructed albedo and normal
   pixel moves from the limited result towards OIDN of tlfr's image by the least-squares
   share of that step that the comparison finds over the
   :data:`VALIDATION_RADIUS` window (:func:`cross_validated`), rescaled from half of the
-  samples to all of them; not where OIDN of box's image was averaged in, nor with one
-  sample in a pixel, nor where box does not see the samples' own rays.
+  samples to all of them; not where OIDN of box's image was averaged in, nor where box
+  does not see the samples' own rays.
 
 OIDN comes from the optional ``pyoidn`` package: ``pip install tlfr[oidn]``.
 """
@@ -144,14 +144,11 @@ def reconstruct(buffer, *args: Any, denoise: Optional[str] = None, **kwargs: Any
 
 def _denoised(buffer, image: np.ndarray, arguments: dict) -> np.ndarray:
     """tlfr's ``image`` of ``buffer`` (reconstructed with ``arguments``) denoised:
-    :func:`_within_shading_noise`; then, where box sees the samples' own rays and every pixel
-    has two samples or more, moved towards OIDN of ``image`` alone by the share that
-    :func:`cross_validated` finds for that step on the halves of the samples, less where
-    OIDN of box's image was averaged in."""
+    :func:`_within_shading_noise`; then, where box sees the samples' own rays, moved towards
+    OIDN of ``image`` alone by the share that :func:`cross_validated` finds for that step on
+    the halves of the samples, less where OIDN of box's image was averaged in."""
     limited, box_share = _within_shading_noise(buffer, image, arguments)
-    # With one sample in a pixel, half of the samples leave it empty, and box integration of
-    # a half, with holes, tells nothing of the whole's denoised image.
-    if not _box_sees_the_samples_rays(buffer, arguments) or buffer.spp_range[0] < 2:
+    if not _box_sees_the_samples_rays(buffer, arguments):
         return limited
     folds = [_fold(fit, held_out, arguments) for fit, held_out in _halves(buffer)]
     share = cross_validated([f["limited"] for f in folds], [f["colour"] for f in folds], folds)
@@ -224,7 +221,7 @@ def _halves(buffer) -> list:
     samples, in their stored order (a stratified prefix and the rest, for a renderer that
     stores them in sampling order), are cut in two: the first half goes to one fold on pixels
     of even ``x + y`` and to the other on odd ones, so that an odd count's larger half
-    alternates between the folds."""
+    alternates between the folds (at one sample per pixel, a checkerboard)."""
     arrays = buffer.arrays()
     width, height = buffer.width, buffer.height
     column = np.clip(np.floor(arrays["x"]), 0, width - 1).astype(np.int64)
