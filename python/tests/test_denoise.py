@@ -69,7 +69,7 @@ def test_denoise_runs_oidn_on_the_image_with_the_reconstructed_features(spheres)
     # The result moves from the limited image towards OIDN of tlfr's image alone.
     ends = np.stack([limited, oidn(plain)])
     assert (image >= ends.min(axis=0) - 1e-5).all() and (image <= ends.max(axis=0) + 1e-5).all()
-    assert not np.allclose(image, plain, atol=1e-4)
+    assert not np.allclose(image, limited, atol=1e-4)
 
 
 def test_cross_validation_shares_follow_the_held_out_samples():
@@ -78,19 +78,29 @@ def test_cross_validation_shares_follow_the_held_out_samples():
     folds, bases = [], []
     for _ in range(2):
         folds.append({"box": truth + rng.normal(0.0, 0.1, truth.shape),
-                      "held_out": np.ones((40, 40), bool)})
+                      "covered": np.ones((40, 40), bool)})
         bases.append(truth + rng.normal(0.0, 0.05, truth.shape))
     exact = cross_validated(bases, [truth, truth], folds)
     assert exact.shape == (40, 40) and exact.min() > 0.6 and exact.mean() > 0.9, exact
     wrong = [base + (base - truth) for base in bases]
     assert cross_validated(bases, wrong, folds).max() < 0.25
     assert (cross_validated(bases, bases, folds) == 0).all()
-    unseen = [dict(fold, held_out=np.zeros((40, 40), bool)) for fold in folds]
+    unseen = [dict(fold, covered=np.zeros((40, 40), bool)) for fold in folds]
     assert (cross_validated(bases, [truth, truth], unseen) == 0).all()
+    # One fold sees the left half of the image, the other the right: each share rests on
+    # the fold that covers the window.
+    left = np.zeros((40, 40), bool)
+    left[:, :20] = True
+    halves = [dict(folds[0], covered=left), dict(folds[1], covered=~left)]
+    assert cross_validated(bases, [truth, wrong[1]], halves)[:, :5].min() > 0.6
+    assert cross_validated(bases, [truth, wrong[1]], halves)[:, -5:].max() < 0.25
 
 
 def test_halves_split_every_pixel_between_the_folds(columns):
-    buffer = tlfr.SampleBuffer.from_arrays(8, 4, coc=(-2.0, 0.5), **columns)
+    # Stored out of pixel order: the halves follow each pixel's own order.
+    order = np.random.default_rng(3).permutation(len(columns["x"]))
+    shuffled = {name: values[order] for name, values in columns.items()}
+    buffer = tlfr.SampleBuffer.from_arrays(8, 4, coc=(-2.0, 0.5), **shuffled)
     (fit_a, held_b), (fit_b, held_a) = tlfr.denoise._halves(buffer)
     assert len(fit_a) + len(fit_b) == len(buffer)
     assert held_b["buffer"] is fit_b and held_a["buffer"] is fit_a
@@ -99,8 +109,13 @@ def test_halves_split_every_pixel_between_the_folds(columns):
     np.testing.assert_array_equal(together, np.sort(buffer.x))
     sizes = [np.bincount((fit.y.astype(int) * 8 + fit.x.astype(int)), minlength=32)
              for fit in (fit_a, fit_b)]
-    # Three samples per pixel: two to one fold and one to the other, alternately.
-    assert set(zip(sizes[0], sizes[1])) == {(2, 1), (1, 2)}
+    # Three samples per pixel: the first two stored to the first fold on pixels of even
+    # x + y, the last one on odd ones.
+    even = (np.add.outer(np.arange(4), np.arange(8)) % 2 == 0).ravel()
+    assert (sizes[0][even] == 2).all() and (sizes[0][~even] == 1).all()
+    assert (sizes[0] + sizes[1] == 3).all()
+    radiance = {tuple(r) for r in np.concatenate([fit_a.radiance, fit_b.radiance])}
+    assert radiance == {tuple(r) for r in buffer.radiance}
     single = tlfr.SampleBuffer.from_arrays(
         8, 4, coc=(-2.0, 0.5), **{name: values[::3] for name, values in columns.items()})
     (_, held), _ = tlfr.denoise._halves(single)
@@ -137,6 +152,12 @@ def test_cross_validation_runs_only_where_box_sees_the_samples_own_rays(spheres,
     assert len(calls) == 1
 
 
+def test_denoising_an_overscanned_buffer_gives_its_display_window():
+    buffer = tlfr.render("defocus_spheres", 2, 24, 16, seed=1, extra_channels=True, overscan=2)
+    image = tlfr.reconstruct(buffer, rps=4, denoise="oidn")
+    assert image.shape == (16, 24, 3) and np.isfinite(image).all()
+
+
 def test_within_noise_moves_each_pixel_at_most_the_limit():
     image = np.zeros((1, 3, 3), np.float32)
     denoised = np.array([[[0.5] * 3, [-0.5] * 3, [0.01] * 3]], np.float32)
@@ -167,7 +188,7 @@ def test_denoising_keeps_what_noise_free_shading_reconstructs():
     denoised = tlfr.reconstruct(buffer, rps=32, denoise="oidn")
     scores = [metrics.psnr(image, reference) for image in (plain, unlimited, denoised)]
     # Measured: tlfr 31.83 dB, OIDN on it 31.27, denoised 31.80.
-    assert scores[2] > scores[0] - 0.1 and scores[2] > scores[1] + 0.3, scores
+    assert scores[2] > scores[0] - 0.05 and scores[2] > scores[1] + 0.3, scores
 
 
 def test_cross_validation_takes_what_oidn_gets_right_beyond_the_shading_noise():

@@ -14,8 +14,8 @@ tlfr's colour with tlfr's own reconstructed albedo and normal
   tlfr's noise allows (:func:`agreement`); not for soft shadows from a shadow light field,
   whose samples have no shadowed colour of their own, nor with a new aperture;
 - OIDN cannot tell fine texture, or the aliasing left by reconstruction, from noise, and on
-  a clean image it only blurs; so the result moves no pixel further from tlfr's than
-  :data:`NOISE_LIMIT` times the shading noise tlfr's colour keeps there: that of its
+  a clean image it only blurs; so that denoised image moves no pixel further from tlfr's
+  than :data:`NOISE_LIMIT` times the shading noise tlfr's colour keeps there: that of its
   samples' own shading, and that of its locations' integration of shading (colour over
   albedo, so that texture does not count), which ``reconstruct_features(...,
   shading_noise=True)`` measures (for a shadow light field, on the camera samples'
@@ -28,8 +28,8 @@ tlfr's colour with tlfr's own reconstructed albedo and normal
   pixel moves from the limited result towards OIDN of tlfr's image by the least-squares
   share of that step that the comparison finds over the
   :data:`VALIDATION_RADIUS` window (:func:`cross_validated`), rescaled from half of the
-  samples to all of them; not where OIDN of box's image was averaged in, nor where box
-  does not see the samples' own rays.
+  samples to all of them; less where OIDN of box's image was averaged in, and not where
+  box does not see the samples' own rays.
 
 OIDN comes from the optional ``pyoidn`` package: ``pip install tlfr[oidn]``.
 """
@@ -47,9 +47,10 @@ from . import _tlfr
 #: What ``pip`` installs to make OIDN available.
 INSTALL_HINT = "pip install tlfr[oidn]"
 
-#: How many standard deviations of the shading noise left in tlfr's colour OIDN may move a
-#: pixel by. Where shading is noise-free and smooth, OIDN can only blur what tlfr
-#: reconstructed (fine texture, aliasing it cannot tell from noise), so it is kept out.
+#: How many standard deviations of the shading noise left in tlfr's colour OIDN with the
+#: features may move a pixel by. Where shading is noise-free and smooth, OIDN can only blur
+#: what tlfr reconstructed (fine texture, aliasing it cannot tell from noise), so it is kept
+#: out; only the cross-validated step (:func:`cross_validated`) goes further.
 NOISE_LIMIT = 2.0
 
 #: The largest share of the denoised box image in the result, where all of box's noise is
@@ -151,13 +152,16 @@ def _denoised(buffer, image: np.ndarray, arguments: dict) -> np.ndarray:
     if not _box_sees_the_samples_rays(buffer, arguments):
         return limited
     folds = [_fold(fit, held_out, arguments) for fit, held_out in _halves(buffer)]
-    share = cross_validated([f["limited"] for f in folds], [f["colour"] for f in folds], folds)
+    share = cross_validated([f["limited"] for f in folds], [f["oidn_alone"] for f in folds],
+                            folds)
     # Found on half of the samples, whose images carry twice the noise: with OIDN's own error
     # the same, the share s that suits them suits the whole at s / (2 - s).
     share = share / (2.0 - share)
-    # The folds' box images are halves of stratified sets, whose errors are opposite: they
-    # cannot judge a step that box's own noise enters, so the share falls where box's is in.
-    share *= 1.0 - box_share / BOX_SHARE
+    # Step 2 is not cross-validated: the halves of a stratified set have negatively
+    # correlated errors, so box of one half cannot judge OIDN of box of the other. Where
+    # step 2 averaged OIDN of box's image in, this step gives way in proportion.
+    if BOX_SHARE > 0:
+        share *= 1.0 - box_share / BOX_SHARE
     return (limited + share[..., None] * (oidn(image) - limited)).astype(np.float32)
 
 
@@ -185,11 +189,12 @@ def cross_validated(bases: list, candidates: list, folds: list) -> np.ndarray:
     """Per pixel, in [0, 1], how far to move an image towards a candidate: the least-squares
     share over the :data:`VALIDATION_RADIUS` window, where each fold's ``bases`` and
     ``candidates`` (made from one half of the samples) are compared with box integration of
-    the other half, whose noise is independent of theirs (the same comparison on all of the
-    samples favours the image, whose errors box shares)."""
+    the other half (each fold's ``"box"``, over the pixels it ``"covered"``), whose noise is
+    independent of theirs (the same comparison on all of the samples favours the image,
+    whose errors box shares)."""
     numerator, denominator = 0.0, 0.0
     for base, candidate, fold in zip(bases, candidates, folds):
-        held = fold["held_out"][..., None]
+        held = fold["covered"][..., None]
         step = (candidate - base) * held
         numerator = numerator + window_sum(np.sum((fold["box"] - base) * step, axis=2))
         denominator = denominator + window_sum(np.sum(step * step, axis=2))
@@ -200,19 +205,21 @@ def cross_validated(bases: list, candidates: list, folds: list) -> np.ndarray:
 
 def _fold(fit, held_out, arguments: dict) -> dict:
     """One fold of :func:`cross_validated`: tlfr's image of the ``fit`` half denoised within
-    its shading noise (without box: see :func:`_denoised`) and by OIDN alone, and box
-    integration of the ``held_out`` half with the pixels where it has samples, all over the
-    image's window."""
+    its shading noise (``"limited"``, without box: see :func:`_denoised`) and by OIDN alone
+    (``"oidn_alone"``), and box integration of the ``held_out`` half (``"box"``) with the
+    pixels where it has samples (``"covered"``), all over the image's window."""
+    # Options left at their defaults are Ellipsis in the extension's signature.
     options = {key: value for key, value in arguments.items()
                if key not in ("buffer", "stats") and value is not Ellipsis}
     window = held_out["window"]
-    fitted = _tlfr.reconstruct(fit, **options)[window]
+    # The halves hold the whole rendered area; the image is its window.
+    fitted = _tlfr.reconstruct(fit, **options)
+    limited, _ = _within_shading_noise(fit, fitted, arguments, with_box=False)
     box = _tlfr.reconstruct(held_out["buffer"], method="box", threads=arguments["threads"],
                             focus_distance=arguments["focus_distance"],
                             aperture=arguments["aperture"], shadows=arguments["shadows"])
-    limited, _ = _within_shading_noise(fit, fitted, arguments, with_box=False)
-    return {"limited": limited, "colour": oidn(fitted), "box": box[window],
-            "held_out": held_out["covered"]}
+    return {"limited": limited[window], "oidn_alone": oidn(fitted[window]),
+            "box": box[window], "covered": held_out["covered"]}
 
 
 def _halves(buffer) -> list:
@@ -314,7 +321,7 @@ def _window_totals(values: np.ndarray, radius: int):
     """Each element's window sum of ``values`` and how many elements the window holds."""
     height, width = values.shape
     sums = np.zeros((height + 1, width + 1))
-    sums[1:, 1:] = np.cumsum(np.cumsum(values, axis=0), axis=1)
+    sums[1:, 1:] = np.cumsum(np.cumsum(values, axis=0, dtype=np.float64), axis=1)
     y0 = np.clip(np.arange(height) - radius, 0, height)
     y1 = np.clip(np.arange(height) + radius + 1, 0, height)
     x0 = np.clip(np.arange(width) - radius, 0, width)
