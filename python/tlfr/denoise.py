@@ -196,8 +196,8 @@ def cross_validated(bases: list, candidates: list, folds: list) -> np.ndarray:
     for base, candidate, fold in zip(bases, candidates, folds):
         held = fold["covered"][..., None]
         step = (candidate - base) * held
-        numerator = numerator + window_sum(np.sum((fold["box"] - base) * step, axis=2))
-        denominator = denominator + window_sum(np.sum(step * step, axis=2))
+        numerator += window_sum(np.sum((fold["box"] - base) * step, axis=2), VALIDATION_RADIUS)
+        denominator += window_sum(np.sum(step * step, axis=2), VALIDATION_RADIUS)
     share = np.divide(numerator, denominator, out=np.zeros_like(numerator),
                       where=denominator > 0)
     return np.clip(share, 0.0, 1.0)
@@ -311,10 +311,10 @@ def window_mean(values: np.ndarray, radius: int) -> np.ndarray:
     return np.maximum(total / count, 0.0)
 
 
-def window_sum(values: np.ndarray, radius: Optional[int] = None) -> np.ndarray:
-    """The sum of a 2-D array over the ``(2 radius + 1)^2`` window around each element
-    (radius :data:`VALIDATION_RADIUS` by default), clipped to the array."""
-    return _window_totals(values, VALIDATION_RADIUS if radius is None else radius)[0]
+def window_sum(values: np.ndarray, radius: int) -> np.ndarray:
+    """The sum of a 2-D array over the ``(2 radius + 1)^2`` window around each element,
+    clipped to the array."""
+    return _window_totals(values, radius)[0]
 
 
 def _window_totals(values: np.ndarray, radius: int):
